@@ -1,0 +1,214 @@
+//! The solver benchmark behind `pbf-server bench`: the dam break at several sizes, timed as
+//! (a) equal work per sub-step and (b) the cost of a physically sane 1/60 s frame.
+//!
+//! Timing is wall clock around [`World::step`]; the figures are medians. This module only
+//! computes; the CLI prints.
+
+use serde::Serialize;
+
+use crate::sim::{Limits, Preset, SimError, SimParams, World, WorldStatus};
+
+/// Height of the dam-break column, m (the preset's).
+pub const COLUMN_HEIGHT: f64 = 1.0;
+/// Simulated time over which a frame setting must stay sane, s.
+pub const SANE_WINDOW: f64 = 2.0;
+/// Mean compression, averaged over the window, a sane run stays under (a fraction).
+pub const SANE_MEAN_COMPRESSION: f64 = 0.01;
+/// Frame length of the frame figure, s.
+pub const FRAME: f32 = 1.0 / 60.0;
+/// Sub-steps per frame tried, in order, for the frame figure.
+pub const SUBSTEP_CANDIDATES: [u32; 9] = [1, 2, 3, 4, 5, 6, 8, 10, 12];
+
+/// The largest speed a sane dam break shows: 2 sqrt(2 g H) (the ideal front moves at
+/// 1.41 sqrt(2 g H); impact jets a little faster).
+pub fn sane_max_speed() -> f64 {
+    2.0 * (2.0 * 9.81 * COLUMN_HEIGHT).sqrt()
+}
+
+/// What one size measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct SizeReport {
+    /// Particles in the dam break.
+    pub particles: usize,
+    /// Threads of the rayon pool.
+    pub threads: usize,
+    /// Density iterations per sub-step.
+    pub iterations: u32,
+    /// (a) Median wall time of one sub-step, ms.
+    pub ms_per_substep: f64,
+    /// (a) Median time per stage of one sub-step, ms.
+    pub stages: std::collections::BTreeMap<String, f64>,
+    /// (a) Particle sub-steps per second at the median.
+    pub particle_steps_per_s: f64,
+    /// (a) Nanoseconds per particle per density iteration (the sub-step's median over
+    /// particles x iterations; includes the non-iteration stages).
+    pub ns_per_particle_iteration: f64,
+    /// Mean neighbours per particle during (a).
+    pub mean_neighbours: f64,
+    /// (b) Sub-steps per 1/60 s frame of the sane setting (0 when none was sane).
+    pub substeps_per_frame: u32,
+    /// (b) Median wall time of one frame at that setting, ms.
+    pub ms_per_frame: f64,
+    /// (b) Largest speed seen over the window, m/s.
+    pub max_speed: f64,
+    /// (b) Limit on it, m/s.
+    pub max_speed_limit: f64,
+    /// (b) Mean compression averaged over the window's frames, a fraction.
+    pub mean_compression: f64,
+    /// (b) Particles ever outside the container.
+    pub lost: usize,
+    /// (b) Whether the setting met every criterion.
+    pub sane: bool,
+    /// (b) The settings tried before it, and why they failed.
+    pub rejected: Vec<String>,
+}
+
+/// One size's benchmark: `substeps` timed sub-steps for (a), then the frame search for (b).
+/// `progress` is told what runs, for people watching.
+pub fn run_size(
+    particles: usize,
+    substeps: usize,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SizeReport, SimError> {
+    let (scene, params) = Preset::DamBreak.build(Some(particles))?;
+    let limits = Limits {
+        max_particles: particles.max(1),
+    };
+    let threads = rayon::current_num_threads();
+
+    // (a) Equal work: single sub-steps of 1/120 s from the start of the flow.
+    progress("sub-step timing");
+    let substep_params = SimParams {
+        time_step: FRAME / 2.0,
+        substeps: 1,
+        ..params.clone()
+    };
+    let mut world = World::new(scene.clone(), substep_params.clone(), &limits)?;
+    for _ in 0..3 {
+        world.step();
+    }
+    let mut totals = Vec::with_capacity(substeps);
+    let mut per_stage: Vec<Vec<f64>> = vec![Vec::with_capacity(substeps); 4];
+    let mut neighbours = 0.0;
+    for _ in 0..substeps.max(1) {
+        let stats = world.step();
+        totals.push(stats.stage_ms.total());
+        for (k, (_, ms)) in stats.stage_ms.named().iter().enumerate() {
+            per_stage[k].push(*ms);
+        }
+        neighbours += stats.mean_neighbours;
+    }
+    let ms_per_substep = median(&mut totals);
+    let names = world.stats().stage_ms.named().map(|(name, _)| name);
+    let stages = names
+        .iter()
+        .zip(per_stage.iter_mut())
+        .map(|(name, values)| (name.to_string(), median(values)))
+        .collect();
+    let iterations = params.iterations;
+
+    // (b) The fewest sub-steps per frame that keep the flow sane over the window.
+    let limit = sane_max_speed();
+    let mut rejected = Vec::new();
+    let mut chosen = None;
+    for k in SUBSTEP_CANDIDATES {
+        progress(&format!("frame search: {k} sub-steps per frame"));
+        let frame_params = SimParams {
+            time_step: FRAME,
+            substeps: k,
+            ..params.clone()
+        };
+        let outcome = frame_run(World::new(scene.clone(), frame_params, &limits)?, limit);
+        if outcome.sane {
+            chosen = Some((k, outcome));
+            break;
+        }
+        rejected.push(format!("{k} sub-steps: {}", outcome.verdict));
+    }
+    let (substeps_per_frame, outcome) = chosen.unwrap_or((0, FrameOutcome::default()));
+    Ok(SizeReport {
+        particles,
+        threads,
+        iterations,
+        ms_per_substep,
+        stages,
+        particle_steps_per_s: particles as f64 / (ms_per_substep * 1e-3),
+        ns_per_particle_iteration: ms_per_substep * 1e6
+            / (particles as f64 * f64::from(iterations)),
+        mean_neighbours: neighbours / substeps.max(1) as f64,
+        substeps_per_frame,
+        ms_per_frame: outcome.ms_per_frame,
+        max_speed: outcome.max_speed,
+        max_speed_limit: limit,
+        mean_compression: outcome.mean_compression,
+        lost: outcome.lost,
+        sane: outcome.sane,
+        rejected,
+    })
+}
+
+#[derive(Default)]
+struct FrameOutcome {
+    sane: bool,
+    verdict: String,
+    ms_per_frame: f64,
+    max_speed: f64,
+    mean_compression: f64,
+    lost: usize,
+}
+
+/// Runs frames over the sanity window, stopping early once a criterion is broken for good.
+fn frame_run(mut world: World, speed_limit: f64) -> FrameOutcome {
+    let frames = (SANE_WINDOW / f64::from(FRAME)).round() as usize;
+    let mut times = Vec::with_capacity(frames);
+    let mut compression_sum = 0.0;
+    let mut outcome = FrameOutcome::default();
+    for frame in 0..frames {
+        let stats = world.step();
+        times.push(stats.stage_ms.total());
+        outcome.max_speed = outcome.max_speed.max(stats.max_speed);
+        outcome.lost = outcome.lost.max(stats.outside);
+        compression_sum += stats.mean_compression;
+        if let WorldStatus::Diverged { reason, .. } = &stats.status {
+            outcome.verdict = format!("diverged at frame {frame}: {reason}");
+            return outcome;
+        }
+        if outcome.max_speed > speed_limit {
+            outcome.verdict = format!(
+                "max speed {:.2} m/s over the limit {:.2} at frame {frame}",
+                outcome.max_speed, speed_limit
+            );
+            return outcome;
+        }
+        if compression_sum / frames as f64 > SANE_MEAN_COMPRESSION {
+            outcome.verdict = format!(
+                "mean compression over the window already above {} % at frame {frame}",
+                SANE_MEAN_COMPRESSION * 100.0
+            );
+            return outcome;
+        }
+    }
+    outcome.mean_compression = compression_sum / frames as f64;
+    outcome.ms_per_frame = median(&mut times);
+    outcome.sane = outcome.lost == 0;
+    outcome.verdict = if outcome.sane {
+        "sane".into()
+    } else {
+        format!("{} particles lost", outcome.lost)
+    };
+    outcome
+}
+
+/// Median of `values` (sorted in place); 0 for none.
+pub fn median(values: &mut [f64]) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(f64::total_cmp);
+    let mid = values.len() / 2;
+    if values.len() % 2 == 1 {
+        values[mid]
+    } else {
+        0.5 * (values[mid - 1] + values[mid])
+    }
+}

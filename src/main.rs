@@ -1,0 +1,284 @@
+//! The `pbf-server` command line: `run` (headless), `bench` (the solver benchmark).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{bail, Context as _, Result};
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use pbf_server::bench;
+use pbf_server::overrides;
+use pbf_server::sim::{Limits, Preset, Scene, SimParams, World, WorldStatus};
+
+#[derive(Parser)]
+#[command(
+    name = "pbf-server",
+    version,
+    about = "Position Based Fluids simulation, honey above all"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene headless with a progress bar and print a summary.
+    Run(RunArgs),
+    /// Benchmark the solver on the dam break (a 1 m water column, spacing 0.05 m, h 0.1 m,
+    /// 4 iterations per sub-step).
+    Bench(BenchArgs),
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// A preset name (report2018, dam_break, honey_drop) or a scene JSON file.
+    #[arg(long, default_value = "honey_drop")]
+    scene: String,
+    /// A JSON file of parameters; any subset, over the preset's (or Table 1 for a file scene).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// Particle count for a preset (it fills to it).
+    #[arg(long)]
+    particles: Option<usize>,
+    /// Steps to run.
+    #[arg(long, default_value_t = 150)]
+    steps: u64,
+    /// Solver threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Most particles a scene may hold.
+    #[arg(long, env = "PBF_MAX_PARTICLES", default_value_t = Limits::default().max_particles)]
+    max_particles: usize,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// Particle counts, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "8000,32000,128000")]
+    particles: Vec<usize>,
+    /// Timed sub-steps per size for the per-sub-step figure.
+    #[arg(long, default_value_t = 30)]
+    steps: usize,
+    /// Solver threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// One JSON object per line and size instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let outcome = match cli.command {
+        Some(Command::Run(args)) => run(args),
+        Some(Command::Bench(args)) => bench_cmd(args),
+        None => run(RunArgs {
+            scene: Preset::HoneyDrop.name().into(),
+            params: None,
+            particles: None,
+            steps: 150,
+            threads: None,
+            max_particles: Limits::default().max_particles,
+            json: false,
+        }),
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One readable line: the error and its causes.
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    if threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .context("cannot start the solver threads")
+}
+
+/// The scene and its parameters: a preset by name, or a scene file with Table 1 parameters.
+fn load_scene(name: &str, particles: Option<usize>) -> Result<(Scene, SimParams)> {
+    if let Ok(preset) = Preset::from_name(name) {
+        return Ok(preset.build(particles)?);
+    }
+    let path = Path::new(name);
+    if !path.exists() {
+        // Neither: say both, with the preset names.
+        let error = Preset::from_name(name).unwrap_err();
+        bail!("{error}, and no file {name:?} exists");
+    }
+    if particles.is_some() {
+        bail!("--particles applies to presets only; a scene file says its own blocks");
+    }
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {name}"))?;
+    let scene: Scene =
+        serde_json::from_str(&text).with_context(|| format!("{name} is not a valid scene"))?;
+    Ok((scene, SimParams::default()))
+}
+
+fn load_params(base: SimParams, file: Option<&Path>) -> Result<SimParams> {
+    let Some(file) = file else {
+        return Ok(base);
+    };
+    let text =
+        std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", file.display()))?;
+    overrides::apply(&base, &value).with_context(|| format!("in {}", file.display()))
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let (scene, preset_params) = load_scene(&args.scene, args.particles)?;
+    let params = load_params(preset_params, args.params.as_deref())?;
+    let limits = Limits {
+        max_particles: args.max_particles,
+    };
+    let pool = thread_pool(args.threads)?;
+    let mut world = World::new(scene, params, &limits)?;
+    let bar = ProgressBar::new(args.steps);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  eta {eta}  {msg}")
+            .expect("valid template"),
+    );
+    let started = Instant::now();
+    let mut compression_sum = 0.0;
+    pool.install(|| {
+        for _ in 0..args.steps {
+            let stats = world.step();
+            compression_sum += stats.mean_compression;
+            bar.set_message(format!(
+                "compression {:.2} %  {:.1} ms/step",
+                stats.mean_compression * 100.0,
+                stats.stage_ms.total()
+            ));
+            bar.inc(1);
+            if matches!(stats.status, WorldStatus::Diverged { .. }) {
+                break;
+            }
+        }
+    });
+    bar.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    let stats = world.stats();
+    let steps = world.step_count();
+    let summary = serde_json::json!({
+        "scene": world.scene().name,
+        "particles": stats.particles,
+        "steps": steps,
+        "simulated_s": stats.time,
+        "steps_per_s": steps as f64 / elapsed.max(1e-9),
+        "mean_compression": stats.mean_compression,
+        "max_compression": stats.max_compression,
+        "mean_compression_over_run": compression_sum / steps.max(1) as f64,
+        "kinetic_energy_j": stats.kinetic_energy,
+        "max_speed": stats.max_speed,
+        "escaped": stats.outside,
+        "status": stats.status,
+    });
+    if args.json {
+        println!("{summary}");
+    } else {
+        println!(
+            "{} particles, {} steps ({:.3} s simulated) in {:.2} s: {:.1} steps/s",
+            stats.particles,
+            steps,
+            stats.time,
+            elapsed,
+            steps as f64 / elapsed.max(1e-9)
+        );
+        println!(
+            "final density error: mean compression {:.3} %, max {:.2} %, signed mean {:+.3} %",
+            stats.mean_compression * 100.0,
+            stats.max_compression * 100.0,
+            stats.mean_density_error * 100.0
+        );
+        println!(
+            "kinetic energy {:.4} J, max speed {:.3} m/s, escaped particles {}",
+            stats.kinetic_energy, stats.max_speed, stats.outside
+        );
+    }
+    if let WorldStatus::Diverged { reason, step } = &stats.status {
+        bail!("the simulation diverged at step {step}: {reason}");
+    }
+    Ok(())
+}
+
+fn bench_cmd(args: BenchArgs) -> Result<()> {
+    if args.particles.is_empty() || args.particles.contains(&0) {
+        bail!("--particles needs one or more counts of at least 1");
+    }
+    if args.steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    let pool = thread_pool(args.threads)?;
+    if !args.json {
+        println!(
+            "dam break: 1 m column, spacing 0.05 m, h 0.1 m, 4 iterations per sub-step; \
+             sane = max speed <= {:.2} m/s, mean compression over {} s <= {} %, nothing lost",
+            bench::sane_max_speed(),
+            bench::SANE_WINDOW,
+            bench::SANE_MEAN_COMPRESSION * 100.0
+        );
+    }
+    for &particles in &args.particles {
+        let spinner = ProgressBar::new_spinner();
+        let report = pool.install(|| {
+            bench::run_size(particles, args.steps, &mut |what| {
+                spinner.set_message(format!("{particles} particles: {what}"));
+                spinner.tick();
+            })
+        })?;
+        spinner.finish_and_clear();
+        if args.json {
+            println!("{}", serde_json::to_string(&report)?);
+            continue;
+        }
+        let stages: Vec<String> = report
+            .stages
+            .iter()
+            .map(|(name, ms)| format!("{name} {ms:.2}"))
+            .collect();
+        println!(
+            "{:>7} particles, {} threads: {:7.2} ms/sub-step (median; {}) {:.1} ns/particle/iteration, {:.0} neighbours",
+            report.particles,
+            report.threads,
+            report.ms_per_substep,
+            stages.join(", "),
+            report.ns_per_particle_iteration,
+            report.mean_neighbours,
+        );
+        if report.sane {
+            println!(
+                "          sane frame: {} sub-steps x {} iterations, {:7.2} ms/frame (median); max speed {:.2} m/s (limit {:.2}), mean compression {:.3} %, lost {}",
+                report.substeps_per_frame,
+                report.iterations,
+                report.ms_per_frame,
+                report.max_speed,
+                report.max_speed_limit,
+                report.mean_compression * 100.0,
+                report.lost
+            );
+        } else {
+            println!(
+                "          no sane frame setting up to {:?} sub-steps",
+                bench::SUBSTEP_CANDIDATES.last()
+            );
+        }
+        for line in &report.rejected {
+            println!("          rejected: {line}");
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,64 @@
+//! An emitter while the world runs: when its next disc of particles is due, and how many it may
+//! still create.
+
+use glam::Vec3A;
+
+use super::scene::Emitter;
+
+/// The running state of one [`Emitter`].
+#[derive(Clone, Debug)]
+pub(crate) struct EmitterState {
+    origin: Vec3A,
+    direction: Vec3A,
+    speed: f32,
+    disc: Vec<Vec3A>,
+    /// Seconds between two discs.
+    interval: f32,
+    /// Simulated time the next disc is due, s.
+    next_due: f32,
+    remaining: usize,
+}
+
+impl EmitterState {
+    pub fn new(emitter: &Emitter, spacing: f32) -> Self {
+        let disc = emitter.disc_offsets(spacing);
+        let rate = emitter.effective_rate(spacing).max(1e-6);
+        Self {
+            origin: Vec3A::from(emitter.position),
+            direction: emitter.unit_direction(),
+            speed: emitter.speed,
+            interval: disc.len() as f32 / rate,
+            disc,
+            next_due: emitter.start_time,
+            remaining: emitter.max_particles,
+        }
+    }
+
+    /// Appends the discs due before `time + dt` to the particle arrays. Each disc starts where
+    /// it would be at the start of the sub-step had it left the nozzle on time, so the stream's
+    /// spacing does not depend on the sub-step length.
+    #[allow(clippy::too_many_arguments)]
+    pub fn emit(
+        &mut self,
+        time: f32,
+        dt: f32,
+        positions: &mut Vec<Vec3A>,
+        velocities: &mut Vec<Vec3A>,
+        ids: &mut Vec<u32>,
+        next_id: &mut u32,
+    ) {
+        let velocity = self.direction * self.speed;
+        while self.remaining > 0 && self.next_due < time + dt {
+            let travelled = (time - self.next_due).max(0.0) * self.speed;
+            let centre = self.origin + self.direction * travelled;
+            for &offset in self.disc.iter().take(self.remaining) {
+                positions.push(centre + offset);
+                velocities.push(velocity);
+                ids.push(*next_id);
+                *next_id += 1;
+            }
+            self.remaining = self.remaining.saturating_sub(self.disc.len());
+            self.next_due += self.interval;
+        }
+    }
+}

@@ -1,0 +1,38 @@
+//! The solver: Position Based Fluids (Macklin & Müller 2013) as the report's Algorithm 1.
+//!
+//! Pure computation: this module uses std, glam, rayon and serde derives only; no I/O, no
+//! async, no logging. [`World::step`] cannot fail: bad input is refused by
+//! [`SimParams::validate`], [`Scene::validate`] and [`World::new`]; divergence is reported in
+//! [`StepStats::status`].
+//!
+//! # Layout
+//! - [`params`]: [`SimParams`], Table 1 as defaults, and their validation.
+//! - [`scene`], [`presets`]: scenes as data and the named ones.
+//! - [`world`]: [`World`], the step (Algorithm 1) and its statistics.
+//! - `grid`, `neighbours`: counting-sort grid and per-step neighbour lists.
+//! - `constraint`: the density constraint (eq. 1-11); `post`: velocity, vorticity, XSPH.
+//! - [`kernels`]: poly6, spiky and the wall density; `walls`: the container as the solver sees it.
+//! - [`stats`]: per-step statistics and divergence.
+
+mod constraint;
+mod context;
+mod emitter;
+pub mod error;
+pub mod grid;
+pub mod kernels;
+pub mod neighbours;
+mod parallel;
+pub mod params;
+mod post;
+pub mod presets;
+pub mod scene;
+pub mod stats;
+pub mod walls;
+pub mod world;
+
+pub use error::SimError;
+pub use params::SimParams;
+pub use presets::Preset;
+pub use scene::{Container, Emitter, FluidBlock, Scene};
+pub use stats::{StageTimes, StepStats, WorldStatus};
+pub use world::{Limits, World};

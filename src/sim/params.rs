@@ -1,0 +1,167 @@
+//! The solver's parameters: every variable of the report's Table 1, in SI units, plus the few
+//! the report left implicit (gravity, particle spacing, sub-steps).
+//!
+//! Defaults are Table 1 of the report exactly. Each field's doc gives its unit, default and the
+//! range [`SimParams::validate`] accepts; the ranges are wide enough for any sane fluid and narrow
+//! enough that a typo (a time step of 16 instead of 0.016) is refused before it reaches a step.
+
+use serde::{Deserialize, Serialize};
+
+use super::error::SimError;
+
+/// Parameters of one PBF simulation. `serde` fills every missing field with its default, so a
+/// JSON document may give any subset: `{"iterations": 4}` is a complete parameter set.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimParams {
+    /// Rest density rho_0 of the fluid, kg/m³. Default 1000 (Table 1). Range [1, 100000].
+    pub rest_density: f32,
+    /// Length of one step (one published frame of simulated time), seconds. Default 0.016
+    /// (Table 1). Range (0, 0.1]. Each step is split into `substeps` equal sub-steps.
+    pub time_step: f32,
+    /// Sub-steps per step: Algorithm 1 runs this many times per step with
+    /// `time_step / substeps` each. Default 1. Range [1, 64].
+    pub substeps: u32,
+    /// Smoothing radius h of the SPH kernels, metres. Default 0.4 (Table 1). Range: at least
+    /// `particle_spacing` and at most 5 x `particle_spacing` (beyond that a particle has over 500
+    /// neighbours and the step crawls without gaining accuracy).
+    pub smoothing_radius: f32,
+    /// Distance between neighbouring particles in a fluid block at rest, metres. It fixes the
+    /// particle mass (`rest_density` x spacing³; 0.1 with 1000 kg/m³ gives the report's mass 1).
+    /// Default 0.1. Range [0.0001, 10].
+    pub particle_spacing: f32,
+    /// Constraint-force-mixing relaxation epsilon of eq. 8, 1/m² (the unit of the sum of squared
+    /// constraint gradients it is added to). Larger is softer. Default 200 (Table 1).
+    /// Range (0, 1e9].
+    pub relaxation: f32,
+    /// Strength k of the artificial pressure s_corr (eq. 10), m² (the unit of lambda).
+    /// 0 switches it off. Default 0.001 (Table 1). Range [0, 1].
+    pub s_corr_k: f32,
+    /// Exponent n of s_corr (eq. 10). Default 4 (Table 1). Range [1, 16].
+    pub s_corr_n: u32,
+    /// Reference distance |delta q| of s_corr (eq. 10) as a fraction of `smoothing_radius`.
+    /// Default 0.3 (Table 1: 0.3 h). Range [0, 1).
+    pub s_corr_delta_q: f32,
+    /// Vorticity confinement strength delta of eq. 13, m/s: the added acceleration is
+    /// delta x (N x omega), with the vorticity omega in 1/s. 0 switches it off.
+    /// Default 0.25 (Table 1). Range [0, 100].
+    pub vorticity: f32,
+    /// XSPH coefficient c of eq. 14, dimensionless: each sub-step moves a particle's velocity by
+    /// the fraction c toward the volume-weighted kernel average of its neighbours' velocities.
+    /// 0 switches it off; 1 is full averaging. Default 0.001 (Table 1). Range [0, 1].
+    pub xsph: f32,
+    /// Jacobi iterations of the density constraint per sub-step (maxIter of Algorithm 1).
+    /// Default 10 (Table 1). Range [1, 100].
+    pub iterations: u32,
+    /// Gravity, m/s², as [x, y, z] with y up. Default [0, -9.81, 0]. Each component's
+    /// magnitude at most 1000.
+    pub gravity: [f32; 3],
+}
+
+impl Default for SimParams {
+    fn default() -> Self {
+        Self {
+            rest_density: 1000.0,
+            time_step: 0.016,
+            substeps: 1,
+            smoothing_radius: 0.4,
+            particle_spacing: 0.1,
+            relaxation: 200.0,
+            s_corr_k: 0.001,
+            s_corr_n: 4,
+            s_corr_delta_q: 0.3,
+            vorticity: 0.25,
+            xsph: 0.001,
+            iterations: 10,
+            gravity: [0.0, -9.81, 0.0],
+        }
+    }
+}
+
+/// The largest `smoothing_radius / particle_spacing` accepted.
+pub const MAX_RADIUS_PER_SPACING: f32 = 5.0;
+
+impl SimParams {
+    /// Mass of one particle, kg: `rest_density` x `particle_spacing`³.
+    pub fn particle_mass(&self) -> f32 {
+        self.rest_density * self.particle_spacing.powi(3)
+    }
+
+    /// Length of one sub-step, seconds.
+    pub fn substep_length(&self) -> f32 {
+        self.time_step / self.substeps as f32
+    }
+
+    /// Checks every field against its documented range; the first violation is returned as
+    /// [`SimError::InvalidParam`] naming the field, the value and the allowed range.
+    pub fn validate(&self) -> Result<(), SimError> {
+        check_range("rest_density", self.rest_density, 1.0, 100_000.0)?;
+        check_open_low("time_step", self.time_step, 0.0, 0.1)?;
+        check_count("substeps", self.substeps, 1, 64)?;
+        check_range("particle_spacing", self.particle_spacing, 1e-4, 10.0)?;
+        let spacing = self.particle_spacing;
+        check_range(
+            "smoothing_radius",
+            self.smoothing_radius,
+            spacing,
+            spacing * MAX_RADIUS_PER_SPACING,
+        )?;
+        check_open_low("relaxation", self.relaxation, 0.0, 1e9)?;
+        check_range("s_corr_k", self.s_corr_k, 0.0, 1.0)?;
+        check_count("s_corr_n", self.s_corr_n, 1, 16)?;
+        check_open_high("s_corr_delta_q", self.s_corr_delta_q, 0.0, 1.0)?;
+        check_range("vorticity", self.vorticity, 0.0, 100.0)?;
+        check_range("xsph", self.xsph, 0.0, 1.0)?;
+        check_count("iterations", self.iterations, 1, 100)?;
+        for (axis, g) in ["gravity[0]", "gravity[1]", "gravity[2]"]
+            .into_iter()
+            .zip(self.gravity)
+        {
+            check_range(axis, g, -1000.0, 1000.0)?;
+        }
+        Ok(())
+    }
+}
+
+fn invalid(field: &str, value: impl ToString, allowed: String) -> SimError {
+    SimError::InvalidParam {
+        field: field.to_string(),
+        value: value.to_string(),
+        allowed,
+    }
+}
+
+/// `low <= value <= high`, finite.
+pub(crate) fn check_range(field: &str, value: f32, low: f32, high: f32) -> Result<(), SimError> {
+    if value.is_finite() && value >= low && value <= high {
+        Ok(())
+    } else {
+        Err(invalid(field, value, format!("[{low}, {high}]")))
+    }
+}
+
+/// `low < value <= high`, finite.
+fn check_open_low(field: &str, value: f32, low: f32, high: f32) -> Result<(), SimError> {
+    if value.is_finite() && value > low && value <= high {
+        Ok(())
+    } else {
+        Err(invalid(field, value, format!("({low}, {high}]")))
+    }
+}
+
+/// `low <= value < high`, finite.
+fn check_open_high(field: &str, value: f32, low: f32, high: f32) -> Result<(), SimError> {
+    if value.is_finite() && value >= low && value < high {
+        Ok(())
+    } else {
+        Err(invalid(field, value, format!("[{low}, {high})")))
+    }
+}
+
+fn check_count(field: &str, value: u32, low: u32, high: u32) -> Result<(), SimError> {
+    if (low..=high).contains(&value) {
+        Ok(())
+    } else {
+        Err(invalid(field, value, format!("integer in [{low}, {high}]")))
+    }
+}

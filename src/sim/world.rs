@@ -1,0 +1,424 @@
+//! The world: particles, the scene that holds them and the parameters that move them, stepped
+//! by Algorithm 1 of the report.
+
+use std::time::Instant;
+
+use glam::Vec3A;
+use rayon::prelude::*;
+
+use super::constraint;
+use super::context::Context;
+use super::emitter::EmitterState;
+use super::error::SimError;
+use super::grid::Grid;
+use super::neighbours::{NeighbourLists, CHUNK};
+use super::params::SimParams;
+use super::post;
+use super::scene::Scene;
+use super::stats::{StageTimes, StepStats, WorldStatus};
+use super::walls::Walls;
+
+/// Limits on what a world may hold, set by whoever embeds the solver.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Limits {
+    /// Most particles one world may hold (blocks plus emitters' caps). Default 500,000.
+    pub max_particles: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_particles: 500_000,
+        }
+    }
+}
+
+/// A simulation: particles in a container, stepped by Position Based Fluids.
+///
+/// Particle arrays are kept sorted by grid cell (they are reordered every sub-step), so the
+/// index of a particle changes; [`World::ids`] gives each slot's stable particle id.
+pub struct World {
+    params: SimParams,
+    scene: Scene,
+    walls: Walls,
+    emitters: Vec<EmitterState>,
+    /// Positions at the start of the sub-step (after it: the new positions), m.
+    position: Vec<Vec3A>,
+    /// Velocities, m/s.
+    velocity: Vec<Vec3A>,
+    /// Stable particle ids, in the same order as the arrays.
+    id: Vec<u32>,
+    next_id: u32,
+    scratch: Scratch,
+    grid: Grid,
+    neighbours: NeighbourLists,
+    step: u64,
+    time: f64,
+    stats: StepStats,
+}
+
+/// Buffers reused by every sub-step.
+#[derive(Default)]
+struct Scratch {
+    predicted: Vec<Vec3A>,
+    corrected: Vec<Vec3A>,
+    lambda: Vec<f32>,
+    density_vorticity: Vec<(f32, Vec3A)>,
+    velocity: Vec<Vec3A>,
+    permuted_ids: Vec<u32>,
+}
+
+impl World {
+    /// Builds the world: validates the parameters and the scene, checks the particle count
+    /// against `limits`, and fills the blocks.
+    pub fn new(scene: Scene, params: SimParams, limits: &Limits) -> Result<Self, SimError> {
+        params.validate()?;
+        scene.validate(&params)?;
+        let spacing = params.particle_spacing;
+        let count = scene.max_particle_count(spacing);
+        if count > limits.max_particles {
+            return Err(SimError::TooManyParticles {
+                count,
+                cap: limits.max_particles,
+            });
+        }
+        let mut position = Vec::with_capacity(count);
+        let mut velocity = Vec::with_capacity(count);
+        for block in &scene.blocks {
+            let filled = block.positions(spacing);
+            velocity.extend(std::iter::repeat_n(
+                Vec3A::from(block.velocity),
+                filled.len(),
+            ));
+            position.extend(filled);
+        }
+        let id: Vec<u32> = (0..position.len() as u32).collect();
+        let next_id = id.len() as u32;
+        let walls = Walls::new(&scene.container, spacing, params.smoothing_radius);
+        let emitters = scene
+            .emitters
+            .iter()
+            .map(|e| EmitterState::new(e, spacing))
+            .collect();
+        let mut world = Self {
+            params,
+            scene,
+            walls,
+            emitters,
+            position,
+            velocity,
+            id,
+            next_id,
+            scratch: Scratch::default(),
+            grid: Grid::default(),
+            neighbours: NeighbourLists::default(),
+            step: 0,
+            time: 0.0,
+            stats: StepStats::default(),
+        };
+        world.reserve(count);
+        world.stats = world.measure(StageTimes::default());
+        Ok(world)
+    }
+
+    fn reserve(&mut self, count: usize) {
+        let s = &mut self.scratch;
+        for v in [
+            &mut self.position,
+            &mut self.velocity,
+            &mut s.predicted,
+            &mut s.corrected,
+            &mut s.velocity,
+        ] {
+            v.reserve(count.saturating_sub(v.len()));
+        }
+        self.id.reserve(count.saturating_sub(self.id.len()));
+        s.permuted_ids.reserve(count);
+        s.lambda.reserve(count);
+        s.density_vorticity.reserve(count);
+    }
+
+    /// Advances the world by one step (`params.substeps` sub-steps of Algorithm 1) and returns
+    /// its statistics. A diverged world does not move; its statistics say why.
+    pub fn step(&mut self) -> &StepStats {
+        if matches!(self.stats.status, WorldStatus::Diverged { .. }) {
+            return &self.stats;
+        }
+        let mut times = StageTimes::default();
+        let dt = self.params.substep_length();
+        for _ in 0..self.params.substeps {
+            self.substep(&mut times);
+            self.time += f64::from(dt);
+        }
+        self.step += 1;
+        let started = Instant::now();
+        self.stats = self.measure(times);
+        self.stats.stage_ms.velocity_and_post += elapsed_ms(started);
+        &self.stats
+    }
+
+    fn substep(&mut self, times: &mut StageTimes) {
+        let started = Instant::now();
+        let dt = self.params.substep_length();
+        for emitter in &mut self.emitters {
+            emitter.emit(
+                self.time as f32,
+                dt,
+                &mut self.position,
+                &mut self.velocity,
+                &mut self.id,
+                &mut self.next_id,
+            );
+        }
+        let n = self.position.len();
+        let ctx = Context::new(&self.params, &self.walls);
+        let gravity = Vec3A::from(self.params.gravity) * dt;
+        let s = &mut self.scratch;
+        s.predicted.resize(n, Vec3A::ZERO);
+        // External forces and prediction, then the first boundary pass.
+        s.predicted
+            .par_iter_mut()
+            .zip(self.velocity.par_iter_mut())
+            .zip(self.position.par_iter().zip(self.id.par_iter()))
+            .with_min_len(1024)
+            .for_each(|((x_star, v), (&x, &id))| {
+                *v += gravity;
+                *x_star = ctx.walls.clamp(x + *v * dt, id);
+            });
+        times.prediction += elapsed_ms(started);
+
+        let started = Instant::now();
+        let h = self.params.smoothing_radius;
+        self.grid.build(&s.predicted, h);
+        let order = self.grid.order();
+        permute(&mut self.position, &mut s.corrected, order);
+        permute(&mut s.predicted, &mut s.corrected, order);
+        permute(&mut self.velocity, &mut s.corrected, order);
+        s.permuted_ids.resize(n, 0);
+        s.permuted_ids
+            .par_iter_mut()
+            .zip(order.par_iter())
+            .with_min_len(4096)
+            .for_each(|(slot, &i)| *slot = self.id[i as usize]);
+        std::mem::swap(&mut self.id, &mut s.permuted_ids);
+        self.neighbours.build(&self.grid, &s.predicted, h);
+        times.neighbour_search += elapsed_ms(started);
+
+        let started = Instant::now();
+        s.lambda.resize(n, 0.0);
+        s.corrected.resize(n, Vec3A::ZERO);
+        for _ in 0..self.params.iterations {
+            constraint::lambdas(&ctx, &s.predicted, &self.neighbours, &mut s.lambda);
+            constraint::corrected_positions(
+                &ctx,
+                &s.predicted,
+                &s.lambda,
+                &self.id,
+                &self.neighbours,
+                &mut s.corrected,
+            );
+            std::mem::swap(&mut s.predicted, &mut s.corrected);
+        }
+        times.constraint_solve += elapsed_ms(started);
+
+        let started = Instant::now();
+        post::update_velocities(&ctx, &self.position, &s.predicted, &mut self.velocity);
+        s.density_vorticity.resize(n, (0.0, Vec3A::ZERO));
+        post::density_and_vorticity(
+            &ctx,
+            &s.predicted,
+            &self.velocity,
+            &self.neighbours,
+            &mut s.density_vorticity,
+        );
+        s.velocity.resize(n, Vec3A::ZERO);
+        post::confine_and_smooth(
+            &ctx,
+            &s.predicted,
+            &self.velocity,
+            &s.density_vorticity,
+            &self.neighbours,
+            &mut s.velocity,
+        );
+        std::mem::swap(&mut self.velocity, &mut s.velocity);
+        std::mem::swap(&mut self.position, &mut s.predicted);
+        times.velocity_and_post += elapsed_ms(started);
+    }
+
+    /// Statistics of the current state, with the given stage times. Reductions run over fixed
+    /// chunks and combine in order, so they too are independent of the thread count.
+    fn measure(&self, stage_ms: StageTimes) -> StepStats {
+        let n = self.position.len();
+        let rest_density = self.params.rest_density;
+        let densities = &self.scratch.density_vorticity;
+        let have_density = densities.len() == n;
+        let container = &self.scene.container;
+        let partials: Vec<Partial> = self
+            .position
+            .par_chunks(CHUNK)
+            .zip(self.velocity.par_chunks(CHUNK))
+            .enumerate()
+            .map(|(c, (xs, vs))| {
+                let mut part = Partial::default();
+                for (k, (&x, &v)) in xs.iter().zip(vs).enumerate() {
+                    let speed2 = f64::from(v.length_squared());
+                    part.kinetic += speed2;
+                    part.max_speed2 = part.max_speed2.max(speed2);
+                    if !x.is_finite() || !v.is_finite() {
+                        part.non_finite += 1;
+                    }
+                    if !container.contains(x) {
+                        part.outside += 1;
+                    }
+                    if have_density {
+                        let error = f64::from(densities[c * CHUNK + k].0 / rest_density - 1.0);
+                        part.signed += error;
+                        part.compression += error.max(0.0);
+                        part.max_compression = part.max_compression.max(error);
+                    }
+                }
+                part
+            })
+            .collect();
+        let mut total = Partial::default();
+        for p in &partials {
+            total.kinetic += p.kinetic;
+            total.max_speed2 = total.max_speed2.max(p.max_speed2);
+            total.non_finite += p.non_finite;
+            total.outside += p.outside;
+            total.signed += p.signed;
+            total.compression += p.compression;
+            total.max_compression = total.max_compression.max(p.max_compression);
+        }
+        let count = n.max(1) as f64;
+        let status = if total.non_finite > 0 {
+            WorldStatus::Diverged {
+                reason: format!(
+                    "{} particles have a non-finite position or velocity (the time step may be too long for this speed)",
+                    total.non_finite
+                ),
+                step: self.step,
+            }
+        } else if total.outside > 0 {
+            WorldStatus::Diverged {
+                reason: format!("{} particles escaped the container", total.outside),
+                step: self.step,
+            }
+        } else {
+            WorldStatus::Running
+        };
+        StepStats {
+            step: self.step,
+            time: self.time,
+            particles: n,
+            mean_compression: total.compression / count,
+            max_compression: total.max_compression.max(0.0),
+            mean_density_error: total.signed / count,
+            kinetic_energy: 0.5 * f64::from(self.params.particle_mass()) * total.kinetic,
+            max_speed: total.max_speed2.sqrt(),
+            outside: total.outside.max(total.non_finite),
+            mean_neighbours: self.neighbours.total() as f64 / count,
+            stage_ms,
+            status,
+        }
+    }
+
+    /// Replaces the parameters, validated. Parameters that fix the particles themselves
+    /// (`particle_spacing`, hence the mass) cannot change on a built world: the error says so.
+    pub fn set_params(&mut self, params: SimParams) -> Result<(), SimError> {
+        params.validate()?;
+        if params.particle_spacing != self.params.particle_spacing {
+            return Err(SimError::InvalidParam {
+                field: "particle_spacing".into(),
+                value: params.particle_spacing.to_string(),
+                allowed: format!(
+                    "{} (the spacing fixes the particles: rebuild the world to change it)",
+                    self.params.particle_spacing
+                ),
+            });
+        }
+        self.walls = Walls::new(
+            &self.scene.container,
+            params.particle_spacing,
+            params.smoothing_radius,
+        );
+        self.params = params;
+        Ok(())
+    }
+
+    /// The parameters in force.
+    pub fn params(&self) -> &SimParams {
+        &self.params
+    }
+
+    /// The scene the world was built from.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// Particle positions, m, in the world's current (cell-sorted) order.
+    pub fn positions(&self) -> &[Vec3A] {
+        &self.position
+    }
+
+    /// Particle velocities, m/s, in the same order as [`World::positions`].
+    pub fn velocities(&self) -> &[Vec3A] {
+        &self.velocity
+    }
+
+    /// Stable particle ids, in the same order as [`World::positions`].
+    pub fn ids(&self) -> &[u32] {
+        &self.id
+    }
+
+    /// Statistics of the last step (before the first step: of the initial state).
+    pub fn stats(&self) -> &StepStats {
+        &self.stats
+    }
+
+    /// Running, or diverged with a reason.
+    pub fn status(&self) -> &WorldStatus {
+        &self.stats.status
+    }
+
+    /// Steps taken.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Particles in the world now.
+    pub fn particle_count(&self) -> usize {
+        self.position.len()
+    }
+}
+
+#[derive(Default)]
+struct Partial {
+    kinetic: f64,
+    max_speed2: f64,
+    non_finite: usize,
+    outside: usize,
+    signed: f64,
+    compression: f64,
+    max_compression: f64,
+}
+
+/// `values = values[order]`, through `scratch`.
+fn permute(values: &mut Vec<Vec3A>, scratch: &mut Vec<Vec3A>, order: &[u32]) {
+    scratch.resize(values.len(), Vec3A::ZERO);
+    scratch
+        .par_iter_mut()
+        .zip(order.par_iter())
+        .with_min_len(4096)
+        .for_each(|(slot, &i)| *slot = values[i as usize]);
+    std::mem::swap(values, scratch);
+}
+
+fn elapsed_ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
