@@ -88,7 +88,7 @@ pub fn run_size(
         world.step();
     }
     let mut totals = Vec::with_capacity(substeps);
-    let mut per_stage: Vec<Vec<f64>> = vec![Vec::with_capacity(substeps); 4];
+    let mut per_stage: Vec<Vec<f64>> = (0..4).map(|_| Vec::with_capacity(substeps)).collect();
     let mut neighbours = 0.0;
     for _ in 0..substeps.max(1) {
         let stats = world.step();

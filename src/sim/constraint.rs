@@ -71,7 +71,11 @@ pub(crate) fn corrected_positions(
             delta += k.spiky_grad_r2(r, r2) * (lambda_i + lambdas[j] + s_corr);
         }
         delta *= scale;
-        // The walls carry no constraint of their own: only this particle's lambda acts.
+        // The walls carry no constraint of their own: only this particle's lambda acts. (A
+        // mirrored lambda, 2 lambda_i, balances the fluid's push exactly but was measured to
+        // pump energy into the layers next to the walls: a settled column boiled at 0.7 m/s
+        // rms instead of 0.1. The price of lambda_i alone: outer layers settle about a
+        // quarter spacing closer to the walls than on the lattice.)
         let wall = ctx.walls.term(p, k, ctx.rest_density);
         delta += wall.gradient * (lambda_i / ctx.rest_density);
         let length = delta.length();

@@ -6,7 +6,9 @@ use super::walls::Walls;
 
 /// Everything a per-particle pass needs besides the particle arrays.
 pub(crate) struct Context<'a> {
+    /// Kernel constants for h.
     pub kernels: Kernels,
+    /// The container's walls.
     pub walls: &'a Walls,
     /// Rest density, kg/m³.
     pub rest_density: f32,
@@ -18,14 +20,17 @@ pub(crate) struct Context<'a> {
     pub self_density: f32,
     /// Relaxation epsilon of eq. 8, 1/m².
     pub relaxation: f32,
-    /// s_corr k (m²), n, and 1 / W(delta q).
+    /// s_corr strength k, m².
     pub s_corr_k: f32,
+    /// s_corr exponent n.
     pub s_corr_n: i32,
+    /// 1 / W(delta q), m³.
     pub inverse_w_delta_q: f32,
     /// Largest position correction per iteration, m.
     pub max_correction: f32,
-    /// Vorticity confinement strength, m/s, and XSPH fraction.
+    /// Vorticity confinement strength, m/s.
     pub vorticity: f32,
+    /// XSPH fraction.
     pub xsph: f32,
     /// Sub-step length, s.
     pub dt: f32,
@@ -37,6 +42,7 @@ pub(crate) struct Context<'a> {
 pub(crate) const MAX_CORRECTION_PER_SPACING: f32 = 0.5;
 
 impl<'a> Context<'a> {
+    /// The constants for `params` inside `walls`.
     pub fn new(params: &SimParams, walls: &'a Walls) -> Self {
         let kernels = Kernels::new(params.smoothing_radius);
         let mass = params.particle_mass();

@@ -20,6 +20,7 @@ pub(crate) struct EmitterState {
 }
 
 impl EmitterState {
+    /// The state of `emitter` before it opens, for particles at `spacing` (m).
     pub fn new(emitter: &Emitter, spacing: f32) -> Self {
         let disc = emitter.disc_offsets(spacing);
         let rate = emitter.effective_rate(spacing).max(1e-6);

@@ -38,6 +38,13 @@ impl Kernels {
         self.poly6_norm * d * d * d
     }
 
+    /// The spiky kernel W(r, h) = 15 / (pi h^6) (h - r)³ at distance `len` (m), in 1/m³; 0 at
+    /// and beyond h. The solver uses only its gradient; the value is here to check it.
+    pub fn spiky(&self, len: f32) -> f32 {
+        let d = (self.h - len).max(0.0);
+        self.spiky_grad_norm / 3.0 * d * d * d
+    }
+
     /// Gradient of the spiky kernel with respect to x_i for the offset `r = x_i - x_j` of
     /// length `len` (m), in 1/m⁴; zero at r = 0 and at and beyond h.
     #[inline(always)]
@@ -51,11 +58,16 @@ impl Kernels {
 
     /// Gradient of spiky like [`Kernels::spiky_grad`], from the squared length `r2` (m²) of
     /// `r`, without a division or a square root: the solver's pair loops are otherwise bound
-    /// by the divider. Relative error below 1e-5 (two Newton steps of [`inverse_sqrt`]).
+    /// by the divider. The length has a relative error below 5e-6 (two Newton steps of
+    /// [`inverse_sqrt`]); the gradient, through (h - r)², a few 1e-4 of its value near h.
     #[inline(always)]
     pub fn spiky_grad_r2(&self, r: Vec3A, r2: f32) -> Vec3A {
         let inverse_len = inverse_sqrt(r2);
-        let d = (self.h - r2 * inverse_len).max(0.0);
+        let d = if r2 < self.h2 {
+            (self.h - r2 * inverse_len).max(0.0)
+        } else {
+            0.0
+        };
         r * (-self.spiky_grad_norm * d * d * inverse_len)
     }
 
@@ -71,7 +83,10 @@ impl Kernels {
         // Integrating poly6 over a plane at height z gives pi/4 * norm * (h² - z²)^4; over z
         // from d to h, with t = d / h, that is rest_density * 315/256 * (G(1) - G(t)) where
         // G(u) = u - 4/3 u³ + 6/5 u⁵ - 4/7 u⁷ + u⁹/9 and G(1) = 128/315.
-        let t = (d / self.h).clamp(0.0, 1.0);
+        if d >= self.h {
+            return 0.0;
+        }
+        let t = (d / self.h).max(0.0);
         let u2 = t * t;
         let g = t * (1.0 + u2 * (-4.0 / 3.0 + u2 * (6.0 / 5.0 + u2 * (-4.0 / 7.0 + u2 / 9.0))));
         rest_density * (315.0 / 256.0) * (128.0 / 315.0 - g)
@@ -86,7 +101,8 @@ impl Kernels {
     }
 }
 
-/// 1 / sqrt(x) for x >= 0 from the classic bit-level first guess and two Newton steps, in
+/// 1 / sqrt(x) for x >= 0 (relative error below 5e-6) from the classic bit-level first guess
+/// and two Newton steps, in
 /// plain multiplies: the same bits on every CPU (unlike `rsqrtss`), no divider, and symmetric
 /// in the pair (r and -r have the same r², so the gradients stay exactly antisymmetric).
 /// x = 0 gives a large finite value, never infinity or NaN.

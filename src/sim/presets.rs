@@ -93,7 +93,8 @@ impl Preset {
             Preset::DamBreak => {
                 // A 1 m x 1 m column (x, y); the depth (z) holds the rest.
                 let per_layer = 20 * 20;
-                let depth_layers = count.div_ceil(per_layer);
+                // At least two layers: the container must be two spacings deep.
+                let depth_layers = count.div_ceil(per_layer).max(2);
                 let depth = depth_layers as f32 * s;
                 Scene {
                     name: self.name().into(),
@@ -105,9 +106,9 @@ impl Preset {
             Preset::HoneyDrop => {
                 let side = cube_side(count);
                 let edge = side as f32 * s;
-                let width = edge * 2.4;
+                let width = (edge * 2.4).max(4.0 * s);
                 let offset = (width - edge) * 0.5;
-                let mut container = open_box([width, edge * 1.6, width], 0.2);
+                let mut container = open_box([width, (edge * 1.6).max(4.0 * s), width], 0.2);
                 container.open_top = true;
                 Scene {
                     name: self.name().into(),

@@ -87,9 +87,9 @@ pub struct Emitter {
     pub position: [f32; 3],
     /// Direction of the stream (normalised on use; must not be zero).
     pub direction: [f32; 3],
-    /// Radius of the nozzle, metres. Range [spacing / 2, container size].
+    /// Radius of the nozzle, metres. Range [spacing / 2, min(container size, 64 spacings)].
     pub radius: f32,
-    /// Speed of the fluid leaving the nozzle, m/s. Range (0, 100].
+    /// Speed of the fluid leaving the nozzle, m/s. Range [0.001, 100].
     pub speed: f32,
     /// Particles per second. Default (absent): the flux of a continuous stream at rest density,
     /// `disc particles x speed / spacing`. A lower rate pours in separated discs; a higher one
@@ -136,7 +136,7 @@ impl FluidBlock {
     /// Particles this block creates at `spacing`.
     pub fn particle_count(&self, spacing: f32) -> usize {
         let [nx, ny, nz] = self.counts(spacing);
-        let full = nx * ny * nz;
+        let full = nx.saturating_mul(ny).saturating_mul(nz);
         self.max_particles.map_or(full, |cap| cap.min(full))
     }
 
@@ -212,9 +212,9 @@ impl Emitter {
 impl Scene {
     /// Particles the scene can hold at once: every block plus every emitter's cap.
     pub fn max_particle_count(&self, spacing: f32) -> usize {
-        let blocks: usize = self.blocks.iter().map(|b| b.particle_count(spacing)).sum();
-        let poured: usize = self.emitters.iter().map(|e| e.max_particles).sum();
-        blocks + poured
+        let blocks = self.blocks.iter().map(|b| b.particle_count(spacing));
+        let poured = self.emitters.iter().map(|e| e.max_particles);
+        blocks.chain(poured).fold(0usize, usize::saturating_add)
     }
 
     /// Checks the scene against itself and the parameters it will be filled with.
@@ -251,8 +251,9 @@ impl Scene {
                 let top_open = a == 1 && c.open_top;
                 let above = !top_open && block.max[a] > hi[a] + 1e-4;
                 if block.min[a] < lo[a] - 1e-4 || above {
+                    let corner = if above { "max" } else { "min" };
                     return Err(scene_error(
-                        field("min"),
+                        field(&format!("{corner}[{a}]")),
                         "the block must lie inside the container".to_string(),
                     ));
                 }
@@ -288,8 +289,22 @@ impl Scene {
                     "the direction must not be zero".to_string(),
                 ));
             }
-            let largest = (hi - lo).max_element();
+            // At most 64 spacings across: a disc of about 13,000 particles.
+            let largest = (hi - lo).max_element().min(64.0 * spacing);
             check_range(&field("radius"), e.radius, spacing * 0.5, largest)?;
+            // The whole nozzle inside: a disc cut by a wall would have its particles clamped
+            // into the wall and shot out at the clamp's speed.
+            let centre = Vec3A::from(e.position);
+            let reach = Vec3A::splat(e.radius);
+            if !c.contains(centre - reach) || !c.contains(centre + reach) {
+                return Err(scene_error(
+                    field("radius"),
+                    format!(
+                        "the nozzle (radius {} m around {:?}) must fit inside the container",
+                        e.radius, e.position
+                    ),
+                ));
+            }
             check_range(&field("speed"), e.speed, 1e-3, 100.0)?;
             check_range(&field("start_time"), e.start_time, 0.0, 1e6)?;
             if e.max_particles == 0 {

@@ -27,6 +27,8 @@ pub struct Walls {
     inner_upper: Vec3A,
     /// Smallest distance a clamped particle keeps from a wall, metres.
     clamp_margin: f32,
+    /// How far behind each wall plane its virtual fluid starts, metres (see [`lattice_offset`]).
+    offset: f32,
     /// Distance within which a particle touches a wall (friction, restitution), metres.
     contact_distance: f32,
     /// Tangential velocity fraction removed per sub-step in contact.
@@ -75,6 +77,7 @@ impl Walls {
             upper,
             inner_lower: lower + h,
             inner_upper: upper - h,
+            offset: lattice_offset(spacing, h),
             clamp_margin: spacing * 1e-3,
             contact_distance: spacing * 0.6,
             friction: container.friction,
@@ -82,20 +85,43 @@ impl Walls {
         }
     }
 
-    /// Wall density and gradient at `p`, summed over the walls closer than h.
+    /// Wall density and gradient at `p` from the walls closer than h.
+    ///
+    /// Each wall alone covers the fraction f = wall_density / rest_density of the kernel. Near
+    /// an edge or a corner the half-spaces overlap; summing them would count the region behind
+    /// two walls twice (an edge particle would read 12 % too dense). The walls are combined as
+    /// independent fractions, 1 - prod(1 - f_k): exact where the kernel is cut symmetrically
+    /// (3/4 at an edge, 7/8 at a corner) and close in between.
     #[inline]
     pub fn term(&self, p: Vec3A, kernels: &Kernels, rest_density: f32) -> WallTerm {
         let mut term = WallTerm::default();
         if (p.cmpge(self.inner_lower) & p.cmple(self.inner_upper)).all() {
             return term;
         }
+        // Up to 6 walls: the fraction each leaves uncovered, and its slope.
+        let mut uncovered = [1.0f32; 6];
+        let mut slope = [0.0f32; 6];
+        let mut near = 0usize;
+        let mut axes = [0usize; 6];
+        let mut signs = [0.0f32; 6];
         for plane in &self.planes {
-            let distance = (p[plane.axis] - plane.position) * plane.inward;
+            let distance = (p[plane.axis] - plane.position) * plane.inward + self.offset;
             if distance < kernels.h {
-                term.density += kernels.wall_density(distance, rest_density);
-                term.gradient[plane.axis] +=
-                    kernels.wall_density_slope(distance, rest_density) * plane.inward;
+                uncovered[near] = 1.0 - kernels.wall_density(distance, 1.0);
+                slope[near] = kernels.wall_density_slope(distance, 1.0);
+                axes[near] = plane.axis;
+                signs[near] = plane.inward;
+                near += 1;
             }
+        }
+        let all: f32 = uncovered[..near].iter().product();
+        term.density = rest_density * (1.0 - all);
+        for k in 0..near {
+            let others: f32 = (0..near)
+                .filter(|&l| l != k)
+                .map(|l| uncovered[l])
+                .product();
+            term.gradient[axes[k]] += rest_density * slope[k] * others * signs[k];
         }
         term
     }
@@ -159,6 +185,51 @@ impl Walls {
         }
         v
     }
+}
+
+/// How far behind the wall plane the walls' virtual fluid must start so that a cubic lattice at
+/// rest spacing, its first layer half a spacing from the wall, reads in its first layer the same
+/// density as in its interior, m.
+///
+/// The continuous half-space integral and the lattice's discrete sum disagree by a few percent
+/// in the first layer (at h = 2 spacings the wall side reads 3.4 % high against 1.0 % in the
+/// interior), which would push the first layer off the wall and make a block at rest jostle.
+/// Found once per parameter set by bisection on the lattice sums, in units of the spacing.
+pub fn lattice_offset(spacing: f32, h: f32) -> f32 {
+    let ratio = f64::from(h / spacing);
+    let kernels = Kernels::new(ratio as f32);
+    let reach = ratio.ceil() as i32;
+    // Lattice sums (in units of rest density, spacing 1) over all sites, and over the sites on
+    // the fluid side of a wall half a spacing below the particle (layers j >= 0).
+    let (mut interior, mut half) = (0.0f64, 0.0f64);
+    for i in -reach..=reach {
+        for j in -reach..=reach {
+            for l in -reach..=reach {
+                let r2 = f64::from(i * i + j * j + l * l);
+                let w = f64::from(kernels.poly6(r2 as f32));
+                interior += w;
+                if j >= 0 {
+                    half += w;
+                }
+            }
+        }
+    }
+    let mismatch =
+        |offset: f64| half + f64::from(kernels.wall_density((0.5 + offset) as f32, 1.0)) - interior;
+    // The mismatch falls as the offset grows; bracket it in [-0.5, ratio] spacings.
+    let (mut lo, mut hi) = (-0.5f64, ratio);
+    if mismatch(lo) <= 0.0 {
+        return lo as f32 * spacing;
+    }
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if mismatch(mid) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (0.5 * (lo + hi)) as f32 * spacing
 }
 
 /// A 32-bit integer hash (lowbias32), for per-particle offsets that do not depend on order.

@@ -66,6 +66,8 @@ struct Scratch {
     density_vorticity: Vec<(f32, Vec3A)>,
     velocity: Vec<Vec3A>,
     permuted_ids: Vec<u32>,
+    /// Per-chunk partial sums of the statistics.
+    partials: Vec<Partial>,
 }
 
 impl World {
@@ -75,15 +77,10 @@ impl World {
         params.validate()?;
         scene.validate(&params)?;
         let spacing = params.particle_spacing;
-        let count = scene.max_particle_count(spacing);
-        if count > limits.max_particles {
-            return Err(SimError::TooManyParticles {
-                count,
-                cap: limits.max_particles,
-            });
-        }
-        let mut position = Vec::with_capacity(count);
-        let mut velocity = Vec::with_capacity(count);
+        // Count before filling: a huge block must be refused, not allocated.
+        check_count(scene.max_particle_count(spacing), limits)?;
+        let mut position = Vec::new();
+        let mut velocity = Vec::new();
         for block in &scene.blocks {
             let filled = block.positions(spacing);
             velocity.extend(std::iter::repeat_n(
@@ -92,6 +89,45 @@ impl World {
             ));
             position.extend(filled);
         }
+        Self::with_particles(scene, params, position, velocity, limits)
+    }
+
+    /// Builds a world whose particles are given (positions in m, velocities in m/s, one each)
+    /// instead of filled from the scene's blocks; the scene's container and emitters apply.
+    /// For restoring a state, and for tests (a block packed tighter than rest spacing).
+    pub fn with_particles(
+        scene: Scene,
+        params: SimParams,
+        position: Vec<Vec3A>,
+        velocity: Vec<Vec3A>,
+        limits: &Limits,
+    ) -> Result<Self, SimError> {
+        params.validate()?;
+        scene.validate(&params)?;
+        if position.len() != velocity.len() {
+            return Err(SimError::InvalidScene {
+                field: "velocities".into(),
+                reason: format!(
+                    "{} velocities for {} positions: give one per particle",
+                    velocity.len(),
+                    position.len()
+                ),
+            });
+        }
+        if let Some(i) = position
+            .iter()
+            .zip(&velocity)
+            .position(|(p, v)| !p.is_finite() || !v.is_finite())
+        {
+            return Err(SimError::InvalidScene {
+                field: format!("particles[{i}]"),
+                reason: "positions and velocities must be finite numbers".into(),
+            });
+        }
+        let spacing = params.particle_spacing;
+        let poured = scene.emitters.iter().map(|e| e.max_particles);
+        let count = poured.fold(position.len(), usize::saturating_add);
+        check_count(count, limits)?;
         let id: Vec<u32> = (0..position.len() as u32).collect();
         let next_id = id.len() as u32;
         let walls = Walls::new(&scene.container, spacing, params.smoothing_radius);
@@ -117,7 +153,7 @@ impl World {
             stats: StepStats::default(),
         };
         world.reserve(count);
-        world.stats = world.measure(StageTimes::default());
+        world.measure(StageTimes::default());
         Ok(world)
     }
 
@@ -152,7 +188,7 @@ impl World {
         }
         self.step += 1;
         let started = Instant::now();
-        self.stats = self.measure(times);
+        self.measure(times);
         self.stats.stage_ms.velocity_and_post += elapsed_ms(started);
         &self.stats
     }
@@ -245,21 +281,23 @@ impl World {
         times.velocity_and_post += elapsed_ms(started);
     }
 
-    /// Statistics of the current state, with the given stage times. Reductions run over fixed
-    /// chunks and combine in order, so they too are independent of the thread count.
-    fn measure(&self, stage_ms: StageTimes) -> StepStats {
+    /// Sets the statistics of the current state, with the given stage times. Reductions run
+    /// over fixed chunks and combine in order, so they too are independent of the thread count.
+    fn measure(&mut self, stage_ms: StageTimes) {
         let n = self.position.len();
         let rest_density = self.params.rest_density;
         let densities = &self.scratch.density_vorticity;
         let have_density = densities.len() == n;
         let container = &self.scene.container;
-        let partials: Vec<Partial> = self
-            .position
-            .par_chunks(CHUNK)
+        let partials = &mut self.scratch.partials;
+        partials.resize_with(n.div_ceil(CHUNK), Partial::default);
+        partials
+            .par_iter_mut()
+            .zip(self.position.par_chunks(CHUNK))
             .zip(self.velocity.par_chunks(CHUNK))
             .enumerate()
-            .map(|(c, (xs, vs))| {
-                let mut part = Partial::default();
+            .for_each(|(c, ((part, xs), vs))| {
+                *part = Partial::default();
                 for (k, (&x, &v)) in xs.iter().zip(vs).enumerate() {
                     let speed2 = f64::from(v.length_squared());
                     part.kinetic += speed2;
@@ -277,11 +315,9 @@ impl World {
                         part.max_compression = part.max_compression.max(error);
                     }
                 }
-                part
-            })
-            .collect();
+            });
         let mut total = Partial::default();
-        for p in &partials {
+        for p in self.scratch.partials.iter() {
             total.kinetic += p.kinetic;
             total.max_speed2 = total.max_speed2.max(p.max_speed2);
             total.non_finite += p.non_finite;
@@ -307,7 +343,7 @@ impl World {
         } else {
             WorldStatus::Running
         };
-        StepStats {
+        self.stats = StepStats {
             step: self.step,
             time: self.time,
             particles: n,
@@ -320,7 +356,7 @@ impl World {
             mean_neighbours: self.neighbours.total() as f64 / count,
             stage_ms,
             status,
-        }
+        };
     }
 
     /// Replaces the parameters, validated. Parameters that fix the particles themselves
@@ -366,6 +402,18 @@ impl World {
         &self.velocity
     }
 
+    /// Particle densities, kg/m³, from the last step's final positions, in the same order as
+    /// [`World::positions`] (empty before the first step and right after an emission).
+    pub fn densities(&self) -> impl ExactSizeIterator<Item = f32> + '_ {
+        let d = &self.scratch.density_vorticity;
+        let live = if d.len() == self.position.len() {
+            &d[..]
+        } else {
+            &d[..0]
+        };
+        live.iter().map(|(density, _)| *density)
+    }
+
     /// Stable particle ids, in the same order as [`World::positions`].
     pub fn ids(&self) -> &[u32] {
         &self.id
@@ -397,7 +445,7 @@ impl World {
     }
 }
 
-#[derive(Default)]
+#[derive(Default, Clone)]
 struct Partial {
     kinetic: f64,
     max_speed2: f64,
@@ -406,6 +454,16 @@ struct Partial {
     signed: f64,
     compression: f64,
     max_compression: f64,
+}
+
+fn check_count(count: usize, limits: &Limits) -> Result<(), SimError> {
+    if count > limits.max_particles {
+        return Err(SimError::TooManyParticles {
+            count,
+            cap: limits.max_particles,
+        });
+    }
+    Ok(())
 }
 
 /// `values = values[order]`, through `scratch`.
@@ -421,4 +479,30 @@ fn permute(values: &mut Vec<Vec3A>, scratch: &mut Vec<Vec3A>, order: &[u32]) {
 
 fn elapsed_ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::Preset;
+
+    #[test]
+    fn a_non_finite_value_becomes_a_diverged_state_and_stops_the_world() {
+        let (scene, params) = Preset::Report2018.build(None).unwrap();
+        let mut world = World::new(scene, params, &Limits::default()).unwrap();
+        world.step();
+        // Nothing valid produces a NaN; put one in as a fault would.
+        world.velocity[7] = Vec3A::new(f32::NAN, 0.0, 0.0);
+        let stats = world.step().clone();
+        let WorldStatus::Diverged { reason, step } = stats.status else {
+            panic!("expected divergence, got {:?}", stats.status);
+        };
+        assert!(reason.contains("non-finite"), "{reason}");
+        assert_eq!(step, 2);
+        assert!(stats.outside > 0);
+        let frozen = world.positions().to_vec();
+        world.step();
+        assert_eq!(world.step_count(), 2, "a diverged world does not step");
+        assert_eq!(world.positions().len(), frozen.len());
+    }
 }

@@ -1,0 +1,504 @@
+//! Physics checks of the solver: kernels, rest density, hydrostatics, spring-back, settling,
+//! and bitwise determinism across thread counts.
+
+use glam::Vec3A;
+use pbf_server::sim::kernels::{inverse_sqrt, Kernels};
+use pbf_server::sim::{
+    Container, FluidBlock, Limits, Preset, Scene, SimParams, StepStats, World, WorldStatus,
+};
+
+const LIMITS: Limits = Limits {
+    max_particles: 1_000_000,
+};
+
+/// Water-like parameters at spacing 0.05 m, h = 0.1 m (the dam break's).
+fn water(iterations: u32) -> SimParams {
+    SimParams {
+        iterations,
+        ..Preset::DamBreak.params()
+    }
+}
+
+fn closed_box(max: [f32; 3]) -> Container {
+    Container {
+        min: [0.0; 3],
+        max,
+        open_top: false,
+        friction: 0.0,
+        restitution: 0.0,
+    }
+}
+
+fn block(min: [f32; 3], max: [f32; 3]) -> FluidBlock {
+    FluidBlock {
+        min,
+        max,
+        velocity: [0.0; 3],
+        jitter: 0.0,
+        seed: 0,
+        max_particles: None,
+    }
+}
+
+fn run(world: &mut World, steps: usize) -> StepStats {
+    for _ in 0..steps {
+        world.step();
+    }
+    assert_eq!(*world.status(), WorldStatus::Running, "{:?}", world.stats());
+    world.stats().clone()
+}
+
+// ---------------------------------------------------------------- kernels
+
+#[test]
+fn poly6_integrates_to_one_over_its_support() {
+    for h in [0.1f32, 0.4, 1.0] {
+        let k = Kernels::new(h);
+        // Radial midpoint rule: integral of 4 pi r² W(r) dr over [0, h].
+        let n = 20_000;
+        let dr = f64::from(h) / n as f64;
+        let integral: f64 = (0..n)
+            .map(|i| {
+                let r = (i as f64 + 0.5) * dr;
+                4.0 * std::f64::consts::PI * r * r * f64::from(k.poly6((r * r) as f32)) * dr
+            })
+            .sum();
+        assert!((integral - 1.0).abs() < 1e-4, "h = {h}: {integral}");
+    }
+}
+
+#[test]
+fn spiky_integrates_to_one_and_its_gradient_matches_a_finite_difference() {
+    let h = 0.1f32;
+    let k = Kernels::new(h);
+    let n = 20_000;
+    let dr = f64::from(h) / n as f64;
+    let integral: f64 = (0..n)
+        .map(|i| {
+            let r = (i as f64 + 0.5) * dr;
+            4.0 * std::f64::consts::PI * r * r * f64::from(k.spiky(r as f32)) * dr
+        })
+        .sum();
+    assert!((integral - 1.0).abs() < 1e-4, "{integral}");
+    for &(x, y, z) in &[
+        (0.01f32, 0.02, 0.03),
+        (0.05, -0.01, 0.0),
+        (-0.07, 0.02, 0.04),
+    ] {
+        let r = Vec3A::new(x, y, z);
+        let analytic = k.spiky_grad(r, r.length());
+        let fast = k.spiky_grad_r2(r, r.length_squared());
+        let eps = 1e-4f32;
+        for axis in 0..3 {
+            let mut plus = r;
+            let mut minus = r;
+            plus[axis] += eps;
+            minus[axis] -= eps;
+            let numeric = (k.spiky(plus.length()) - k.spiky(minus.length())) / (2.0 * eps);
+            let scale = analytic.length();
+            assert!(
+                (numeric - analytic[axis]).abs() < 2e-3 * scale,
+                "axis {axis} at {r}: numeric {numeric}, analytic {}",
+                analytic[axis]
+            );
+            assert!((fast[axis] - analytic[axis]).abs() < 3e-4 * scale);
+        }
+    }
+}
+
+#[test]
+fn kernels_vanish_at_and_beyond_h() {
+    let k = Kernels::new(0.4);
+    assert_eq!(k.poly6(0.4 * 0.4), 0.0);
+    assert_eq!(k.poly6(1.0), 0.0);
+    assert_eq!(k.spiky(0.4), 0.0);
+    let r = Vec3A::new(0.4, 0.0, 0.0);
+    assert_eq!(k.spiky_grad(r, 0.4), Vec3A::ZERO);
+    assert_eq!(k.spiky_grad_r2(r, r.length_squared()), Vec3A::ZERO);
+    assert_eq!(k.spiky_grad(Vec3A::ZERO, 0.0), Vec3A::ZERO);
+    assert!(k.spiky_grad_r2(Vec3A::ZERO, 0.0).is_finite());
+    assert_eq!(k.wall_density(0.4, 1000.0), 0.0);
+    assert_eq!(k.wall_density_slope(0.4, 1000.0), 0.0);
+}
+
+#[test]
+fn inverse_sqrt_is_accurate() {
+    for x in [1e-8f32, 1e-4, 0.0025, 0.01, 1.0, 123.0] {
+        let exact = 1.0 / x.sqrt();
+        assert!((inverse_sqrt(x) - exact).abs() < 1e-5 * exact, "{x}");
+    }
+}
+
+#[test]
+fn wall_density_is_the_half_space_sum_of_poly6() {
+    let (h, rest) = (0.1f32, 1000.0f32);
+    let k = Kernels::new(h);
+    assert!((k.wall_density(0.0, rest) - rest / 2.0).abs() < 1e-2);
+    // Brute force: a fine lattice of fluid at rest filling the half-space y < 0.
+    let spacing = h / 40.0;
+    let mass = rest * spacing.powi(3);
+    let n = 41;
+    for d in [0.0f32, 0.02, 0.05, 0.08] {
+        let mut sum = 0.0f64;
+        for i in -n..=n {
+            for j in 0..n {
+                for l in -n..=n {
+                    let p = Vec3A::new(
+                        i as f32 * spacing,
+                        -(j as f32 + 0.5) * spacing,
+                        l as f32 * spacing,
+                    );
+                    let r = Vec3A::new(0.0, d, 0.0) - p;
+                    sum += f64::from(mass * k.poly6(r.length_squared()));
+                }
+            }
+        }
+        let analytic = f64::from(k.wall_density(d, rest));
+        assert!(
+            (sum - analytic).abs() < 0.01 * f64::from(rest),
+            "d = {d}: {sum} vs {analytic}"
+        );
+        let e = 1e-4;
+        let numeric = (k.wall_density(d + e, rest) - k.wall_density((d - e).max(0.0), rest))
+            / (d + e - (d - e).max(0.0));
+        let slope = k.wall_density_slope(d, rest);
+        assert!(
+            (numeric - slope).abs() < 0.01 * slope.abs(),
+            "d = {d}: {numeric} vs {slope}"
+        );
+    }
+}
+
+// ---------------------------------------------------------------- rest density
+
+/// The poly6 sum over a cubic lattice at spacing s, in units of rest density (m = rho_0 s³).
+fn lattice_density_ratio(h_per_spacing: i32) -> f64 {
+    let h = f64::from(h_per_spacing);
+    let norm = 315.0 / (64.0 * std::f64::consts::PI * h.powi(9));
+    let n = h_per_spacing + 1;
+    let mut sum = 0.0;
+    for i in -n..=n {
+        for j in -n..=n {
+            for l in -n..=n {
+                let r2 = f64::from(i * i + j * j + l * l);
+                if r2 < h * h {
+                    sum += norm * (h * h - r2).powi(3);
+                }
+            }
+        }
+    }
+    sum
+}
+
+#[test]
+fn a_lattice_at_rest_spacing_has_rest_density_in_its_interior() {
+    // The discrete lattice sum of poly6 differs from its integral (exactly 1) by the
+    // quadrature error of a kernel sampled 2 to 4 times per radius: +0.98 % at h = 2 s,
+    // +0.22 % at 3 s, 0.00 % at 4 s. The solver's interior must read exactly that, and at
+    // h = 2 s the constraint then holds a settled fluid 0.3 % wider than the lattice.
+    for h_per_spacing in [2, 4] {
+        let spacing = 0.1f32;
+        let params = SimParams {
+            particle_spacing: spacing,
+            smoothing_radius: spacing * h_per_spacing as f32,
+            gravity: [0.0; 3],
+            iterations: 1,
+            ..SimParams::default()
+        };
+        let side = 16.0 * spacing;
+        let scene = Scene {
+            name: "lattice".into(),
+            container: closed_box([side, side, side]),
+            blocks: vec![block([0.0; 3], [side, side, side])],
+            emitters: vec![],
+        };
+        let mut world = World::new(scene, params, &LIMITS).unwrap();
+        // One step with Table 1's soft relaxation barely moves the lattice.
+        world.step();
+        let expected = lattice_density_ratio(h_per_spacing) - 1.0;
+        assert!(expected.abs() < 0.0099, "lattice sum {expected}");
+        // Interior particles (more than h from every wall) read the lattice sum.
+        let h = world.params().smoothing_radius;
+        let rest = world.params().rest_density;
+        let densities: Vec<f32> = world.densities().collect();
+        let mut interior = 0;
+        for (p, d) in world.positions().iter().zip(&densities) {
+            let wall_distance = p.min_element().min((Vec3A::splat(side) - *p).min_element());
+            if wall_distance > h {
+                interior += 1;
+                let error = f64::from(d / rest - 1.0);
+                assert!(
+                    (error - expected).abs() < 1e-3,
+                    "h = {h_per_spacing} s: {error} at {p}, lattice sum {expected}"
+                );
+            }
+        }
+        assert!(interior > 100);
+        // With the walls' virtual fluid the whole block reads the same within a few 1e-3
+        // (edges and corners combine walls approximately; see Walls::term).
+        let mean = world.stats().mean_density_error;
+        assert!(
+            (mean - expected).abs() < 3e-3,
+            "h = {h_per_spacing} s: mean density error {mean}, lattice sum {expected}"
+        );
+    }
+}
+
+#[test]
+fn a_settled_block_neither_expands_nor_implodes() {
+    // A block at rest in a box that fits it, no gravity: nothing should move noticeably.
+    let params = SimParams {
+        gravity: [0.0; 3],
+        ..water(4)
+    };
+    let spacing = params.particle_spacing;
+    let side = 12.0 * spacing;
+    let scene = Scene {
+        name: "rest".into(),
+        container: closed_box([side, side, side]),
+        blocks: vec![block([0.0; 3], [side, side, side])],
+        emitters: vec![],
+    };
+    let mut world = World::new(scene, params, &LIMITS).unwrap();
+    let extent = |world: &World| {
+        let (lo, hi) = bounds(world);
+        hi - lo
+    };
+    let start = extent(&world);
+    let stats = run(&mut world, 200);
+    let end = extent(&world);
+    // Neither expands nor implodes: the block keeps its density within 2 % (measured: from
+    // the lattice's +1.0 % to -1.1 %) and comes to rest. Its outer layers move a quarter
+    // spacing toward the walls (measured: the extent grows by 0.026 m = 0.52 spacing), since
+    // the walls push back with the particle's own lambda only (see constraint.rs); the bound
+    // is one spacing.
+    assert!(
+        (end - start).abs().max_element() < spacing,
+        "extent {start} -> {end}"
+    );
+    assert!(stats.mean_compression < 0.01, "{}", stats.mean_compression);
+    assert!(
+        stats.mean_density_error > -0.02,
+        "{}",
+        stats.mean_density_error
+    );
+    assert!(stats.max_speed < 0.05, "{}", stats.max_speed);
+}
+
+fn bounds(world: &World) -> (Vec3A, Vec3A) {
+    world
+        .positions()
+        .iter()
+        .fold((Vec3A::MAX, Vec3A::MIN), |(lo, hi), &p| {
+            (lo.min(p), hi.max(p))
+        })
+}
+
+// ---------------------------------------------------------------- hydrostatics
+
+/// A column 30 particles deep (1.5 m) in a box that fits its 10 x 10 footprint, settled for
+/// 4 s at 4 sub-steps per 1/60 s frame (dt = 1/240 s).
+fn settled_column(iterations: u32) -> (World, Vec<f64>) {
+    let params = SimParams {
+        substeps: 4,
+        ..water(iterations)
+    };
+    let spacing = params.particle_spacing;
+    let (width, depth) = (10.0 * spacing, 30.0 * spacing);
+    let scene = Scene {
+        name: "column".into(),
+        container: closed_box([width, depth * 1.5, width]),
+        blocks: vec![block([0.0; 3], [width, depth, width])],
+        emitters: vec![],
+    };
+    let mut world = World::new(scene, params, &LIMITS).unwrap();
+    let mut energies = Vec::new();
+    for _ in 0..8 {
+        run(&mut world, 30);
+        energies.push(world.stats().kinetic_energy);
+    }
+    (world, energies)
+}
+
+#[test]
+fn a_hydrostatic_column_holds_rest_density_at_four_iterations() {
+    let (world, energies) = settled_column(4);
+    let stats = world.stats();
+    assert_eq!(stats.particles, 3000);
+    assert_eq!(stats.outside, 0);
+    assert!(
+        stats.mean_compression < 0.01,
+        "mean compression {}",
+        stats.mean_compression
+    );
+    // Kinetic energy decays from the settling transient (measured: to a quarter of the first
+    // half-second's; what remains is the jitter of a 4-iteration solve, about 0.1 m/s rms).
+    let first = energies[0];
+    let last = *energies.last().unwrap();
+    assert!(last < 0.4 * first, "energy {energies:?}");
+    // The fill height stays near V / A (the lattice's top particle at 1.475 m). The outer
+    // layers settle closer to the walls than on the lattice, so the column sits a little
+    // lower; two spacings bound it (1.1 measured at 4 iterations).
+    let top = world
+        .positions()
+        .iter()
+        .map(|p| p.y)
+        .fold(f32::MIN, f32::max);
+    let spacing = world.params().particle_spacing;
+    assert!(
+        (top - (1.5 - spacing / 2.0)).abs() < 2.0 * spacing,
+        "top {top}"
+    );
+}
+
+#[test]
+fn more_iterations_hold_a_column_closer_to_rest_density() {
+    let errors: Vec<f64> = [2, 8]
+        .iter()
+        .map(|&n| settled_column(n).0.stats().mean_compression)
+        .collect();
+    assert!(errors[1] < errors[0], "{errors:?}");
+}
+
+// ---------------------------------------------------------------- spring-back, settling
+
+#[test]
+fn a_compressed_block_springs_back_to_rest_spacing() {
+    // 10³ particles packed at 0.8 of the rest spacing (about twice the rest density) in the
+    // corner of a closed box that holds them at rest spacing. They must spread to fill it at
+    // rest density. Without the 1 / rest_density of the constraint gradient, lambda is
+    // rest_density² too small and the block stays packed.
+    let params = SimParams {
+        gravity: [0.0; 3],
+        ..water(4)
+    };
+    let spacing = params.particle_spacing;
+    let n = 10;
+    let packed = 0.8 * spacing;
+    let origin = Vec3A::splat(packed / 2.0);
+    let mut positions = Vec::new();
+    for x in 0..n {
+        for y in 0..n {
+            for z in 0..n {
+                positions.push(origin + Vec3A::new(x as f32, y as f32, z as f32) * packed);
+            }
+        }
+    }
+    let velocities = vec![Vec3A::ZERO; positions.len()];
+    let side = n as f32 * spacing;
+    let scene = Scene {
+        name: "compressed".into(),
+        container: closed_box([side, side, side]),
+        blocks: vec![],
+        emitters: vec![],
+    };
+    let extent = |world: &World| {
+        let (lo, hi) = world
+            .positions()
+            .iter()
+            .fold((Vec3A::MAX, Vec3A::MIN), |(lo, hi), &p| {
+                (lo.min(p), hi.max(p))
+            });
+        (hi - lo).min_element()
+    };
+    let mut world = World::with_particles(scene, params, positions, velocities, &LIMITS).unwrap();
+    let packed_extent = extent(&world);
+    let stats = run(&mut world, 180);
+    let rest_extent = (n - 1) as f32 * spacing;
+    assert!((packed_extent - (n - 1) as f32 * packed).abs() < 1e-4);
+    assert!(
+        extent(&world) > 0.95 * rest_extent,
+        "extent {} m, rest {rest_extent} m",
+        extent(&world)
+    );
+    assert!(stats.mean_compression < 0.01, "{}", stats.mean_compression);
+    assert!(
+        stats.max_speed < 0.1,
+        "still moving at {} m/s",
+        stats.max_speed
+    );
+}
+
+#[test]
+fn the_report2018_block_comes_to_rest_inside_its_box() {
+    let (scene, params) = Preset::Report2018.build(None).unwrap();
+    assert_eq!(params, SimParams::default());
+    let mut world = World::new(scene, params, &LIMITS).unwrap();
+    assert_eq!(world.particle_count(), 512);
+    let mut max_outside = 0;
+    for _ in 0..1500 {
+        max_outside = max_outside.max(world.step().outside);
+    }
+    let stats = world.stats();
+    assert_eq!(max_outside, 0);
+    assert_eq!(*world.status(), WorldStatus::Running);
+    assert!(
+        stats.max_speed < 0.05,
+        "still moving at {} m/s",
+        stats.max_speed
+    );
+    let container = &world.scene().container;
+    assert!(world.positions().iter().all(|&p| container.contains(p)));
+    // At rest on the floor: nothing above the walls.
+    assert!(world.positions().iter().all(|p| p.y < container.max[1]));
+}
+
+// ---------------------------------------------------------------- determinism, divergence
+
+fn dam_break_positions(threads: usize, steps: usize) -> Vec<[u32; 3]> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let (scene, params) = Preset::DamBreak.build(Some(4000)).unwrap();
+        let params = SimParams {
+            vorticity: 0.1,
+            substeps: 1,
+            ..params
+        };
+        let mut world = World::new(scene, params, &LIMITS).unwrap();
+        run(&mut world, steps);
+        world
+            .positions()
+            .iter()
+            .map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+            .collect()
+    })
+}
+
+#[test]
+fn positions_are_bit_identical_for_one_two_and_three_threads() {
+    let one = dam_break_positions(1, 100);
+    let two = dam_break_positions(2, 100);
+    let three = dam_break_positions(3, 100);
+    assert!(one == two, "1 and 2 threads differ");
+    assert!(one == three, "1 and 3 threads differ");
+}
+
+#[test]
+fn non_finite_particles_are_refused_when_the_world_is_built() {
+    let (scene, params) = Preset::Report2018.build(None).unwrap();
+    let mut positions: Vec<Vec3A> = scene.blocks[0].positions(params.particle_spacing);
+    positions[7] = Vec3A::new(f32::NAN, 1.0, 1.0);
+    let velocities = vec![Vec3A::ZERO; positions.len()];
+    let error = World::with_particles(scene, params, positions, velocities, &LIMITS)
+        .err()
+        .expect("a NaN position is refused");
+    assert_eq!(error.field(), "particles[7]");
+}
+
+#[test]
+fn stats_report_stage_times_and_counts() {
+    let (scene, params) = Preset::DamBreak.build(Some(2000)).unwrap();
+    let mut world = World::new(scene, params, &LIMITS).unwrap();
+    let stats = run(&mut world, 3);
+    assert_eq!(stats.step, 3);
+    assert_eq!(stats.particles, 2000);
+    assert!((stats.time - 3.0 / 60.0).abs() < 1e-6);
+    for (name, ms) in stats.stage_ms.named() {
+        assert!(ms > 0.0, "{name} took no time");
+    }
+    assert!(stats.mean_neighbours > 10.0, "{}", stats.mean_neighbours);
+    assert!(stats.kinetic_energy > 0.0);
+}
