@@ -31,6 +31,16 @@ impl Kernels {
         }
     }
 
+    /// poly6 normalisation 315 / (64 pi h^9), 1/m^9.
+    pub fn poly6_norm(&self) -> f32 {
+        self.poly6_norm
+    }
+
+    /// spiky gradient normalisation 45 / (pi h^6), 1/m^6.
+    pub fn spiky_grad_norm(&self) -> f32 {
+        self.spiky_grad_norm
+    }
+
     /// poly6 W(r, h) from the squared distance r² (m²), in 1/m³; 0 at and beyond h.
     #[inline(always)]
     pub fn poly6(&self, r2: f32) -> f32 {

@@ -20,6 +20,7 @@ mod emitter;
 pub mod error;
 pub mod grid;
 pub mod kernels;
+mod lanes;
 pub mod neighbours;
 mod parallel;
 pub mod params;

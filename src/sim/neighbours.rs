@@ -5,7 +5,7 @@
 //! list. Fixed chunks make the work split independent of the thread count (determinism), need
 //! no global prefix sum, and keep each chunk's lists in its own reused buffer.
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 use rayon::prelude::*;
 
 use super::grid::Grid;
@@ -63,19 +63,31 @@ impl NeighbourLists {
                 let mut count = 0usize;
                 for i in first..last {
                     let p = positions[i];
+                    let pad = p + Vec3A::splat(2.0 * radius);
                     grid.for_each_neighbour_run(p, |start, end| {
-                        let need = count + (end - start);
+                        let need = count + (end - start) + 4;
                         if chunk.indices.len() < need {
                             chunk.indices.resize(need.next_power_of_two(), 0);
                         }
-                        // Branch-free: write every candidate, advance only on a hit.
+                        // Four candidates at a time; every candidate is written and the count
+                        // advances only on a hit (branch-free).
                         let slots = &mut chunk.indices[count..need];
                         let mut written = 0usize;
-                        for (j, &q) in positions[start..end].iter().enumerate() {
-                            let j = start + j;
-                            slots[written] = j as u32;
-                            let hit = (p - q).length_squared() < r2 && j != i;
-                            written += hit as usize;
+                        let mut j = start;
+                        while j < end {
+                            let take = (end - j).min(4);
+                            let at = |k: usize| if k < take { positions[j + k] } else { pad };
+                            let (a, b, c, d) = (p - at(0), p - at(1), p - at(2), p - at(3));
+                            let x = Vec4::new(a.x, b.x, c.x, d.x);
+                            let y = Vec4::new(a.y, b.y, c.y, d.y);
+                            let z = Vec4::new(a.z, b.z, c.z, d.z);
+                            let hits = (x * x + y * y + z * z).cmplt(Vec4::splat(r2)).bitmask();
+                            for k in 0..take {
+                                slots[written] = (j + k) as u32;
+                                let hit = (hits >> k) & 1 == 1 && j + k != i;
+                                written += hit as usize;
+                            }
+                            j += take;
                         }
                         count += written;
                     });

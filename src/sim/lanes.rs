@@ -1,0 +1,96 @@
+//! Four neighbours at a time: the pair loops of the density constraint on `glam::Vec4` lanes
+//! (SSE2 on x86-64 and NEON on aarch64 without any runtime detection, plain scalar code
+//! elsewhere with the same IEEE results: only add, multiply, divide and square root, each
+//! correctly rounded, and no fused multiply-add).
+//!
+//! A pass walks a particle's neighbour list in groups of four; the last group is padded with a
+//! point far outside the kernel, whose every term is exactly zero.
+
+use glam::{Vec3A, Vec4};
+
+use super::kernels::Kernels;
+
+/// Kernel constants splatted across the four lanes.
+#[derive(Clone, Copy)]
+pub(crate) struct LaneKernels {
+    h: Vec4,
+    h2: Vec4,
+    poly6_norm: Vec4,
+    spiky_grad_norm: Vec4,
+    /// Offset of the padding point: outside the kernel on every axis.
+    pad: Vec3A,
+}
+
+/// Offsets r = x_i - x_j of four neighbours, by coordinate, and their squared lengths.
+#[derive(Clone, Copy)]
+pub(crate) struct Offsets {
+    pub x: Vec4,
+    pub y: Vec4,
+    pub z: Vec4,
+    pub r2: Vec4,
+}
+
+impl LaneKernels {
+    pub fn new(k: &Kernels) -> Self {
+        Self {
+            h: Vec4::splat(k.h),
+            h2: Vec4::splat(k.h2),
+            poly6_norm: Vec4::splat(k.poly6_norm()),
+            spiky_grad_norm: Vec4::splat(k.spiky_grad_norm()),
+            pad: Vec3A::splat(2.0 * k.h),
+        }
+    }
+
+    /// The offsets from `p` to the neighbours `group` (1 to 4 indices) of `positions`.
+    #[inline(always)]
+    pub fn offsets(&self, p: Vec3A, positions: &[Vec3A], group: &[u32]) -> Offsets {
+        let at = |k: usize| {
+            group
+                .get(k)
+                .map_or(p + self.pad, |&j| positions[j as usize])
+        };
+        let (a, b, c, d) = (p - at(0), p - at(1), p - at(2), p - at(3));
+        let x = Vec4::new(a.x, b.x, c.x, d.x);
+        let y = Vec4::new(a.y, b.y, c.y, d.y);
+        let z = Vec4::new(a.z, b.z, c.z, d.z);
+        Offsets {
+            x,
+            y,
+            z,
+            r2: x * x + y * y + z * z,
+        }
+    }
+
+    /// poly6 of the four squared lengths; 0 at and beyond h.
+    #[inline(always)]
+    pub fn poly6(&self, r2: Vec4) -> Vec4 {
+        let d = (self.h2 - r2).max(Vec4::ZERO);
+        self.poly6_norm * d * d * d
+    }
+
+    /// The factor f with grad spiky = f * r, for the four offsets; 0 at r = 0 and beyond h.
+    #[inline(always)]
+    pub fn spiky_grad_factor(&self, r2: Vec4) -> Vec4 {
+        let len = sqrt(r2);
+        let inside = r2.cmplt(self.h2) & r2.cmpgt(Vec4::ZERO);
+        let d = self.h - len;
+        // Lanes outside the kernel divide by a harmless 1 and are then zeroed.
+        let safe_len = Vec4::select(inside, len, Vec4::ONE);
+        Vec4::select(inside, -self.spiky_grad_norm * d * d / safe_len, Vec4::ZERO)
+    }
+}
+
+/// Square root per lane (correctly rounded, as `f32::sqrt`).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn sqrt(x: Vec4) -> Vec4 {
+    // SAFETY: SSE is part of the x86-64 baseline: every x86-64 CPU has `sqrtps`.
+    Vec4::from(unsafe { std::arch::x86_64::_mm_sqrt_ps(x.into()) })
+}
+
+/// Square root per lane (correctly rounded, as `f32::sqrt`).
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn sqrt(x: Vec4) -> Vec4 {
+    Vec4::from_array(x.to_array().map(f32::sqrt))
+}
