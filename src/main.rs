@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use pbf_server::bench;
 use pbf_server::overrides;
-use pbf_server::sim::{Limits, Preset, Scene, SimParams, World, WorldStatus};
+use pbf_server::sim::{Limits, Preset, Scene, SimError, SimParams, World, WorldStatus};
 
 #[derive(Parser)]
 #[command(
@@ -74,7 +74,17 @@ struct BenchArgs {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => e.exit(), // --help, --version
+        Err(e) => {
+            // One readable line, like every other error of this command.
+            let text = e.to_string();
+            let first = text.lines().next().unwrap_or("invalid arguments");
+            eprintln!("{first} (see --help)");
+            return ExitCode::from(2);
+        }
+    };
     let outcome = match cli.command {
         Some(Command::Run(args)) => run(args),
         Some(Command::Bench(args)) => bench_cmd(args),
@@ -146,7 +156,12 @@ fn run(args: RunArgs) -> Result<()> {
         max_particles: args.max_particles,
     };
     let pool = thread_pool(args.threads)?;
-    let mut world = World::new(scene, params, &limits)?;
+    let mut world = World::new(scene, params, &limits).map_err(|e| match e {
+        SimError::TooManyParticles { .. } => {
+            anyhow::anyhow!("{e}; raise it with --max-particles or PBF_MAX_PARTICLES")
+        }
+        other => other.into(),
+    })?;
     let bar = ProgressBar::new(args.steps);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  eta {eta}  {msg}")

@@ -14,7 +14,7 @@ const CELLS_PER_PARTICLE: usize = 8;
 const MIN_CELL_BUDGET: usize = 1 << 16;
 
 /// The grid and the counting sort that orders particles by cell. Buffers are reused: after the
-/// first steps a rebuild allocates nothing unless the particle count or the box grows.
+/// first build, a rebuild allocates nothing unless the particle count grows.
 #[derive(Default, Debug)]
 pub struct Grid {
     origin: Vec3A,
@@ -61,6 +61,9 @@ impl Grid {
             .for_each(|(key, &p)| *key = linear(cell_coords(p, origin, inverse, d), d) as u32);
 
         self.cell_start.clear();
+        // Reserve for the largest grid this particle count allows, once: the box grows as the
+        // fluid splashes, and growing the cells then would allocate during a step.
+        self.cell_start.reserve(budget + 1);
         self.cell_start.resize(cells + 1, 0);
         for &key in &self.cell_of {
             self.cell_start[key as usize + 1] += 1;

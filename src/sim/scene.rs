@@ -251,10 +251,17 @@ impl Scene {
                 let top_open = a == 1 && c.open_top;
                 let above = !top_open && block.max[a] > hi[a] + 1e-4;
                 if block.min[a] < lo[a] - 1e-4 || above {
-                    let corner = if above { "max" } else { "min" };
+                    let corner = if block.min[a] < lo[a] - 1e-4 {
+                        "min"
+                    } else {
+                        "max"
+                    };
                     return Err(scene_error(
                         field(&format!("{corner}[{a}]")),
-                        "the block must lie inside the container".to_string(),
+                        format!(
+                            "the block [{}, {}] must lie inside the container [{}, {}] on axis {a}",
+                            block.min[a], block.max[a], lo[a], hi[a]
+                        ),
                     ));
                 }
             }
