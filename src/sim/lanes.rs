@@ -24,13 +24,18 @@ pub(crate) struct LaneKernels {
 /// Offsets r = x_i - x_j of four neighbours, by coordinate, and their squared lengths.
 #[derive(Clone, Copy)]
 pub(crate) struct Offsets {
+    /// x components, m.
     pub x: Vec4,
+    /// y components, m.
     pub y: Vec4,
+    /// z components, m.
     pub z: Vec4,
+    /// Squared lengths, m².
     pub r2: Vec4,
 }
 
 impl LaneKernels {
+    /// The constants of `k` on four lanes.
     pub fn new(k: &Kernels) -> Self {
         Self {
             h: Vec4::splat(k.h),

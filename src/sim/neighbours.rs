@@ -51,7 +51,7 @@ impl NeighbourLists {
     pub fn build(&mut self, grid: &Grid, positions: &[Vec3A], radius: f32) {
         let chunk_count = positions.len().div_ceil(CHUNK);
         self.chunks.resize_with(chunk_count, Default::default);
-        let r2 = radius * radius;
+        let radius2 = Vec4::splat(radius * radius);
         self.chunks
             .par_iter_mut()
             .enumerate()
@@ -69,8 +69,8 @@ impl NeighbourLists {
                         if chunk.indices.len() < need {
                             chunk.indices.resize(need.next_power_of_two(), 0);
                         }
-                        // Four candidates at a time; every candidate is written and the count
-                        // advances only on a hit (branch-free).
+                        // Four candidates at a time: one distance test for the four, then
+                        // only the hits are visited (about one candidate in seven is one).
                         let slots = &mut chunk.indices[count..need];
                         let mut written = 0usize;
                         let mut j = start;
@@ -81,11 +81,14 @@ impl NeighbourLists {
                             let x = Vec4::new(a.x, b.x, c.x, d.x);
                             let y = Vec4::new(a.y, b.y, c.y, d.y);
                             let z = Vec4::new(a.z, b.z, c.z, d.z);
-                            let hits = (x * x + y * y + z * z).cmplt(Vec4::splat(r2)).bitmask();
-                            for k in 0..take {
-                                slots[written] = (j + k) as u32;
-                                let hit = (hits >> k) & 1 == 1 && j + k != i;
-                                written += hit as usize;
+                            let mut hits = (x * x + y * y + z * z).cmplt(radius2).bitmask();
+                            if (j..j + take).contains(&i) {
+                                hits &= !(1 << (i - j));
+                            }
+                            while hits != 0 {
+                                slots[written] = (j + hits.trailing_zeros() as usize) as u32;
+                                written += 1;
+                                hits &= hits - 1;
                             }
                             j += take;
                         }
