@@ -45,7 +45,11 @@ fn main() {
                 energies.push(world.stats().kinetic_energy);
             }
             let stats = world.stats();
-            let top = world.positions().iter().map(|p| p.y).fold(f32::MIN, f32::max);
+            let top = world
+                .positions()
+                .iter()
+                .map(|p| p.y)
+                .fold(f32::MIN, f32::max);
             println!(
                 "{substeps:>9}  {iterations:>10}  {:>15.3} %  {:>14.2} %  {:>9.3} %  {top:>22.3}  {:.2} / {:.2}",
                 stats.mean_compression * 100.0,

@@ -2,7 +2,7 @@
 //! and bitwise determinism across thread counts.
 
 use glam::Vec3A;
-use pbf_server::sim::kernels::{inverse_sqrt, Kernels};
+use pbf_server::sim::kernels::Kernels;
 use pbf_server::sim::{
     Container, FluidBlock, Limits, Preset, Scene, SimParams, StepStats, World, WorldStatus,
 };
@@ -87,7 +87,6 @@ fn spiky_integrates_to_one_and_its_gradient_matches_a_finite_difference() {
     ] {
         let r = Vec3A::new(x, y, z);
         let analytic = k.spiky_grad(r, r.length());
-        let fast = k.spiky_grad_r2(r, r.length_squared());
         let eps = 1e-4f32;
         for axis in 0..3 {
             let mut plus = r;
@@ -101,7 +100,6 @@ fn spiky_integrates_to_one_and_its_gradient_matches_a_finite_difference() {
                 "axis {axis} at {r}: numeric {numeric}, analytic {}",
                 analytic[axis]
             );
-            assert!((fast[axis] - analytic[axis]).abs() < 3e-4 * scale);
         }
     }
 }
@@ -114,19 +112,9 @@ fn kernels_vanish_at_and_beyond_h() {
     assert_eq!(k.spiky(0.4), 0.0);
     let r = Vec3A::new(0.4, 0.0, 0.0);
     assert_eq!(k.spiky_grad(r, 0.4), Vec3A::ZERO);
-    assert_eq!(k.spiky_grad_r2(r, r.length_squared()), Vec3A::ZERO);
     assert_eq!(k.spiky_grad(Vec3A::ZERO, 0.0), Vec3A::ZERO);
-    assert!(k.spiky_grad_r2(Vec3A::ZERO, 0.0).is_finite());
     assert_eq!(k.wall_density(0.4, 1000.0), 0.0);
     assert_eq!(k.wall_density_slope(0.4, 1000.0), 0.0);
-}
-
-#[test]
-fn inverse_sqrt_is_accurate() {
-    for x in [1e-8f32, 1e-4, 0.0025, 0.01, 1.0, 123.0] {
-        let exact = 1.0 / x.sqrt();
-        assert!((inverse_sqrt(x) - exact).abs() < 1e-5 * exact, "{x}");
-    }
 }
 
 #[test]

@@ -66,21 +66,6 @@ impl Kernels {
         r * (-self.spiky_grad_norm * d * d / len)
     }
 
-    /// Gradient of spiky like [`Kernels::spiky_grad`], from the squared length `r2` (m²) of
-    /// `r`, without a division or a square root: the solver's pair loops are otherwise bound
-    /// by the divider. The length has a relative error below 5e-6 (two Newton steps of
-    /// [`inverse_sqrt`]); the gradient, through (h - r)², a few 1e-4 of its value near h.
-    #[inline(always)]
-    pub fn spiky_grad_r2(&self, r: Vec3A, r2: f32) -> Vec3A {
-        let inverse_len = inverse_sqrt(r2);
-        let d = if r2 < self.h2 {
-            (self.h - r2 * inverse_len).max(0.0)
-        } else {
-            0.0
-        };
-        r * (-self.spiky_grad_norm * d * d * inverse_len)
-    }
-
     /// Density, kg/m³, that a half-space of fluid at `rest_density` beyond a planar wall adds at
     /// distance `d` (m) in front of it: the poly6 sum over that half-space, integrated exactly.
     /// At the wall it is half the rest density; at h and beyond, 0.
@@ -109,31 +94,4 @@ impl Kernels {
         let s = 1.0 - t * t;
         -rest_density * (315.0 / 256.0) * s * s * s * s / self.h
     }
-}
-
-/// 1 / sqrt(x) for x >= 0 (relative error below 5e-6) from the classic bit-level first guess
-/// and two Newton steps, in
-/// plain multiplies: the same bits on every CPU (unlike `rsqrtss`), no divider, and symmetric
-/// in the pair (r and -r have the same r², so the gradients stay exactly antisymmetric).
-/// x = 0 gives a large finite value, never infinity or NaN.
-#[inline(always)]
-pub fn inverse_sqrt(x: f32) -> f32 {
-    let guess = f32::from_bits(0x5f37_5a86 - (x.to_bits() >> 1));
-    let half = 0.5 * x;
-    let y = guess * (1.5 - half * guess * guess);
-    y * (1.5 - half * y * y)
-}
-
-/// x^n for a small positive n by repeated squaring, inlined (a runtime `powi` is a libcall).
-#[inline(always)]
-pub fn powi_small(x: f32, n: i32) -> f32 {
-    let (mut base, mut n, mut result) = (x, n, 1.0f32);
-    while n > 0 {
-        if n & 1 == 1 {
-            result *= base;
-        }
-        base *= base;
-        n >>= 1;
-    }
-    result
 }

@@ -99,3 +99,37 @@ fn sqrt(x: Vec4) -> Vec4 {
 fn sqrt(x: Vec4) -> Vec4 {
     Vec4::from_array(x.to_array().map(f32::sqrt))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lanes_agree_with_the_scalar_kernels_and_padding_is_zero() {
+        let k = Kernels::new(0.1);
+        let lanes = LaneKernels::new(&k);
+        let p = Vec3A::new(0.5, 0.5, 0.5);
+        let positions = [
+            Vec3A::new(0.52, 0.47, 0.51),
+            Vec3A::new(0.5, 0.5, 0.5),
+            Vec3A::new(0.58, 0.55, 0.5),
+            Vec3A::new(0.7, 0.5, 0.5),
+        ];
+        for group in [&[0u32, 1, 2, 3][..], &[2, 0][..]] {
+            let r = lanes.offsets(p, &positions, group);
+            let w = lanes.poly6(r.r2).to_array();
+            let f = lanes.spiky_grad_factor(r.r2).to_array();
+            for lane in 0..4 {
+                let Some(&j) = group.get(lane) else {
+                    assert_eq!((w[lane], f[lane]), (0.0, 0.0), "padding lane {lane}");
+                    continue;
+                };
+                let offset = p - positions[j as usize];
+                assert_eq!(w[lane], k.poly6(offset.length_squared()));
+                let grad = k.spiky_grad(offset, offset.length());
+                let lane_grad = offset * f[lane];
+                assert!((grad - lane_grad).length() <= 1e-6 * grad.length().max(1.0));
+            }
+        }
+    }
+}

@@ -5,10 +5,11 @@
 //! report's sums: with it XSPH's c is a dimensionless fraction and the vorticity is a real curl
 //! (1/s), the same at any particle spacing. (The report's literal sums assume a mass of 1.)
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 use rayon::prelude::*;
 
 use super::context::Context;
+use super::lanes::LaneKernels;
 use super::neighbours::NeighbourLists;
 use super::parallel::map_particles;
 
@@ -40,24 +41,29 @@ pub(crate) fn density_and_vorticity(
     out: &mut [(f32, Vec3A)],
 ) {
     let k = &ctx.kernels;
+    let lanes = LaneKernels::new(k);
     let want_vorticity = ctx.vorticity > 0.0;
     map_particles(out, lists, |i, neighbours| {
         let (p, v) = (positions[i], velocity[i]);
-        let mut density = ctx.self_density;
-        let mut curl = Vec3A::ZERO;
-        for &j in neighbours {
-            let j = j as usize;
-            let r = p - positions[j];
-            let r2 = r.length_squared();
-            if r2 >= k.h2 {
-                continue;
-            }
-            density += ctx.mass * k.poly6(r2);
+        let mut density = Vec4::ZERO;
+        let (mut cx, mut cy, mut cz) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
+        for group in neighbours.chunks(4) {
+            let r = lanes.offsets(p, positions, group);
+            density += lanes.poly6(r.r2);
             if want_vorticity {
-                curl += (v - velocity[j]).cross(k.spiky_grad_r2(r, r2));
+                // (v_i - v_j) x grad_i W_ij, four at a time.
+                let dv = velocity_offsets(v, velocity, group);
+                let f = lanes.spiky_grad_factor(r.r2);
+                let (gx, gy, gz) = (r.x * f, r.y * f, r.z * f);
+                cx += dv.y * gz - dv.z * gy;
+                cy += dv.z * gx - dv.x * gz;
+                cz += dv.x * gy - dv.y * gx;
             }
         }
-        density += ctx.walls.term(p, k, ctx.rest_density).density;
+        let density = ctx.self_density
+            + ctx.mass * density.element_sum()
+            + ctx.walls.term(p, k, ctx.rest_density).density;
+        let curl = Vec3A::new(cx.element_sum(), cy.element_sum(), cz.element_sum());
         (density, curl * ctx.volume)
     });
 }
@@ -73,6 +79,7 @@ pub(crate) fn confine_and_smooth(
     out: &mut [Vec3A],
 ) {
     let k = &ctx.kernels;
+    let lanes = LaneKernels::new(k);
     let want_vorticity = ctx.vorticity > 0.0;
     let want_xsph = ctx.xsph > 0.0;
     map_particles(out, lists, |i, neighbours| {
@@ -81,34 +88,67 @@ pub(crate) fn confine_and_smooth(
             return v;
         }
         let omega = density_vorticity[i].1;
-        let omega_len = omega.length();
-        let mut eta = Vec3A::ZERO;
-        let mut average = Vec3A::ZERO;
-        for &j in neighbours {
-            let j = j as usize;
-            let r = p - positions[j];
-            let r2 = r.length_squared();
-            if r2 >= k.h2 {
-                continue;
-            }
+        let omega_len = Vec4::splat(omega.length());
+        let (mut ex, mut ey, mut ez) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
+        let (mut ax, mut ay, mut az) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
+        for group in neighbours.chunks(4) {
+            let r = lanes.offsets(p, positions, group);
             if want_vorticity {
-                let other = density_vorticity[j].1.length();
-                eta += k.spiky_grad_r2(r, r2) * (other - omega_len);
+                let other = |k: usize| {
+                    group
+                        .get(k)
+                        .map_or(0.0, |&j| density_vorticity[j as usize].1.length())
+                };
+                let difference = Vec4::new(other(0), other(1), other(2), other(3)) - omega_len;
+                let f = lanes.spiky_grad_factor(r.r2) * difference;
+                ex += r.x * f;
+                ey += r.y * f;
+                ez += r.z * f;
             }
-            average += (velocity[j] - v) * k.poly6(r2);
+            if want_xsph {
+                // (v_j - v_i) W_ij; the padding lanes have W = 0.
+                let dv = velocity_offsets(v, velocity, group);
+                let w = lanes.poly6(r.r2);
+                ax -= dv.x * w;
+                ay -= dv.y * w;
+                az -= dv.z * w;
+            }
         }
         let mut next = v;
         if want_vorticity {
             // N = eta / |eta|: toward higher vorticity; undefined (no force) where flat.
-            let eta = eta * ctx.volume;
+            let eta = Vec3A::new(ex.element_sum(), ey.element_sum(), ez.element_sum()) * ctx.volume;
             let eta_len = eta.length();
             if eta_len > 1e-9 {
                 next += (eta / eta_len).cross(omega) * (ctx.vorticity * ctx.dt);
             }
         }
         if want_xsph {
+            let average = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());
             next += average * (ctx.xsph * ctx.volume);
         }
         next
     });
+}
+
+/// v_i - v_j for the neighbours `group`, by component (0 in padding lanes).
+struct VelocityOffsets {
+    x: Vec4,
+    y: Vec4,
+    z: Vec4,
+}
+
+#[inline(always)]
+fn velocity_offsets(v: Vec3A, velocity: &[Vec3A], group: &[u32]) -> VelocityOffsets {
+    let at = |k: usize| {
+        group
+            .get(k)
+            .map_or(Vec3A::ZERO, |&j| v - velocity[j as usize])
+    };
+    let (a, b, c, d) = (at(0), at(1), at(2), at(3));
+    VelocityOffsets {
+        x: Vec4::new(a.x, b.x, c.x, d.x),
+        y: Vec4::new(a.y, b.y, c.y, d.y),
+        z: Vec4::new(a.z, b.z, c.z, d.z),
+    }
 }
