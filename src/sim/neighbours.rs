@@ -44,28 +44,48 @@ impl ChunkNeighbours {
 #[derive(Default, Debug)]
 pub struct NeighbourLists {
     chunks: Vec<ChunkNeighbours>,
+    /// The positions by coordinate, padded with four far points: a run of candidates is then
+    /// four plain loads per coordinate, with no shuffling.
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    zs: Vec<f32>,
 }
+
+/// Coordinate columns read past the last particle by up to this many entries.
+const PADDING: usize = 4;
 
 impl NeighbourLists {
     /// Finds, for every sorted particle, every other particle closer than `radius` (m).
     pub fn build(&mut self, grid: &Grid, positions: &[Vec3A], radius: f32) {
-        let chunk_count = positions.len().div_ceil(CHUNK);
+        let n = positions.len();
+        let chunk_count = n.div_ceil(CHUNK);
         self.chunks.resize_with(chunk_count, Default::default);
+        for (column, axis) in [(&mut self.xs, 0), (&mut self.ys, 1), (&mut self.zs, 2)] {
+            column.resize(n + PADDING, f32::MAX);
+            column[..n]
+                .par_iter_mut()
+                .zip(positions.par_iter())
+                .with_min_len(4096)
+                .for_each(|(c, p)| *c = p[axis]);
+            // Far beyond any kernel (f32::MAX squared is infinity: never a hit).
+            column[n..].fill(f32::MAX);
+        }
+        let (xs, ys, zs) = (&self.xs[..], &self.ys[..], &self.zs[..]);
         let radius2 = Vec4::splat(radius * radius);
         self.chunks
             .par_iter_mut()
             .enumerate()
             .for_each(|(c, chunk)| {
                 let first = c * CHUNK;
-                let last = (first + CHUNK).min(positions.len());
+                let last = (first + CHUNK).min(n);
                 chunk.offsets.clear();
                 chunk.offsets.push(0);
                 let mut count = 0usize;
                 for i in first..last {
                     let p = positions[i];
-                    let pad = p + Vec3A::splat(2.0 * radius);
+                    let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
                     grid.for_each_neighbour_run(p, |start, end| {
-                        let need = count + (end - start) + 4;
+                        let need = count + (end - start) + PADDING;
                         if chunk.indices.len() < need {
                             chunk.indices.resize(need.next_power_of_two(), 0);
                         }
@@ -75,13 +95,13 @@ impl NeighbourLists {
                         let mut written = 0usize;
                         let mut j = start;
                         while j < end {
-                            let take = (end - j).min(4);
-                            let at = |k: usize| if k < take { positions[j + k] } else { pad };
-                            let (a, b, c, d) = (p - at(0), p - at(1), p - at(2), p - at(3));
-                            let x = Vec4::new(a.x, b.x, c.x, d.x);
-                            let y = Vec4::new(a.y, b.y, c.y, d.y);
-                            let z = Vec4::new(a.z, b.z, c.z, d.z);
+                            let x = Vec4::from_slice(&xs[j..j + 4]) - px;
+                            let y = Vec4::from_slice(&ys[j..j + 4]) - py;
+                            let z = Vec4::from_slice(&zs[j..j + 4]) - pz;
                             let mut hits = (x * x + y * y + z * z).cmplt(radius2).bitmask();
+                            // Only candidates of this run, and never the particle itself.
+                            let take = (end - j).min(4);
+                            hits &= (1 << take) - 1;
                             if (j..j + take).contains(&i) {
                                 hits &= !(1 << (i - j));
                             }
