@@ -81,8 +81,7 @@ impl NeighbourLists {
                 chunk.offsets.clear();
                 chunk.offsets.push(0);
                 let mut count = 0usize;
-                for i in first..last {
-                    let p = positions[i];
+                for (i, &p) in positions.iter().enumerate().take(last).skip(first) {
                     let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
                     grid.for_each_neighbour_run(p, |start, end| {
                         let need = count + (end - start) + PADDING;
