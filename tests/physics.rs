@@ -40,6 +40,16 @@ fn block(min: [f32; 3], max: [f32; 3]) -> FluidBlock {
     }
 }
 
+/// A closed cube of side `side` (m) filled with fluid at rest spacing.
+fn filled_cube(side: f32) -> Scene {
+    Scene {
+        name: "cube".into(),
+        container: closed_box([side, side, side]),
+        blocks: vec![block([0.0; 3], [side, side, side])],
+        emitters: vec![],
+    }
+}
+
 fn run(world: &mut World, steps: usize) -> StepStats {
     for _ in 0..steps {
         world.step();
@@ -194,13 +204,7 @@ fn a_lattice_at_rest_spacing_has_rest_density_in_its_interior() {
             ..SimParams::default()
         };
         let side = 16.0 * spacing;
-        let scene = Scene {
-            name: "lattice".into(),
-            container: closed_box([side, side, side]),
-            blocks: vec![block([0.0; 3], [side, side, side])],
-            emitters: vec![],
-        };
-        let mut world = World::new(scene, params, &LIMITS).unwrap();
+        let mut world = World::new(filled_cube(side), params, &LIMITS).unwrap();
         // One step with Table 1's soft relaxation barely moves the lattice.
         world.step();
         let expected = lattice_density_ratio(h_per_spacing) - 1.0;
@@ -241,13 +245,7 @@ fn a_settled_block_neither_expands_nor_implodes() {
     };
     let spacing = params.particle_spacing;
     let side = 12.0 * spacing;
-    let scene = Scene {
-        name: "rest".into(),
-        container: closed_box([side, side, side]),
-        blocks: vec![block([0.0; 3], [side, side, side])],
-        emitters: vec![],
-    };
-    let mut world = World::new(scene, params, &LIMITS).unwrap();
+    let mut world = World::new(filled_cube(side), params, &LIMITS).unwrap();
     let extent = |world: &World| {
         let (lo, hi) = bounds(world);
         hi - lo
