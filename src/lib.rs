@@ -4,10 +4,13 @@
 //! - [`sim`]: the solver, pure computation (no I/O, no async).
 //! - [`overrides`]: parameters given as a JSON subset over a base set.
 //! - [`bench`]: the dam-break benchmark behind `pbf-server bench`.
+//! - [`proto`]: the stream's wire types, binary particle frames and JSON messages (no I/O).
 //!
-//! The server (`server`), wire formats (`proto`) and recording (`record`) come next; see
+//! The server (`server`) and recording (`record`) come next; see
 //! ARCHITECTURE.md for the layers and the rules between them.
 
 pub mod bench;
 pub mod overrides;
+pub mod proto;
+pub mod server;
 pub mod sim;

@@ -1,4 +1,5 @@
-//! The `pbf-server` command line: `run` (headless), `bench` (the solver benchmark).
+//! The `pbf-server` command line: `serve` (the default), `run` (headless), `bench` (the solver
+//! benchmark).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -10,6 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use pbf_server::bench;
 use pbf_server::overrides;
+use pbf_server::server::{self, ServerConfig, ServerLimits};
 use pbf_server::sim::{Limits, Preset, Scene, SimError, SimParams, World, WorldStatus};
 
 #[derive(Parser)]
@@ -18,18 +20,52 @@ use pbf_server::sim::{Limits, Preset, Scene, SimError, SimParams, World, WorldSt
     version,
     about = "Position Based Fluids simulation, honey above all"
 )]
+#[command(args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+    /// `serve`'s flags also work without the subcommand (`pbf-server --bind 0.0.0.0:8080`).
+    #[command(flatten)]
+    serve: ServeArgs,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Serve the API (and the demo honey session) until SIGINT or SIGTERM. The default.
+    Serve(ServeArgs),
     /// Run a scene headless with a progress bar and print a summary.
     Run(RunArgs),
     /// Benchmark the solver on the dam break (a 1 m water column, spacing 0.05 m, h 0.1 m,
     /// 4 iterations per sub-step).
     Bench(BenchArgs),
+}
+
+#[derive(clap::Args, Clone)]
+struct ServeArgs {
+    /// Address to listen on (port 0 picks a free port).
+    #[arg(long, env = "PBF_BIND", default_value = "127.0.0.1:8080")]
+    bind: std::net::SocketAddr,
+    /// Require this bearer token on mutating routes and the stream.
+    #[arg(long, env = "PBF_TOKEN")]
+    token: Option<String>,
+    /// Do not start the demo honey session.
+    #[arg(long, env = "PBF_NO_DEMO")]
+    no_demo: bool,
+    /// Sessions at once.
+    #[arg(long, env = "PBF_MAX_SESSIONS", default_value_t = ServerLimits::default().max_sessions)]
+    max_sessions: usize,
+    /// Particles in one session.
+    #[arg(long, env = "PBF_MAX_PARTICLES", default_value_t = ServerLimits::default().max_particles_per_session)]
+    max_particles: usize,
+    /// Particles in all sessions together.
+    #[arg(long, env = "PBF_MAX_TOTAL_PARTICLES", default_value_t = ServerLimits::default().max_total_particles)]
+    max_total_particles: usize,
+    /// Viewers of one session.
+    #[arg(long, env = "PBF_MAX_VIEWERS", default_value_t = ServerLimits::default().max_viewers)]
+    max_viewers: usize,
+    /// Largest request body, bytes.
+    #[arg(long, env = "PBF_MAX_BODY_BYTES", default_value_t = ServerLimits::default().max_body_bytes)]
+    max_body_bytes: usize,
 }
 
 #[derive(clap::Args)]
@@ -88,15 +124,8 @@ fn main() -> ExitCode {
     let outcome = match cli.command {
         Some(Command::Run(args)) => run(args),
         Some(Command::Bench(args)) => bench_cmd(args),
-        None => run(RunArgs {
-            scene: Preset::HoneyDrop.name().into(),
-            params: None,
-            particles: None,
-            steps: 150,
-            threads: None,
-            max_particles: Limits::default().max_particles,
-            json: false,
-        }),
+        Some(Command::Serve(args)) => serve(args),
+        None => serve(cli.serve),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
@@ -106,6 +135,39 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn serve(args: ServeArgs) -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let config = ServerConfig {
+        limits: ServerLimits {
+            max_sessions: args.max_sessions,
+            max_particles_per_session: args.max_particles,
+            max_total_particles: args.max_total_particles,
+            max_viewers: args.max_viewers,
+            max_body_bytes: args.max_body_bytes,
+        },
+        token: args.token.clone(),
+        demo: !args.no_demo,
+    };
+    let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(args.bind)
+            .await
+            .with_context(|| format!("cannot listen on {}", args.bind))?;
+        let address = listener.local_addr()?;
+        println!("pbf-server listening: open http://{address}/");
+        server::serve(listener, config, server::shutdown_signal())
+            .await
+            .context("the server stopped with an error")
+    })?;
+    println!("pbf-server stopped");
+    Ok(())
 }
 
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {

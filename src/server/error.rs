@@ -1,0 +1,127 @@
+//! The API's one error shape: `{"error": {"code", "message", "field"}}` with a 4xx status for
+//! the client's mistakes.
+
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::Serialize;
+
+use crate::overrides::OverrideError;
+use crate::sim::SimError;
+
+/// An error answered to a client.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ApiError {
+    /// HTTP status.
+    pub status: StatusCode,
+    /// Machine-readable code (`not_found`, `invalid_parameter`, ...).
+    pub code: &'static str,
+    /// For people: what is wrong and what is allowed.
+    pub message: String,
+    /// The offending field, when there is one.
+    pub field: Option<String>,
+}
+
+#[derive(Serialize)]
+struct Body<'a> {
+    error: Inner<'a>,
+}
+
+#[derive(Serialize)]
+struct Inner<'a> {
+    code: &'a str,
+    message: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    field: Option<&'a str>,
+}
+
+impl ApiError {
+    /// An error with no field.
+    pub fn new(status: StatusCode, code: &'static str, message: impl Into<String>) -> Self {
+        Self {
+            status,
+            code,
+            message: message.into(),
+            field: None,
+        }
+    }
+
+    /// 404: no session with that id.
+    pub fn no_session(id: &str) -> Self {
+        Self::new(
+            StatusCode::NOT_FOUND,
+            "not_found",
+            format!("no session {id:?}"),
+        )
+    }
+
+    /// 409: the session's state does not allow that.
+    pub fn conflict(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::CONFLICT, "invalid_transition", message)
+    }
+
+    /// 429: a configured limit is reached.
+    pub fn limit(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::TOO_MANY_REQUESTS, "limit_reached", message)
+    }
+
+    /// 400: the body is not the JSON it should be.
+    pub fn bad_json(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::BAD_REQUEST, "malformed_json", message)
+    }
+
+    /// Names the offending field.
+    pub fn with_field(mut self, field: impl Into<String>) -> Self {
+        self.field = Some(field.into());
+        self
+    }
+}
+
+impl From<SimError> for ApiError {
+    fn from(e: SimError) -> Self {
+        let status = match e {
+            SimError::TooManyParticles { .. } => StatusCode::TOO_MANY_REQUESTS,
+            _ => StatusCode::UNPROCESSABLE_ENTITY,
+        };
+        let code = match e {
+            SimError::InvalidParam { .. } => "invalid_parameter",
+            SimError::InvalidScene { .. } => "invalid_scene",
+            SimError::TooManyParticles { .. } => "limit_reached",
+            SimError::UnknownPreset { .. } => "unknown_preset",
+        };
+        let field = e.field().to_string();
+        ApiError::new(status, code, e.to_string()).with_field(field)
+    }
+}
+
+impl From<OverrideError> for ApiError {
+    fn from(e: OverrideError) -> Self {
+        match e {
+            OverrideError::Invalid(sim) => sim.into(),
+            other => {
+                let field = other.field().map(str::to_string);
+                let code = match other {
+                    OverrideError::Unknown { .. } => "unknown_parameter",
+                    _ => "invalid_parameter",
+                };
+                let mut error =
+                    ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, code, other.to_string());
+                error.field = field.filter(|f| !f.is_empty());
+                error
+            }
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = Body {
+            error: Inner {
+                code: self.code,
+                message: &self.message,
+                field: self.field.as_deref(),
+            },
+        };
+        (self.status, Json(body)).into_response()
+    }
+}

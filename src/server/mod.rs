@@ -1,0 +1,144 @@
+//! The server: an axum app that owns simulation sessions. Only this module knows HTTP,
+//! WebSocket and async; each session's solver runs on its own OS thread (`session`), never on
+//! a tokio worker.
+//!
+//! # Layout
+//! - `config`: limits and token. `manager`: sessions by id. `session`: the runner thread, its
+//!   commands and its published frames. `routes`: REST. `stream`: the WebSocket. `error`: the
+//!   one JSON error shape.
+
+pub mod config;
+pub mod error;
+pub mod manager;
+pub mod routes;
+pub mod session;
+pub mod stream;
+
+use std::future::Future;
+use std::sync::Arc;
+
+use axum::extract::DefaultBodyLimit;
+use axum::response::Html;
+use axum::routing::{get, patch, post};
+use axum::Router;
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+
+pub use config::{ServerConfig, ServerLimits};
+pub use manager::SessionManager;
+use session::{Pace, RunOptions};
+
+use crate::sim::Preset;
+
+/// What every handler shares.
+#[derive(Clone)]
+pub struct AppState {
+    /// The sessions.
+    pub manager: Arc<SessionManager>,
+    /// The configuration.
+    pub config: Arc<ServerConfig>,
+    /// Turns true when the server shuts down (viewers close).
+    pub shutdown: watch::Receiver<bool>,
+}
+
+/// The routes, with the state.
+pub fn app(state: AppState) -> Router {
+    let body_limit = state.config.limits.max_body_bytes;
+    let api = Router::new()
+        .route("/sessions", post(routes::create).get(routes::list))
+        .route("/sessions/{id}", get(routes::get).delete(routes::delete))
+        .route("/sessions/{id}/params", patch(routes::patch_params))
+        .route("/sessions/{id}/pause", post(routes::pause))
+        .route("/sessions/{id}/resume", post(routes::resume))
+        .route("/sessions/{id}/step", post(routes::step))
+        .route("/sessions/{id}/reset", post(routes::reset))
+        .route("/sessions/{id}/stream", get(stream::stream))
+        .route("/healthz", get(routes::healthz));
+    Router::new()
+        .nest("/api/v1", api)
+        .route("/healthz", get(routes::healthz))
+        .route("/", get(index))
+        .fallback(|| async {
+            error::ApiError::new(
+                axum::http::StatusCode::NOT_FOUND,
+                "not_found",
+                "no such route; the API is under /api/v1",
+            )
+        })
+        .layer(DefaultBodyLimit::max(body_limit))
+        .with_state(state)
+}
+
+async fn index() -> Html<&'static str> {
+    Html(
+        "<!doctype html><meta charset=utf-8><link rel=icon href=\"data:,\"><title>pbf-server</title>\
+         <h1>pbf-server</h1><p>The viewer is not built yet. The API is under \
+         <a href=\"/api/v1/sessions\">/api/v1/sessions</a>; particles stream from \
+         <code>/api/v1/sessions/{id}/stream</code> (WebSocket, subprotocol pbf.v1).</p>",
+    )
+}
+
+/// Serves on `listener` until `shutdown` resolves; then closes every viewer with a close
+/// frame, stops every runner and returns.
+pub async fn serve(
+    listener: TcpListener,
+    config: ServerConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let manager = Arc::new(SessionManager::new(config.limits));
+    let (stop_tx, stop_rx) = watch::channel(false);
+    if config.demo {
+        let (scene, params) = Preset::HoneyDrop
+            .build(None)
+            .expect("the demo preset is valid");
+        let demo = RunOptions {
+            pace: Pace::Realtime,
+            publish_every: 1,
+            max_steps: None,
+        };
+        let manager = manager.clone();
+        tokio::task::spawn_blocking(move || manager.create(scene, params, demo))
+            .await
+            .map_err(std::io::Error::other)?
+            .map_err(|e| std::io::Error::other(e.message))?;
+    }
+    let state = AppState {
+        manager: manager.clone(),
+        config: Arc::new(config),
+        shutdown: stop_rx,
+    };
+    let graceful = async move {
+        shutdown.await;
+        // Viewers close first, so the graceful shutdown does not wait on their sockets.
+        let _ = stop_tx.send(true);
+    };
+    axum::serve(listener, app(state))
+        .with_graceful_shutdown(graceful)
+        .await?;
+    for session in manager.drain() {
+        routes::stop(session).await;
+    }
+    Ok(())
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    let interrupt = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut signal) => {
+                signal.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        _ = interrupt => {}
+        _ = terminate => {}
+    }
+}

@@ -1,0 +1,506 @@
+//! A session: a runner on its own OS thread that owns a `sim::World`, driven by a closed set of
+//! commands over a channel, publishing its latest encoded frames through `watch` cells (a slow
+//! viewer skips frames; the solver never waits for one and no queue grows).
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use serde::{Deserialize, Serialize};
+use tokio::sync::{broadcast, oneshot, watch};
+
+use super::error::ApiError;
+use crate::proto::{self, Encoding};
+use crate::sim::{Limits, Scene, SimParams, StepStats, World, WorldStatus};
+
+/// How fast a session steps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pace {
+    /// Simulated time follows wall time; a solver that cannot keep up runs flat out and
+    /// reports its lag.
+    #[default]
+    Realtime,
+    /// As fast as it computes.
+    Max,
+}
+
+/// Where a session is in its life.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SessionState {
+    /// Stepping.
+    Running,
+    /// Not stepping until resumed (or stepped by hand).
+    Paused,
+    /// The step limit was reached.
+    Finished,
+    /// The world diverged; `reason` says why.
+    Failed,
+}
+
+/// How a session runs: pace, publication and limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RunOptions {
+    /// Realtime or max.
+    pub pace: Pace,
+    /// Publish a frame every this many steps (at least 1).
+    pub publish_every: u32,
+    /// Stop (finished) after this many steps; none by default.
+    pub max_steps: Option<u64>,
+}
+
+/// What GET shows of a session; the runner updates it after every step.
+#[derive(Clone, Debug, Serialize)]
+pub struct Snapshot {
+    /// Session id.
+    pub id: String,
+    /// Life state.
+    pub state: SessionState,
+    /// Why it failed, when it did.
+    pub reason: Option<String>,
+    /// Steps taken.
+    pub step: u64,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Particles now.
+    pub particles: usize,
+    /// The scene's name.
+    pub scene: String,
+    /// The parameters in force.
+    pub params: SimParams,
+    /// How it runs.
+    pub options: RunOptions,
+    /// Statistics of the last step.
+    pub stats: StepStats,
+    /// Steps per second over the last second of wall time.
+    pub steps_per_s: f64,
+    /// Seconds the simulation is behind wall time (realtime pace; 0 otherwise).
+    pub lag_s: f64,
+    /// Connected viewers.
+    pub viewers: usize,
+}
+
+/// A change the stream tells every viewer about.
+#[derive(Clone, Debug)]
+pub enum Event {
+    /// New state.
+    State(SessionState, Option<String>),
+    /// New parameters.
+    Params(SimParams),
+}
+
+/// The commands a runner obeys.
+pub(crate) enum Command {
+    SetParams(SimParams, Reply),
+    Pause(Reply),
+    Resume(Reply),
+    Step(u64, Reply),
+    Reset(Option<(Scene, SimParams)>, Reply),
+    Shutdown,
+}
+
+type Reply = oneshot::Sender<Result<Snapshot, ApiError>>;
+
+/// The latest frame of each stream variant (encoding x speed channel).
+pub struct Frames {
+    cells: [watch::Sender<Bytes>; 4],
+}
+
+impl Frames {
+    fn new() -> Self {
+        Self {
+            cells: std::array::from_fn(|_| watch::channel(Bytes::new()).0),
+        }
+    }
+
+    fn index(encoding: Encoding, speed: bool) -> usize {
+        let e = match encoding {
+            Encoding::F32 => 0,
+            Encoding::Q16 => 2,
+        };
+        e + speed as usize
+    }
+
+    /// A receiver of the latest frames of that variant.
+    pub fn subscribe(&self, encoding: Encoding, speed: bool) -> watch::Receiver<Bytes> {
+        self.cells[Self::index(encoding, speed)].subscribe()
+    }
+
+    /// Encodes the world once per variant somebody watches, and publishes it.
+    fn publish(&self, world: &World, speeds: &mut Vec<f32>) {
+        for encoding in [Encoding::F32, Encoding::Q16] {
+            for speed in [false, true] {
+                let cell = &self.cells[Self::index(encoding, speed)];
+                if cell.receiver_count() == 0 {
+                    continue;
+                }
+                let channel = if speed {
+                    speeds.clear();
+                    speeds.extend(world.velocities().iter().map(|v| v.length()));
+                    Some(&speeds[..])
+                } else {
+                    None
+                };
+                let bytes = proto::frame::encode(
+                    world.step_count(),
+                    world.time(),
+                    world.positions(),
+                    channel,
+                    encoding,
+                );
+                cell.send_replace(Bytes::from(bytes));
+            }
+        }
+    }
+}
+
+/// The async side's handle on a session.
+pub struct Session {
+    /// Session id.
+    pub id: String,
+    commands: mpsc::Sender<Command>,
+    /// The latest snapshot.
+    pub snapshot: Arc<Mutex<Snapshot>>,
+    /// The latest frames.
+    pub frames: Arc<Frames>,
+    /// State and parameter changes.
+    pub events: broadcast::Sender<Event>,
+    /// The container, for the stream's hello.
+    pub scene: Arc<Mutex<Scene>>,
+    /// Connected viewers.
+    pub viewers: Arc<AtomicUsize>,
+    /// Turns true when the session is deleted: its viewers close.
+    pub deleted: watch::Sender<bool>,
+    thread: Mutex<Option<JoinHandle<()>>>,
+}
+
+impl Session {
+    /// Builds the world (validated) and starts its runner thread.
+    pub fn start(
+        id: String,
+        scene: Scene,
+        params: SimParams,
+        options: RunOptions,
+        limits: Limits,
+    ) -> Result<Arc<Session>, ApiError> {
+        let world = World::new(scene.clone(), params.clone(), &limits)?;
+        let snapshot = Arc::new(Mutex::new(Snapshot {
+            id: id.clone(),
+            state: SessionState::Running,
+            reason: None,
+            step: 0,
+            time: 0.0,
+            particles: world.particle_count(),
+            scene: scene.name.clone(),
+            params,
+            options,
+            stats: world.stats().clone(),
+            steps_per_s: 0.0,
+            lag_s: 0.0,
+            viewers: 0,
+        }));
+        let (commands, inbox) = mpsc::channel();
+        let frames = Arc::new(Frames::new());
+        let (events, _) = broadcast::channel(64);
+        let viewers = Arc::new(AtomicUsize::new(0));
+        let runner = Runner {
+            world,
+            limits,
+            options,
+            state: SessionState::Running,
+            snapshot: snapshot.clone(),
+            frames: frames.clone(),
+            events: events.clone(),
+            scene: scene.clone(),
+            speeds: Vec::new(),
+        };
+        let thread = std::thread::Builder::new()
+            .name(format!("session-{id}"))
+            .spawn(move || runner.run(inbox))
+            .map_err(|e| {
+                ApiError::new(
+                    axum::http::StatusCode::SERVICE_UNAVAILABLE,
+                    "unavailable",
+                    format!("cannot start a runner thread: {e}"),
+                )
+            })?;
+        Ok(Arc::new(Session {
+            id,
+            commands,
+            snapshot,
+            frames,
+            events,
+            scene: Arc::new(Mutex::new(scene)),
+            viewers,
+            deleted: watch::channel(false).0,
+            thread: Mutex::new(Some(thread)),
+        }))
+    }
+
+    /// The latest snapshot, with the viewer count.
+    pub fn snapshot(&self) -> Snapshot {
+        let mut s = lock(&self.snapshot).clone();
+        s.viewers = self.viewers.load(Ordering::Relaxed);
+        s
+    }
+
+    /// Sends a command and waits for the runner's answer.
+    pub(crate) async fn ask(
+        &self,
+        make: impl FnOnce(Reply) -> Command,
+    ) -> Result<Snapshot, ApiError> {
+        let (reply, answer) = oneshot::channel();
+        self.commands
+            .send(make(reply))
+            .map_err(|_| ApiError::conflict("the session has stopped"))?;
+        let mut snapshot = answer
+            .await
+            .map_err(|_| ApiError::conflict("the session has stopped"))??;
+        snapshot.viewers = self.viewers.load(Ordering::Relaxed);
+        Ok(snapshot)
+    }
+
+    /// Stops the runner and waits for its thread (call off the async workers).
+    pub fn stop(&self) {
+        self.deleted.send_replace(true);
+        let _ = self.commands.send(Command::Shutdown);
+        if let Some(thread) = lock(&self.thread).take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // A poisoned lock only means a panic elsewhere; the data is still the last snapshot.
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+struct Runner {
+    world: World,
+    limits: Limits,
+    options: RunOptions,
+    state: SessionState,
+    snapshot: Arc<Mutex<Snapshot>>,
+    frames: Arc<Frames>,
+    events: broadcast::Sender<Event>,
+    scene: Scene,
+    speeds: Vec<f32>,
+}
+
+impl Runner {
+    fn run(mut self, inbox: mpsc::Receiver<Command>) {
+        let mut clock = Clock::new(self.world.time());
+        let mut rate = Rate::default();
+        self.frames.publish(&self.world, &mut self.speeds);
+        loop {
+            let stepping = self.state == SessionState::Running;
+            // Take every waiting command; block only when there is nothing to step.
+            let next = if stepping {
+                match self.options.pace {
+                    Pace::Max => inbox
+                        .try_recv()
+                        .map_err(|e| e == mpsc::TryRecvError::Disconnected),
+                    Pace::Realtime => {
+                        let wait = clock.until_due(self.world.time());
+                        inbox
+                            .recv_timeout(wait)
+                            .map_err(|e| e == mpsc::RecvTimeoutError::Disconnected)
+                    }
+                }
+            } else {
+                inbox.recv().map_err(|_| true)
+            };
+            match next {
+                Ok(Command::Shutdown) | Err(true) => return,
+                Ok(command) => {
+                    self.obey(command, &mut clock);
+                    continue;
+                }
+                Err(false) => {}
+            }
+            if self.state != SessionState::Running {
+                continue;
+            }
+            let stats = self.world.step().clone();
+            rate.tick();
+            if let WorldStatus::Diverged { reason, .. } = &stats.status {
+                self.set_state(SessionState::Failed, Some(reason.clone()));
+            } else if self
+                .options
+                .max_steps
+                .is_some_and(|max| self.world.step_count() >= max)
+            {
+                self.set_state(SessionState::Finished, None);
+            }
+            let step = self.world.step_count();
+            if step % u64::from(self.options.publish_every.max(1)) == 0 {
+                self.frames.publish(&self.world, &mut self.speeds);
+            }
+            let lag = match self.options.pace {
+                Pace::Realtime => clock.lag(self.world.time()),
+                Pace::Max => 0.0,
+            };
+            self.update_snapshot(rate.per_second(), lag);
+        }
+    }
+
+    fn update_snapshot(&self, steps_per_s: f64, lag_s: f64) {
+        let mut s = lock(&self.snapshot);
+        s.state = self.state;
+        s.step = self.world.step_count();
+        s.time = self.world.time();
+        s.particles = self.world.particle_count();
+        s.params = self.world.params().clone();
+        s.stats = self.world.stats().clone();
+        s.steps_per_s = steps_per_s;
+        s.lag_s = lag_s;
+    }
+
+    fn set_state(&mut self, state: SessionState, reason: Option<String>) {
+        if self.state != state {
+            self.state = state;
+            lock(&self.snapshot).reason = reason.clone();
+            let _ = self.events.send(Event::State(state, reason));
+        }
+    }
+
+    fn obey(&mut self, command: Command, clock: &mut Clock) {
+        let (reply, outcome) = match command {
+            Command::SetParams(params, reply) => {
+                let outcome = self
+                    .world
+                    .set_params(params.clone())
+                    .map_err(ApiError::from);
+                if outcome.is_ok() {
+                    let _ = self.events.send(Event::Params(params));
+                }
+                (reply, outcome)
+            }
+            Command::Pause(reply) => {
+                let outcome = match self.state {
+                    SessionState::Running => {
+                        self.set_state(SessionState::Paused, None);
+                        Ok(())
+                    }
+                    other => Err(transition("pause", other)),
+                };
+                (reply, outcome)
+            }
+            Command::Resume(reply) => {
+                let outcome = match self.state {
+                    SessionState::Paused => {
+                        *clock = Clock::new(self.world.time());
+                        self.set_state(SessionState::Running, None);
+                        Ok(())
+                    }
+                    other => Err(transition("resume", other)),
+                };
+                (reply, outcome)
+            }
+            Command::Step(count, reply) => {
+                let outcome = match self.state {
+                    SessionState::Paused => {
+                        // Exactly `count` steps, here and now, then still paused.
+                        for _ in 0..count {
+                            self.world.step();
+                            if !matches!(self.world.status(), WorldStatus::Running) {
+                                break;
+                            }
+                        }
+                        if let WorldStatus::Diverged { reason, .. } = self.world.status().clone() {
+                            self.set_state(SessionState::Failed, Some(reason));
+                        }
+                        self.frames.publish(&self.world, &mut self.speeds);
+                        Ok(())
+                    }
+                    other => Err(transition("step", other)),
+                };
+                (reply, outcome)
+            }
+            Command::Reset(replacement, reply) => {
+                let (scene, params) = replacement
+                    .unwrap_or_else(|| (self.scene.clone(), self.world.params().clone()));
+                let outcome = match World::new(scene.clone(), params.clone(), &self.limits) {
+                    Ok(world) => {
+                        self.world = world;
+                        self.scene = scene;
+                        *clock = Clock::new(0.0);
+                        if matches!(self.state, SessionState::Finished | SessionState::Failed) {
+                            self.set_state(SessionState::Running, None);
+                        }
+                        let _ = self.events.send(Event::Params(params));
+                        self.frames.publish(&self.world, &mut self.speeds);
+                        Ok(())
+                    }
+                    Err(e) => Err(e.into()),
+                };
+                (reply, outcome)
+            }
+            Command::Shutdown => return,
+        };
+        self.update_snapshot(0.0, 0.0);
+        let snapshot = lock(&self.snapshot).clone();
+        let _ = reply.send(outcome.map(|()| snapshot));
+    }
+}
+
+fn transition(action: &str, state: SessionState) -> ApiError {
+    ApiError::conflict(format!("cannot {action} a session that is {state:?}").to_lowercase())
+}
+
+/// Realtime pacing: when the next step is due on the wall clock.
+struct Clock {
+    started: Instant,
+    simulated_at_start: f64,
+}
+
+impl Clock {
+    fn new(simulated: f64) -> Self {
+        Self {
+            started: Instant::now(),
+            simulated_at_start: simulated,
+        }
+    }
+
+    /// How long to wait before simulated time `simulated` is due (zero when late).
+    fn until_due(&self, simulated: f64) -> Duration {
+        let due = simulated - self.simulated_at_start;
+        Duration::from_secs_f64((due - self.started.elapsed().as_secs_f64()).max(0.0))
+    }
+
+    /// Seconds behind wall time.
+    fn lag(&self, simulated: f64) -> f64 {
+        (self.started.elapsed().as_secs_f64() - (simulated - self.simulated_at_start)).max(0.0)
+    }
+}
+
+/// Steps per second over about the last second.
+#[derive(Default)]
+struct Rate {
+    window_start: Option<Instant>,
+    count: u32,
+    last: f64,
+}
+
+impl Rate {
+    fn tick(&mut self) {
+        let now = Instant::now();
+        let start = *self.window_start.get_or_insert(now);
+        self.count += 1;
+        let elapsed = now.duration_since(start).as_secs_f64();
+        if elapsed >= 1.0 {
+            self.last = f64::from(self.count) / elapsed;
+            self.window_start = Some(now);
+            self.count = 0;
+        } else if self.last == 0.0 && elapsed > 0.0 {
+            self.last = f64::from(self.count) / elapsed;
+        }
+    }
+
+    fn per_second(&self) -> f64 {
+        self.last
+    }
+}

@@ -1,0 +1,222 @@
+//! `GET /api/v1/sessions/{id}/stream`: the WebSocket of one viewer (subprotocol `pbf.v1`).
+//!
+//! Hello first, then the session's latest binary frames (a slow viewer skips frames: it reads
+//! from a `watch` cell, never a queue), stats at most 10 times a second, and state and params
+//! changes as they happen. A malformed message from the viewer gets an error message back.
+
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use axum::extract::{Path, Query, State};
+use axum::http::StatusCode;
+use axum::response::Response;
+use futures_util::{SinkExt, StreamExt};
+use serde::Deserialize;
+
+use super::error::ApiError;
+use super::session::{Event, Session};
+use super::AppState;
+use crate::proto::messages::Message as Wire;
+use crate::proto::{self, Encoding};
+
+/// Query parameters of the stream.
+#[derive(Deserialize, Default)]
+pub struct StreamQuery {
+    /// `f32` (default) or `q16`.
+    #[serde(default)]
+    pub encoding: Option<String>,
+    /// `1` or `true` adds the per-particle speed channel.
+    #[serde(default)]
+    pub speed: Option<String>,
+    /// The bearer token, for browsers that cannot set headers on a WebSocket.
+    #[serde(default)]
+    pub token: Option<String>,
+}
+
+/// Upgrades to the stream, after checking the session, the token and the viewer limit.
+pub async fn stream(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(query): Query<StreamQuery>,
+    headers: axum::http::HeaderMap,
+    upgrade: WebSocketUpgrade,
+) -> Result<Response, ApiError> {
+    if let Some(token) = &state.config.token {
+        let header = headers
+            .get(axum::http::header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        if header != Some(token) && query.token.as_deref() != Some(token) {
+            return Err(ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "unauthorized",
+                "this server requires a token: Authorization: Bearer <token> or ?token=",
+            ));
+        }
+    }
+    let session = state.manager.get(&id)?;
+    let encoding = match query.encoding.as_deref() {
+        None => Encoding::F32,
+        Some(text) => text.parse::<Encoding>().map_err(|_| {
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_parameter",
+                format!("encoding = {text:?}: allowed f32 or q16"),
+            )
+            .with_field("encoding")
+        })?,
+    };
+    let speed = matches!(query.speed.as_deref(), Some("1" | "true"));
+    let limit = state.config.limits.max_viewers;
+    // Count the viewer now, so that the limit holds across concurrent upgrades.
+    if session.viewers.fetch_add(1, Ordering::SeqCst) >= limit {
+        session.viewers.fetch_sub(1, Ordering::SeqCst);
+        return Err(ApiError::limit(format!(
+            "session {id} has {limit} viewers, the limit (--max-viewers)"
+        ))
+        .with_field("viewers"));
+    }
+    let shutdown = state.shutdown.clone();
+    Ok(upgrade
+        .protocols([proto::SUBPROTOCOL])
+        .on_failed_upgrade({
+            let session = session.clone();
+            move |_| {
+                session.viewers.fetch_sub(1, Ordering::SeqCst);
+            }
+        })
+        .on_upgrade(move |socket| async move {
+            serve_viewer(socket, session.clone(), encoding, speed, shutdown).await;
+            session.viewers.fetch_sub(1, Ordering::SeqCst);
+        }))
+}
+
+async fn serve_viewer(
+    socket: WebSocket,
+    session: std::sync::Arc<Session>,
+    encoding: Encoding,
+    speed: bool,
+    mut shutdown: tokio::sync::watch::Receiver<bool>,
+) {
+    let (mut sink, mut incoming) = socket.split();
+    let snapshot = session.snapshot();
+    let container = session
+        .scene
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .container
+        .clone();
+    let hello = Wire::Hello {
+        protocol: proto::PROTOCOL_VERSION,
+        session: session.id.clone(),
+        particles: snapshot.particles,
+        params: snapshot.params.clone(),
+        container,
+        encoding,
+    };
+    if send_json(&mut sink, &hello).await.is_err() {
+        return;
+    }
+    let mut frames = session.frames.subscribe(encoding, speed);
+    frames.mark_changed();
+    let mut events = session.events.subscribe();
+    let mut deleted = session.deleted.subscribe();
+    let mut stats_tick = tokio::time::interval(Duration::from_millis(100));
+    stats_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut last_stats_step = u64::MAX;
+    let close = |reason: &'static str| {
+        Message::Close(Some(CloseFrame {
+            code: axum::extract::ws::close_code::AWAY,
+            reason: Utf8Bytes::from_static(reason),
+        }))
+    };
+    loop {
+        tokio::select! {
+            changed = frames.changed() => {
+                if changed.is_err() {
+                    let _ = sink.send(close("session deleted")).await;
+                    return;
+                }
+                let bytes = frames.borrow_and_update().clone();
+                if !bytes.is_empty() && sink.send(Message::Binary(bytes)).await.is_err() {
+                    return;
+                }
+            }
+            event = events.recv() => {
+                let message = match event {
+                    Ok(Event::State(state, reason)) => Wire::State {
+                        state: format!("{state:?}").to_lowercase(),
+                        reason,
+                    },
+                    Ok(Event::Params(params)) => Wire::Params { params },
+                    Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => continue,
+                    Err(tokio::sync::broadcast::error::RecvError::Closed) => {
+                        let _ = sink.send(close("session deleted")).await;
+                        return;
+                    }
+                };
+                if send_json(&mut sink, &message).await.is_err() {
+                    return;
+                }
+            }
+            _ = stats_tick.tick() => {
+                let s = session.snapshot();
+                if s.step != last_stats_step {
+                    last_stats_step = s.step;
+                    if send_json(&mut sink, &stats_message(&s)).await.is_err() {
+                        return;
+                    }
+                }
+            }
+            received = incoming.next() => {
+                match received {
+                    None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
+                    Some(Ok(Message::Text(text))) => {
+                        // Viewers have nothing to say yet: anything but a ping is answered.
+                        let error = Wire::Error {
+                            code: "unexpected_message".into(),
+                            message: format!(
+                                "the stream takes no messages from viewers (got {} bytes of text); use the REST API",
+                                text.len()
+                            ),
+                        };
+                        if send_json(&mut sink, &error).await.is_err() {
+                            return;
+                        }
+                    }
+                    Some(Ok(Message::Binary(_))) => {
+                        let error = Wire::Error {
+                            code: "unexpected_message".into(),
+                            message: "the stream takes no binary messages from viewers".into(),
+                        };
+                        if send_json(&mut sink, &error).await.is_err() {
+                            return;
+                        }
+                    }
+                    Some(Ok(_)) => {} // ping and pong are answered by the library
+                }
+            }
+            _ = deleted.changed() => {
+                let _ = sink.send(close("session deleted")).await;
+                return;
+            }
+            _ = shutdown.changed() => {
+                let _ = sink.send(close("server shutting down")).await;
+                return;
+            }
+        }
+    }
+}
+
+fn stats_message(s: &super::session::Snapshot) -> Wire {
+    Wire::stats(&s.stats, s.steps_per_s, s.lag_s)
+}
+
+async fn send_json<S>(sink: &mut S, message: &Wire) -> Result<(), ()>
+where
+    S: SinkExt<Message> + Unpin,
+{
+    let text = serde_json::to_string(message).map_err(|_| ())?;
+    sink.send(Message::Text(text.into())).await.map_err(|_| ())
+}

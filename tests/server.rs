@@ -1,0 +1,514 @@
+//! The server end to end: a real server on 127.0.0.1 port 0, real HTTP (reqwest) and
+//! WebSocket (tokio-tungstenite) clients.
+
+use std::time::{Duration, Instant};
+
+use futures_util::{SinkExt, StreamExt};
+use pbf_server::proto::frame;
+use pbf_server::server::{self, ServerConfig, ServerLimits};
+use reqwest::StatusCode;
+use serde_json::{json, Value};
+use tokio::sync::oneshot;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::tungstenite::Message;
+
+struct TestServer {
+    base: String,
+    ws_base: String,
+    stop: Option<oneshot::Sender<()>>,
+    done: tokio::task::JoinHandle<std::io::Result<()>>,
+    http: reqwest::Client,
+}
+
+impl TestServer {
+    async fn start(config: ServerConfig) -> TestServer {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let address = listener.local_addr().unwrap();
+        let (stop, stopped) = oneshot::channel::<()>();
+        let done = tokio::spawn(server::serve(listener, config, async move {
+            let _ = stopped.await;
+        }));
+        TestServer {
+            base: format!("http://{address}/api/v1"),
+            ws_base: format!("ws://{address}/api/v1"),
+            stop: Some(stop),
+            done,
+            http: reqwest::Client::new(),
+        }
+    }
+
+    async fn plain() -> TestServer {
+        Self::start(ServerConfig::default()).await
+    }
+
+    async fn post(&self, path: &str, body: Value) -> (StatusCode, Value) {
+        let response = self
+            .http
+            .post(format!("{}{path}", self.base))
+            .json(&body)
+            .send()
+            .await
+            .unwrap();
+        read(response).await
+    }
+
+    async fn get(&self, path: &str) -> (StatusCode, Value) {
+        read(
+            self.http
+                .get(format!("{}{path}", self.base))
+                .send()
+                .await
+                .unwrap(),
+        )
+        .await
+    }
+
+    async fn patch(&self, path: &str, body: Value) -> (StatusCode, Value) {
+        let response = self
+            .http
+            .patch(format!("{}{path}", self.base))
+            .json(&body)
+            .send()
+            .await
+            .unwrap();
+        read(response).await
+    }
+
+    /// A report2018 session at max pace; its id.
+    async fn session(&self, extra: Value) -> String {
+        let mut body = json!({"scene": "report2018", "pace": "max"});
+        for (k, v) in extra.as_object().unwrap() {
+            body[k] = v.clone();
+        }
+        let (status, session) = self.post("/sessions", body).await;
+        assert_eq!(status, StatusCode::CREATED, "{session}");
+        session["id"].as_str().unwrap().to_string()
+    }
+
+    async fn connect(
+        &self,
+        id: &str,
+        query: &str,
+    ) -> tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>
+    {
+        let mut request = format!("{}/sessions/{id}/stream{query}", self.ws_base)
+            .into_client_request()
+            .unwrap();
+        request
+            .headers_mut()
+            .insert("Sec-WebSocket-Protocol", "pbf.v1".parse().unwrap());
+        let (socket, response) = tokio_tungstenite::connect_async(request).await.unwrap();
+        assert_eq!(
+            response.headers().get("sec-websocket-protocol").unwrap(),
+            "pbf.v1"
+        );
+        socket
+    }
+
+    async fn stop(mut self) -> Duration {
+        let started = Instant::now();
+        self.stop.take().unwrap().send(()).unwrap();
+        tokio::time::timeout(Duration::from_secs(5), self.done)
+            .await
+            .expect("the server stops within 5 s")
+            .unwrap()
+            .unwrap();
+        started.elapsed()
+    }
+}
+
+async fn read(response: reqwest::Response) -> (StatusCode, Value) {
+    let status = response.status();
+    let text = response.text().await.unwrap();
+    (
+        status,
+        serde_json::from_str(&text).unwrap_or(Value::String(text)),
+    )
+}
+
+/// The next text message (skipping binary frames), parsed.
+async fn next_text<S>(socket: &mut S, wanted: &str) -> Value
+where
+    S: StreamExt<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
+{
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let message = tokio::time::timeout_at(deadline.into(), socket.next())
+            .await
+            .unwrap_or_else(|_| panic!("no {wanted} message within 10 s"))
+            .expect("stream open")
+            .unwrap();
+        if let Message::Text(text) = message {
+            let value: Value = serde_json::from_str(&text).unwrap();
+            if value["type"] == wanted {
+                return value;
+            }
+        }
+    }
+}
+
+async fn next_frame<S>(socket: &mut S) -> frame::DecodedFrame
+where
+    S: StreamExt<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
+{
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let message = tokio::time::timeout_at(deadline.into(), socket.next())
+            .await
+            .expect("a frame within 10 s")
+            .expect("stream open")
+            .unwrap();
+        if let Message::Binary(bytes) = message {
+            return frame::decode(&bytes).expect("a valid frame");
+        }
+    }
+}
+
+fn error_shape(body: &Value) -> (&str, Option<&str>) {
+    let error = &body["error"];
+    assert!(
+        error["message"].as_str().is_some_and(|m| !m.is_empty()),
+        "{body}"
+    );
+    (error["code"].as_str().unwrap(), error["field"].as_str())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn create_stream_and_decode_frames_inside_the_container() {
+    let server = TestServer::plain().await;
+    let response = server
+        .http
+        .post(format!("{}/sessions", server.base))
+        .json(&json!({"scene": "report2018", "pace": "max"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::CREATED);
+    let location = response.headers()["location"].to_str().unwrap().to_string();
+    let session: Value = response.json().await.unwrap();
+    let id = session["id"].as_str().unwrap();
+    assert_eq!(location, format!("/api/v1/sessions/{id}"));
+    assert_eq!(session["particles"], 512);
+
+    let mut socket = server.connect(id, "?encoding=q16&speed=1").await;
+    let hello = next_text(&mut socket, "hello").await;
+    assert_eq!(hello["protocol"], 1);
+    assert_eq!(hello["particles"], 512);
+    assert_eq!(hello["session"], id);
+    let container = &hello["container"];
+    for _ in 0..3 {
+        let decoded = next_frame(&mut socket).await;
+        assert_eq!(decoded.positions.len(), 512);
+        assert!(decoded.speeds.as_ref().is_some_and(|s| s.len() == 512));
+        let (lo, hi) = (&container["min"], &container["max"]);
+        for p in &decoded.positions {
+            for a in [0, 2] {
+                let (l, h) = (lo[a].as_f64().unwrap(), hi[a].as_f64().unwrap());
+                // q16 rounds within the frame's box: allow its quantum.
+                assert!(
+                    f64::from(p[a]) >= l - 1e-3 && f64::from(p[a]) <= h + 1e-3,
+                    "{p:?}"
+                );
+            }
+            assert!(f64::from(p[1]) >= lo[1].as_f64().unwrap() - 1e-3);
+        }
+    }
+    let (status, list) = server.get("/sessions").await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(list.as_array().unwrap().len(), 1);
+    assert_eq!(list[0]["viewers"], 1);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn patch_pause_step_resume_reset_delete() {
+    let server = TestServer::plain().await;
+    let id = server.session(json!({})).await;
+    let mut socket = server.connect(&id, "").await;
+    next_text(&mut socket, "hello").await;
+
+    let (status, body) = server
+        .patch(&format!("/sessions/{id}/params"), json!({"vorticity": 0.5}))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let message = next_text(&mut socket, "params").await;
+    assert_eq!(message["params"]["vorticity"], 0.5);
+    let (_, got) = server.get(&format!("/sessions/{id}")).await;
+    assert_eq!(got["params"]["vorticity"], 0.5);
+
+    let (status, paused) = server
+        .post(&format!("/sessions/{id}/pause"), json!({}))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{paused}");
+    assert_eq!(paused["state"], "paused");
+    let at_pause = paused["step"].as_u64().unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let (_, later) = server.get(&format!("/sessions/{id}")).await;
+    assert_eq!(
+        later["step"].as_u64().unwrap(),
+        at_pause,
+        "a paused session stands still"
+    );
+
+    let (status, stepped) = server
+        .post(&format!("/sessions/{id}/step"), json!({"count": 7}))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{stepped}");
+    assert_eq!(stepped["step"].as_u64().unwrap(), at_pause + 7);
+    assert_eq!(stepped["state"], "paused");
+
+    let (status, _) = server
+        .post(&format!("/sessions/{id}/resume"), json!({}))
+        .await;
+    assert_eq!(status, StatusCode::OK);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let (_, running) = server.get(&format!("/sessions/{id}")).await;
+    assert!(
+        running["step"].as_u64().unwrap() > at_pause + 7,
+        "{running}"
+    );
+
+    server
+        .post(&format!("/sessions/{id}/pause"), json!({}))
+        .await;
+    let (status, reset) = server
+        .post(&format!("/sessions/{id}/reset"), json!({}))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{reset}");
+    assert_eq!(reset["step"], 0);
+
+    let response = server
+        .http
+        .delete(format!("{}/sessions/{id}", server.base))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::NO_CONTENT);
+    // The stream closes with a close frame.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        match tokio::time::timeout_at(deadline.into(), socket.next()).await {
+            Ok(Some(Ok(Message::Close(frame)))) => {
+                assert!(frame.is_some_and(|f| f.reason.contains("deleted")));
+                break;
+            }
+            Ok(Some(Ok(_))) => continue,
+            Ok(None) | Ok(Some(Err(_))) => break,
+            Err(_) => panic!("the stream did not close"),
+        }
+    }
+    let (status, body) = server.get(&format!("/sessions/{id}")).await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+    assert_eq!(error_shape(&body).0, "not_found");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn client_mistakes_get_their_status_and_the_error_shape() {
+    let config = ServerConfig {
+        limits: ServerLimits {
+            max_sessions: 1,
+            max_body_bytes: 4096,
+            ..ServerLimits::default()
+        },
+        ..ServerConfig::default()
+    };
+    let server = TestServer::start(config).await;
+    let id = server.session(json!({})).await;
+
+    let (status, body) = server.get("/sessions/nope").await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+    assert_eq!(error_shape(&body).0, "not_found");
+
+    let response = server
+        .http
+        .post(format!("{}/sessions", server.base))
+        .header("content-type", "application/json")
+        .body("{not json")
+        .send()
+        .await
+        .unwrap();
+    let (status, body) = read(response).await;
+    assert_eq!(status, StatusCode::BAD_REQUEST);
+    assert_eq!(error_shape(&body).0, "malformed_json");
+
+    let (status, body) = server
+        .patch(
+            &format!("/sessions/{id}/params"),
+            json!({"smoothing_radius": -1}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    let (code, field) = error_shape(&body);
+    assert_eq!(
+        (code, field),
+        ("invalid_parameter", Some("smoothing_radius"))
+    );
+    assert!(
+        body["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("[0.1, 0.5]"),
+        "{body}"
+    );
+
+    let (status, body) = server
+        .patch(&format!("/sessions/{id}/params"), json!({"viscosityy": 1}))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(
+        error_shape(&body),
+        ("unknown_parameter", Some("viscosityy"))
+    );
+
+    let (status, body) = server
+        .patch(
+            &format!("/sessions/{id}/params"),
+            json!({"particle_spacing": 0.2}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(error_shape(&body).1, Some("particle_spacing"));
+    assert!(body["error"]["message"].as_str().unwrap().contains("reset"));
+
+    let (status, body) = server
+        .post(&format!("/sessions/{id}/resume"), json!({}))
+        .await;
+    assert_eq!(status, StatusCode::CONFLICT);
+    assert_eq!(error_shape(&body).0, "invalid_transition");
+
+    let (status, body) = server
+        .post(&format!("/sessions/{id}/step"), json!({"count": 0}))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+
+    let big = json!({"scene": "report2018", "pad": "x".repeat(10_000)});
+    let (status, body) = server.post("/sessions", big).await;
+    assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{body}");
+    assert_eq!(error_shape(&body).0, "body_too_large");
+
+    let (status, body) = server
+        .post("/sessions", json!({"scene": "report2018"}))
+        .await;
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS);
+    assert_eq!(error_shape(&body).0, "limit_reached");
+
+    let (status, body) = server.post("/sessions", json!({"scene": "nope"})).await;
+    assert!(status.is_client_error(), "{status}");
+    let (status, body2) = server
+        .post(
+            "/sessions",
+            json!({"scene": "report2018", "params": {"iterations": 0}}),
+        )
+        .await;
+    assert!(status.is_client_error());
+    let _ = (body, body2);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_token_guards_mutating_routes_and_the_stream() {
+    let config = ServerConfig {
+        token: Some("sesame".into()),
+        ..ServerConfig::default()
+    };
+    let server = TestServer::start(config).await;
+    let (status, body) = server
+        .post("/sessions", json!({"scene": "report2018"}))
+        .await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    assert_eq!(error_shape(&body).0, "unauthorized");
+    let response = server
+        .http
+        .post(format!("{}/sessions", server.base))
+        .bearer_auth("sesame")
+        .json(&json!({"scene": "report2018", "pace": "max"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::CREATED);
+    let id = response.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    // Reads are open.
+    assert_eq!(
+        server.get(&format!("/sessions/{id}")).await.0,
+        StatusCode::OK
+    );
+    for path in ["pause", "resume", "step", "reset"] {
+        let (status, _) = server
+            .post(&format!("/sessions/{id}/{path}"), json!({}))
+            .await;
+        assert_eq!(status, StatusCode::UNAUTHORIZED, "{path}");
+    }
+    let (status, _) = server
+        .patch(&format!("/sessions/{id}/params"), json!({"xsph": 0.1}))
+        .await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    let response = server
+        .http
+        .delete(format!("{}/sessions/{id}", server.base))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::UNAUTHORIZED);
+    // The stream: refused without the token, accepted with ?token=.
+    let url = format!("{}/sessions/{id}/stream", server.ws_base);
+    assert!(tokio_tungstenite::connect_async(url.clone()).await.is_err());
+    let mut socket = server.connect(&id, "?token=sesame").await;
+    next_text(&mut socket, "hello").await;
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_viewer_that_never_reads_does_not_stop_the_others_and_shutdown_closes_sockets() {
+    let server = TestServer::plain().await;
+    let id = server.session(json!({})).await;
+    // One viewer that never reads, and 16 that do.
+    let _stalled = server.connect(&id, "").await;
+    let mut viewers = Vec::new();
+    for _ in 0..16 {
+        viewers.push(server.connect(&id, "?encoding=q16").await);
+    }
+    for socket in &mut viewers {
+        let decoded = next_frame(socket).await;
+        assert_eq!(decoded.positions.len(), 512);
+    }
+    let (_, first) = server.get(&format!("/sessions/{id}")).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let (_, second) = server.get(&format!("/sessions/{id}")).await;
+    assert!(
+        second["step"].as_u64() > first["step"].as_u64(),
+        "the solver keeps stepping"
+    );
+    assert_eq!(second["viewers"], 17);
+    // A malformed message gets an error message back, not a closed stream.
+    viewers[0]
+        .send(Message::Text("hello?".into()))
+        .await
+        .unwrap();
+    let error = next_text(&mut viewers[0], "error").await;
+    assert_eq!(error["code"], "unexpected_message");
+    next_frame(&mut viewers[0]).await;
+
+    let took = server.stop().await;
+    assert!(took < Duration::from_secs(5));
+    for socket in &mut viewers {
+        let mut closed = false;
+        while let Ok(Some(message)) =
+            tokio::time::timeout(Duration::from_secs(2), socket.next()).await
+        {
+            match message {
+                Ok(Message::Close(frame)) => {
+                    assert!(frame.is_some_and(|f| f.reason.contains("shutting down")));
+                    closed = true;
+                    break;
+                }
+                Ok(_) => continue,
+                Err(_) => break,
+            }
+        }
+        assert!(closed, "each viewer gets a close frame");
+    }
+}
