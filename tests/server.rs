@@ -492,6 +492,31 @@ async fn a_viewer_that_never_reads_does_not_stop_the_others_and_shutdown_closes_
     assert_eq!(error["code"], "unexpected_message");
     next_frame(&mut viewers[0]).await;
 
+    // The counters saw the frames.
+    let metrics = server
+        .http
+        .get(server.base.replace("/api/v1", "/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let value = |name: &str| -> f64 {
+        metrics
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("{name} ")))
+            .unwrap_or_else(|| panic!("{name} missing:\n{metrics}"))
+            .parse()
+            .unwrap()
+    };
+    assert_eq!(value("pbf_sessions"), 1.0);
+    assert_eq!(value("pbf_viewers"), 17.0);
+    assert!(value("pbf_frames_sent_total") >= 16.0);
+    assert!(value("pbf_bytes_sent_total") >= 16.0 * 512.0 * 6.0);
+    assert!(value("pbf_steps_total") > 0.0);
+    assert_eq!(value("pbf_step_seconds_count"), value("pbf_steps_total"));
+
     let took = server.stop().await;
     assert!(took < Duration::from_secs(5));
     for socket in &mut viewers {
@@ -511,4 +536,34 @@ async fn a_viewer_that_never_reads_does_not_stop_the_others_and_shutdown_closes_
         }
         assert!(closed, "each viewer gets a close frame");
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_step_limit_finishes_the_session_and_reset_restarts_it() {
+    let server = TestServer::plain().await;
+    let id = server.session(json!({"max_steps": 5})).await;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let finished = loop {
+        let (_, s) = server.get(&format!("/sessions/{id}")).await;
+        if s["state"] == "finished" {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "not finished: {s}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    assert_eq!(finished["step"], 5);
+    let (status, body) = server
+        .post(&format!("/sessions/{id}/pause"), json!({}))
+        .await;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+    let (status, reset) = server
+        .post(
+            &format!("/sessions/{id}/reset"),
+            json!({"scene": "dam_break", "particles": 1000}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::OK, "{reset}");
+    assert_eq!(reset["particles"], 1000);
+    assert_eq!(reset["scene"], "dam_break");
+    server.stop().await;
 }

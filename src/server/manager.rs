@@ -6,6 +6,7 @@ use std::sync::{Arc, RwLock};
 
 use super::config::ServerLimits;
 use super::error::ApiError;
+use super::metrics::Metrics;
 use super::session::{RunOptions, Session};
 use crate::sim::{Limits, Scene, SimParams};
 
@@ -15,6 +16,8 @@ pub struct SessionManager {
     next_id: AtomicU64,
     /// The configured limits.
     pub limits: ServerLimits,
+    /// The server's counters, handed to every runner.
+    pub metrics: Arc<Metrics>,
 }
 
 impl SessionManager {
@@ -24,6 +27,7 @@ impl SessionManager {
             sessions: RwLock::new(BTreeMap::new()),
             next_id: AtomicU64::new(1),
             limits,
+            metrics: Arc::new(Metrics::default()),
         }
     }
 
@@ -52,6 +56,7 @@ impl SessionManager {
             params,
             options,
             Limits { max_particles: cap },
+            self.metrics.clone(),
         )?;
         sessions.insert(id, session.clone());
         Ok(session)

@@ -10,6 +10,8 @@
 pub mod config;
 pub mod error;
 pub mod manager;
+pub mod metrics;
+pub mod openapi;
 pub mod routes;
 pub mod session;
 pub mod stream;
@@ -39,6 +41,8 @@ pub struct AppState {
     pub config: Arc<ServerConfig>,
     /// Turns true when the server shuts down (viewers close).
     pub shutdown: watch::Receiver<bool>,
+    /// The counters behind `/metrics`.
+    pub metrics: Arc<metrics::Metrics>,
 }
 
 /// The routes, with the state.
@@ -53,10 +57,12 @@ pub fn app(state: AppState) -> Router {
         .route("/sessions/{id}/step", post(routes::step))
         .route("/sessions/{id}/reset", post(routes::reset))
         .route("/sessions/{id}/stream", get(stream::stream))
+        .route("/openapi.json", get(openapi::serve))
         .route("/healthz", get(routes::healthz));
     Router::new()
         .nest("/api/v1", api)
         .route("/healthz", get(routes::healthz))
+        .route("/metrics", get(metrics::serve))
         .route("/", get(index))
         .fallback(|| async {
             error::ApiError::new(
@@ -103,6 +109,7 @@ pub async fn serve(
             .map_err(|e| std::io::Error::other(e.message))?;
     }
     let state = AppState {
+        metrics: manager.metrics.clone(),
         manager: manager.clone(),
         config: Arc::new(config),
         shutdown: stop_rx,

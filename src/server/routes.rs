@@ -9,8 +9,9 @@ use axum::Json;
 use serde::de::DeserializeOwned;
 use serde::Deserialize;
 use serde_json::Value;
+use utoipa::ToSchema;
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorBody};
 use super::session::{Command, Pace, RunOptions, Session, Snapshot};
 use super::AppState;
 use crate::overrides;
@@ -59,23 +60,26 @@ fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
 }
 
 /// `POST /sessions` body.
-#[derive(Deserialize)]
+#[derive(Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CreateSession {
     /// A preset name or an inline scene document. Default "honey_drop".
     #[serde(default)]
+    #[schema(schema_with = super::openapi::scene_spec)]
     pub scene: Option<Value>,
     /// Particle count for a preset.
     #[serde(default)]
     pub particles: Option<usize>,
     /// Any subset of the parameters, over the preset's (Table 1 for an inline scene).
     #[serde(default)]
+    #[schema(schema_with = super::openapi::sim_params)]
     pub params: Option<Value>,
     /// Realtime (default) or max.
     #[serde(default)]
     pub pace: Pace,
     /// Publish every k steps. Default 1, range [1, 1000].
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 1000, default = 1)]
     pub publish_every: Option<u32>,
     /// Stop after this many steps.
     #[serde(default)]
@@ -83,26 +87,29 @@ pub struct CreateSession {
 }
 
 /// `POST /sessions/{id}/reset` body: all optional; the session's own scene and params by default.
-#[derive(Deserialize, Default)]
+#[derive(Deserialize, Default, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ResetSession {
     /// A preset name or an inline scene.
     #[serde(default)]
+    #[schema(schema_with = super::openapi::scene_spec)]
     pub scene: Option<Value>,
     /// Particle count for a preset.
     #[serde(default)]
     pub particles: Option<usize>,
     /// Parameters over the new scene's (or the session's current ones).
     #[serde(default)]
+    #[schema(schema_with = super::openapi::sim_params)]
     pub params: Option<Value>,
 }
 
 /// `POST /sessions/{id}/step` body.
-#[derive(Deserialize)]
+#[derive(Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StepSession {
     /// Steps to take, [1, 10000]. Default 1.
     #[serde(default = "one")]
+    #[schema(minimum = 1, maximum = 10000, default = 1)]
     pub count: u64,
 }
 
@@ -170,6 +177,40 @@ fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
 }
 
 /// `POST /api/v1/sessions`.
+#[utoipa::path(
+    post,
+    path = "/api/v1/sessions",
+    tag = "sessions",
+    summary = "Create a session",
+    description = "Builds a world from a preset or an inline scene, with any subset of the \
+                   parameters over the preset's (Table 1 for an inline scene), and starts \
+                   stepping it. An empty body is `{}`: a honey_drop session at realtime pace.",
+    request_body(content = Option<CreateSession>, description = "The session to create"),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 201, description = "Created and running", body = Snapshot,
+            headers(("Location" = String, description = "`/api/v1/sessions/{id}`"))),
+        (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
+        (status = 401, description = "The server requires a token and none (or a wrong one) \
+                                      came (`unauthorized`)", body = ErrorBody),
+        (status = 409, description = "The world could not be built: its builder task failed \
+                                      (`invalid_transition`)", body = ErrorBody),
+        (status = 413, description = "The body is larger than `--max-body-bytes` \
+                                      (`body_too_large`)", body = ErrorBody),
+        (status = 422, description = "A field is wrong (`invalid_body`: not the fields of the \
+                                      body, or `particles` with an inline scene), a parameter \
+                                      is out of range or unknown (`invalid_parameter`, \
+                                      `unknown_parameter`), the scene is invalid \
+                                      (`invalid_scene`) or no such preset (`unknown_preset`); \
+                                      `field` names it", body = ErrorBody),
+        (status = 429, description = "`--max-sessions` sessions run already, or the scene has \
+                                      more particles than a session may or than are left of \
+                                      `--max-total-particles` (`limit_reached`)",
+            body = ErrorBody),
+        (status = 503, description = "The runner thread could not be started (`unavailable`)",
+            body = ErrorBody)
+    )
+)]
 pub async fn create(
     State(state): State<AppState>,
     headers: HeaderMap,
@@ -211,11 +252,32 @@ pub async fn create(
 }
 
 /// `GET /api/v1/sessions`.
+#[utoipa::path(
+    get,
+    path = "/api/v1/sessions",
+    tag = "sessions",
+    summary = "List the sessions",
+    description = "Every live session, by id.",
+    responses((status = 200, description = "The sessions", body = Vec<Snapshot>))
+)]
 pub async fn list(State(state): State<AppState>) -> Json<Vec<Snapshot>> {
     Json(state.manager.all().iter().map(|s| s.snapshot()).collect())
 }
 
 /// `GET /api/v1/sessions/{id}`.
+#[utoipa::path(
+    get,
+    path = "/api/v1/sessions/{id}",
+    tag = "sessions",
+    summary = "Read a session",
+    description = "State, step, simulated time, particles, parameters, the latest statistics, \
+                   steps/s, lag and viewers.",
+    params(("id" = String, Path, description = "Session id", example = "s1")),
+    responses(
+        (status = 200, description = "The session", body = Snapshot),
+        (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
+    )
+)]
 pub async fn get(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -224,6 +286,21 @@ pub async fn get(
 }
 
 /// `DELETE /api/v1/sessions/{id}`: stops the runner; viewers get a close frame.
+#[utoipa::path(
+    delete,
+    path = "/api/v1/sessions/{id}",
+    tag = "sessions",
+    summary = "Delete a session",
+    description = "Stops its runner; its viewers get a close frame.",
+    params(("id" = String, Path, description = "Session id", example = "s1")),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 401, description = "The server requires a token and none (or a wrong one) \
+                                      came (`unauthorized`)", body = ErrorBody),
+        (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
+    )
+)]
 pub async fn delete(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -241,6 +318,34 @@ pub async fn stop(session: Arc<Session>) {
 }
 
 /// `PATCH /api/v1/sessions/{id}/params`: any subset, validated, applied at the next step.
+#[utoipa::path(
+    patch,
+    path = "/api/v1/sessions/{id}/params",
+    tag = "sessions",
+    summary = "Change parameters",
+    description = "Any subset of the parameters over the session's current ones, validated as \
+                   a whole and applied at the next step; every viewer gets a `params` message. \
+                   `particle_spacing` cannot change on a session (reset it instead).",
+    params(("id" = String, Path, description = "Session id", example = "s1")),
+    request_body(content = ref("#/components/schemas/SimParams"),
+        description = "Any subset of the parameters; `{}` or an empty body changes nothing"),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 200, description = "The session with its new parameters", body = Snapshot),
+        (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
+        (status = 401, description = "The server requires a token and none (or a wrong one) \
+                                      came (`unauthorized`)", body = ErrorBody),
+        (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
+        (status = 409, description = "The session's runner has stopped (`invalid_transition`)",
+            body = ErrorBody),
+        (status = 413, description = "The body is larger than `--max-body-bytes` \
+                                      (`body_too_large`)", body = ErrorBody),
+        (status = 422, description = "A parameter is out of range, of the wrong type or \
+                                      unknown (`invalid_parameter`, `unknown_parameter`), the \
+                                      body is not an object, or `particle_spacing` changed \
+                                      (`needs_reset`); `field` names it", body = ErrorBody)
+    )
+)]
 pub async fn patch_params(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -270,6 +375,22 @@ pub async fn patch_params(
 }
 
 /// `POST /api/v1/sessions/{id}/pause`.
+#[utoipa::path(
+    post,
+    path = "/api/v1/sessions/{id}/pause",
+    tag = "sessions",
+    summary = "Pause a session",
+    description = "A running session stops stepping until resumed (or stepped by hand). The body, if any, is ignored.",
+    params(("id" = String, Path, description = "Session id", example = "s1")),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 200, description = "The paused session", body = Snapshot),
+        (status = 401, description = "The server requires a token and none (or a wrong one) \
+                                      came (`unauthorized`)", body = ErrorBody),
+        (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
+        (status = 409, description = "The session is not running (`invalid_transition`)", body = ErrorBody)
+    )
+)]
 pub async fn pause(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -281,6 +402,22 @@ pub async fn pause(
 }
 
 /// `POST /api/v1/sessions/{id}/resume`.
+#[utoipa::path(
+    post,
+    path = "/api/v1/sessions/{id}/resume",
+    tag = "sessions",
+    summary = "Resume a session",
+    description = "A paused session steps again; realtime pace restarts its clock. The body, if any, is ignored.",
+    params(("id" = String, Path, description = "Session id", example = "s1")),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 200, description = "The running session", body = Snapshot),
+        (status = 401, description = "The server requires a token and none (or a wrong one) \
+                                      came (`unauthorized`)", body = ErrorBody),
+        (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
+        (status = 409, description = "The session is not paused (`invalid_transition`)", body = ErrorBody)
+    )
+)]
 pub async fn resume(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -292,6 +429,31 @@ pub async fn resume(
 }
 
 /// `POST /api/v1/sessions/{id}/step` {count}: exactly `count` steps of a paused session.
+#[utoipa::path(
+    post,
+    path = "/api/v1/sessions/{id}/step",
+    tag = "sessions",
+    summary = "Step a paused session",
+    description = "Exactly `count` steps, now, after which the session is still paused (or \
+                   failed, when the world diverged). An empty body is one step.",
+    params(("id" = String, Path, description = "Session id", example = "s1")),
+    request_body(content = Option<StepSession>, description = "How many steps"),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 200, description = "The session after the steps", body = Snapshot),
+        (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
+        (status = 401, description = "The server requires a token and none (or a wrong one) \
+                                      came (`unauthorized`)", body = ErrorBody),
+        (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
+        (status = 409, description = "The session is not paused, or its runner has stopped \
+                                      (`invalid_transition`)", body = ErrorBody),
+        (status = 413, description = "The body is larger than `--max-body-bytes` \
+                                      (`body_too_large`)", body = ErrorBody),
+        (status = 422, description = "`count` is out of [1, 10000] (`invalid_parameter`) or \
+                                      the body has other fields (`invalid_body`)",
+            body = ErrorBody)
+    )
+)]
 pub async fn step(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -319,6 +481,37 @@ pub async fn step(
 }
 
 /// `POST /api/v1/sessions/{id}/reset`, optionally with a new scene and params.
+#[utoipa::path(
+    post,
+    path = "/api/v1/sessions/{id}/reset",
+    tag = "sessions",
+    summary = "Reset a session",
+    description = "Rebuilds the world at step 0, from its own scene and parameters or from \
+                   those given. A finished or failed session runs again; a paused one stays \
+                   paused.",
+    params(("id" = String, Path, description = "Session id", example = "s1")),
+    request_body(content = Option<ResetSession>,
+        description = "A new scene and/or parameters; empty for the session's own"),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 200, description = "The rebuilt session", body = Snapshot),
+        (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
+        (status = 401, description = "The server requires a token and none (or a wrong one) \
+                                      came (`unauthorized`)", body = ErrorBody),
+        (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
+        (status = 409, description = "The session's runner has stopped (`invalid_transition`)",
+            body = ErrorBody),
+        (status = 413, description = "The body is larger than `--max-body-bytes` \
+                                      (`body_too_large`)", body = ErrorBody),
+        (status = 422, description = "A field is wrong (`invalid_body`), a parameter is out of \
+                                      range or unknown (`invalid_parameter`, \
+                                      `unknown_parameter`), the scene is invalid \
+                                      (`invalid_scene`) or no such preset (`unknown_preset`); \
+                                      `field` names it", body = ErrorBody),
+        (status = 429, description = "The new scene has more particles than this session may \
+                                      (`limit_reached`)", body = ErrorBody)
+    )
+)]
 pub async fn reset(
     State(state): State<AppState>,
     Path(id): Path<String>,
@@ -343,19 +536,31 @@ pub async fn reset(
             Some(overrides) => overrides::apply(&base, overrides)?,
             None => base,
         };
-        *session.scene.lock().unwrap_or_else(|p| p.into_inner()) = scene.clone();
         Some((scene, params))
     } else {
         None
     };
-    Ok(Json(
-        session
-            .ask(|reply| Command::Reset(replacement, reply))
-            .await?,
-    ))
+    let new_scene = replacement.as_ref().map(|(scene, _)| scene.clone());
+    let snapshot = session
+        .ask(|reply| Command::Reset(replacement, reply))
+        .await?;
+    // The runner accepted it: new viewers' hello shows the new container.
+    if let Some(scene) = new_scene {
+        *session.scene.lock().unwrap_or_else(|p| p.into_inner()) = scene;
+    }
+    Ok(Json(snapshot))
 }
 
 /// `GET /healthz`.
+#[utoipa::path(
+    get,
+    path = "/healthz",
+    tag = "meta",
+    summary = "Health check",
+    description = "`ok` while the server serves; also at `/api/v1/healthz`.",
+    responses((status = 200, description = "The server is up", body = String,
+        content_type = "text/plain", example = "ok"))
+)]
 pub async fn healthz() -> &'static str {
     "ok"
 }

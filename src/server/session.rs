@@ -10,13 +10,15 @@ use std::time::{Duration, Instant};
 use axum::body::Bytes;
 use serde::{Deserialize, Serialize};
 use tokio::sync::{broadcast, oneshot, watch};
+use utoipa::ToSchema;
 
 use super::error::ApiError;
+use super::metrics::Metrics;
 use crate::proto::{self, Encoding};
 use crate::sim::{Limits, Scene, SimParams, StepStats, World, WorldStatus};
 
 /// How fast a session steps.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Pace {
     /// Simulated time follows wall time; a solver that cannot keep up runs flat out and
@@ -28,7 +30,7 @@ pub enum Pace {
 }
 
 /// Where a session is in its life.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum SessionState {
     /// Stepping.
@@ -42,18 +44,19 @@ pub enum SessionState {
 }
 
 /// How a session runs: pace, publication and limit.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 pub struct RunOptions {
     /// Realtime or max.
     pub pace: Pace,
     /// Publish a frame every this many steps (at least 1).
+    #[schema(minimum = 1, maximum = 1000)]
     pub publish_every: u32,
     /// Stop (finished) after this many steps; none by default.
     pub max_steps: Option<u64>,
 }
 
 /// What GET shows of a session; the runner updates it after every step.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, ToSchema)]
 pub struct Snapshot {
     /// Session id.
     pub id: String,
@@ -70,10 +73,12 @@ pub struct Snapshot {
     /// The scene's name.
     pub scene: String,
     /// The parameters in force.
+    #[schema(schema_with = super::openapi::sim_params)]
     pub params: SimParams,
     /// How it runs.
     pub options: RunOptions,
     /// Statistics of the last step.
+    #[schema(value_type = super::openapi::sim::StepStats)]
     pub stats: StepStats,
     /// Steps per second over the last second of wall time.
     pub steps_per_s: f64,
@@ -185,6 +190,7 @@ impl Session {
         params: SimParams,
         options: RunOptions,
         limits: Limits,
+        metrics: Arc<Metrics>,
     ) -> Result<Arc<Session>, ApiError> {
         let world = World::new(scene.clone(), params.clone(), &limits)?;
         let snapshot = Arc::new(Mutex::new(Snapshot {
@@ -216,6 +222,7 @@ impl Session {
             events: events.clone(),
             scene: scene.clone(),
             speeds: Vec::new(),
+            metrics,
         };
         let thread = std::thread::Builder::new()
             .name(format!("session-{id}"))
@@ -288,6 +295,7 @@ struct Runner {
     events: broadcast::Sender<Event>,
     scene: Scene,
     speeds: Vec<f32>,
+    metrics: Arc<Metrics>,
 }
 
 impl Runner {
@@ -325,6 +333,7 @@ impl Runner {
                 continue;
             }
             let stats = self.world.step().clone();
+            self.metrics.observe_step(stats.stage_ms.total());
             rate.tick();
             if let WorldStatus::Diverged { reason, .. } = &stats.status {
                 self.set_state(SessionState::Failed, Some(reason.clone()));
@@ -353,6 +362,7 @@ impl Runner {
         s.step = self.world.step_count();
         s.time = self.world.time();
         s.particles = self.world.particle_count();
+        s.scene = self.scene.name.clone();
         s.params = self.world.params().clone();
         s.stats = self.world.stats().clone();
         s.steps_per_s = steps_per_s;
@@ -405,7 +415,8 @@ impl Runner {
                     SessionState::Paused => {
                         // Exactly `count` steps, here and now, then still paused.
                         for _ in 0..count {
-                            self.world.step();
+                            let ms = self.world.step().stage_ms.total();
+                            self.metrics.observe_step(ms);
                             if !matches!(self.world.status(), WorldStatus::Running) {
                                 break;
                             }

@@ -78,6 +78,7 @@ pub async fn stream(
         .with_field("viewers"));
     }
     let shutdown = state.shutdown.clone();
+    let metrics = state.metrics.clone();
     Ok(upgrade
         .protocols([proto::SUBPROTOCOL])
         .on_failed_upgrade({
@@ -87,7 +88,7 @@ pub async fn stream(
             }
         })
         .on_upgrade(move |socket| async move {
-            serve_viewer(socket, session.clone(), encoding, speed, shutdown).await;
+            serve_viewer(socket, session.clone(), encoding, speed, shutdown, metrics).await;
             session.viewers.fetch_sub(1, Ordering::SeqCst);
         }))
 }
@@ -98,7 +99,10 @@ async fn serve_viewer(
     encoding: Encoding,
     speed: bool,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
+    metrics: std::sync::Arc<super::metrics::Metrics>,
 ) {
+    let publish_every = u64::from(session.snapshot().options.publish_every.max(1));
+    let mut last_frame_step: Option<u64> = None;
     let (mut sink, mut incoming) = socket.split();
     let snapshot = session.snapshot();
     let container = session
@@ -139,9 +143,21 @@ async fn serve_viewer(
                     return;
                 }
                 let bytes = frames.borrow_and_update().clone();
-                if !bytes.is_empty() && sink.send(Message::Binary(bytes)).await.is_err() {
+                if bytes.is_empty() {
+                    continue;
+                }
+                let step = proto::FrameHeader::parse(&bytes).map(|h| h.step).ok();
+                // Frames published between the last one sent and this one were skipped.
+                let skipped = match (last_frame_step, step) {
+                    (Some(last), Some(now)) if now > last => ((now - last) / publish_every).saturating_sub(1),
+                    _ => 0,
+                };
+                last_frame_step = step.or(last_frame_step);
+                let size = bytes.len();
+                if sink.send(Message::Binary(bytes)).await.is_err() {
                     return;
                 }
+                metrics.observe_frame(size, skipped);
             }
             event = events.recv() => {
                 let message = match event {

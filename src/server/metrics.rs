@@ -1,0 +1,131 @@
+//! `GET /metrics`: counters in the Prometheus text format (version 0.0.4).
+//!
+//! Plain atomics, no registry crate: the handful of series below is all the server has, and
+//! the text format is a few lines to write.
+
+use std::fmt::Write as _;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use axum::extract::State;
+use axum::http::header;
+use axum::response::IntoResponse;
+
+use super::AppState;
+
+/// Upper bounds of the step-time histogram buckets, milliseconds.
+pub const STEP_MS_BUCKETS: [f64; 12] = [
+    1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0,
+];
+
+/// The server's counters, shared by the runners and the streams.
+#[derive(Default)]
+pub struct Metrics {
+    /// Steps taken by all sessions, ever.
+    pub steps: AtomicU64,
+    /// Step-time histogram: cumulative counts per bucket of [`STEP_MS_BUCKETS`].
+    step_buckets: [AtomicU64; STEP_MS_BUCKETS.len()],
+    /// Sum of step times, microseconds.
+    step_micros: AtomicU64,
+    /// Binary frames sent to viewers.
+    pub frames_sent: AtomicU64,
+    /// Published frames a viewer never got because a newer one replaced it first.
+    pub frames_skipped: AtomicU64,
+    /// Bytes of binary frames sent.
+    pub bytes_sent: AtomicU64,
+}
+
+impl Metrics {
+    /// Records one step of `ms` milliseconds.
+    pub fn observe_step(&self, ms: f64) {
+        self.steps.fetch_add(1, Ordering::Relaxed);
+        self.step_micros
+            .fetch_add((ms * 1e3).max(0.0) as u64, Ordering::Relaxed);
+        for (bucket, bound) in self.step_buckets.iter().zip(STEP_MS_BUCKETS) {
+            if ms <= bound {
+                bucket.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Records a frame sent to a viewer, `skipped` newer-than-seen frames after the last one.
+    pub fn observe_frame(&self, bytes: usize, skipped: u64) {
+        self.frames_sent.fetch_add(1, Ordering::Relaxed);
+        self.bytes_sent.fetch_add(bytes as u64, Ordering::Relaxed);
+        self.frames_skipped.fetch_add(skipped, Ordering::Relaxed);
+    }
+}
+
+/// The metrics page.
+pub async fn serve(State(state): State<AppState>) -> impl IntoResponse {
+    let m = &state.metrics;
+    let sessions = state.manager.all();
+    let viewers: u64 = sessions
+        .iter()
+        .map(|s| s.viewers.load(Ordering::Relaxed) as u64)
+        .sum();
+    let mut out = String::new();
+    let mut series = |name: &str, kind: &str, help: &str, value: u64| {
+        let _ = writeln!(
+            out,
+            "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}"
+        );
+    };
+    series(
+        "pbf_sessions",
+        "gauge",
+        "Sessions now.",
+        sessions.len() as u64,
+    );
+    series("pbf_viewers", "gauge", "Stream viewers now.", viewers);
+    series(
+        "pbf_steps_total",
+        "counter",
+        "Steps taken by all sessions.",
+        m.steps.load(Ordering::Relaxed),
+    );
+    series(
+        "pbf_frames_sent_total",
+        "counter",
+        "Binary frames sent to viewers.",
+        m.frames_sent.load(Ordering::Relaxed),
+    );
+    series(
+        "pbf_frames_skipped_total",
+        "counter",
+        "Published frames a slow viewer skipped.",
+        m.frames_skipped.load(Ordering::Relaxed),
+    );
+    series(
+        "pbf_bytes_sent_total",
+        "counter",
+        "Bytes of binary frames sent.",
+        m.bytes_sent.load(Ordering::Relaxed),
+    );
+    let _ = writeln!(
+        out,
+        "# HELP pbf_step_seconds Wall time of one step.\n# TYPE pbf_step_seconds histogram"
+    );
+    for (bucket, bound) in m.step_buckets.iter().zip(STEP_MS_BUCKETS) {
+        let _ = writeln!(
+            out,
+            "pbf_step_seconds_bucket{{le=\"{}\"}} {}",
+            bound / 1e3,
+            bucket.load(Ordering::Relaxed)
+        );
+    }
+    let count = m.steps.load(Ordering::Relaxed);
+    let _ = writeln!(out, "pbf_step_seconds_bucket{{le=\"+Inf\"}} {count}");
+    let _ = writeln!(
+        out,
+        "pbf_step_seconds_sum {}",
+        m.step_micros.load(Ordering::Relaxed) as f64 / 1e6
+    );
+    let _ = writeln!(out, "pbf_step_seconds_count {count}");
+    (
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
+        out,
+    )
+}
