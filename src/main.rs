@@ -66,6 +66,10 @@ struct ServeArgs {
     /// Largest request body, bytes.
     #[arg(long, env = "PBF_MAX_BODY_BYTES", default_value_t = ServerLimits::default().max_body_bytes)]
     max_body_bytes: usize,
+    /// An origin allowed to call the API cross-site (CORS); repeat or comma-separate. None by
+    /// default.
+    #[arg(long = "cors-origin", env = "PBF_CORS_ORIGINS", value_delimiter = ',')]
+    cors_origins: Vec<String>,
 }
 
 #[derive(clap::Args)]
@@ -154,6 +158,7 @@ fn serve(args: ServeArgs) -> Result<()> {
         },
         token: args.token.clone(),
         demo: !args.no_demo,
+        cors_origins: args.cors_origins.clone(),
     };
     let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
     runtime.block_on(async move {

@@ -567,3 +567,50 @@ async fn a_step_limit_finishes_the_session_and_reset_restarts_it() {
     assert_eq!(reset["scene"], "dam_break");
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cors_headers_only_for_configured_origins() {
+    let config = ServerConfig {
+        cors_origins: vec!["http://tuner.example".into()],
+        ..ServerConfig::default()
+    };
+    let server = TestServer::start(config).await;
+    let preflight = server
+        .http
+        .request(
+            reqwest::Method::OPTIONS,
+            format!("{}/sessions", server.base),
+        )
+        .header("Origin", "http://tuner.example")
+        .header("Access-Control-Request-Method", "POST")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(
+        preflight.headers()["access-control-allow-origin"],
+        "http://tuner.example"
+    );
+    let other = server
+        .http
+        .get(format!("{}/sessions", server.base))
+        .header("Origin", "http://elsewhere.example")
+        .send()
+        .await
+        .unwrap();
+    assert!(other.headers().get("access-control-allow-origin").is_none());
+    server.stop().await;
+    // Unconfigured: never a CORS header.
+    let server = TestServer::plain().await;
+    let response = server
+        .http
+        .get(format!("{}/sessions", server.base))
+        .header("Origin", "http://tuner.example")
+        .send()
+        .await
+        .unwrap();
+    assert!(response
+        .headers()
+        .get("access-control-allow-origin")
+        .is_none());
+    server.stop().await;
+}

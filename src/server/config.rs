@@ -37,4 +37,7 @@ pub struct ServerConfig {
     pub token: Option<String>,
     /// Start a demo honey session at boot.
     pub demo: bool,
+    /// Origins allowed to call the API from another site's page (CORS). None by default: the
+    /// viewer is served from the same origin and needs none.
+    pub cors_origins: Vec<String>,
 }

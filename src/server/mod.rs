@@ -8,6 +8,7 @@
 //!   one JSON error shape.
 
 pub mod config;
+pub mod cors;
 pub mod error;
 pub mod manager;
 pub mod metrics;
@@ -72,6 +73,7 @@ pub fn app(state: AppState) -> Router {
             )
         })
         .layer(DefaultBodyLimit::max(body_limit))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), cors::layer))
         .with_state(state)
 }
 
