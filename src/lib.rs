@@ -5,9 +5,10 @@
 //! - [`overrides`]: parameters given as a JSON subset over a base set.
 //! - [`bench`]: the dam-break benchmark behind `pbf-server bench`.
 //! - [`proto`]: the stream's wire types, binary particle frames and JSON messages (no I/O).
+//! - [`server`]: the axum app: REST, WebSocket, sessions on their own threads.
 //!
-//! The server (`server`) and recording (`record`) come next; see
-//! ARCHITECTURE.md for the layers and the rules between them.
+//! Recording (`record`) comes next; see ARCHITECTURE.md for the layers and the rules between
+//! them.
 
 pub mod bench;
 pub mod overrides;

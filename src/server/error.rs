@@ -5,6 +5,7 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::Serialize;
+use utoipa::ToSchema;
 
 use crate::overrides::OverrideError;
 use crate::sim::SimError;
@@ -22,17 +23,33 @@ pub struct ApiError {
     pub field: Option<String>,
 }
 
-#[derive(Serialize)]
-struct Body<'a> {
-    error: Inner<'a>,
+/// The JSON body of every error: `{"error": {"code", "message", "field"}}`. An `ApiError`
+/// answers with this very type, so the OpenAPI schema derived from it is the wire shape.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[schema(example = json!({"error": {
+    "code": "invalid_parameter",
+    "message": "iterations = 0 is out of range: allowed [1, 100]",
+    "field": "iterations"
+}}))]
+pub struct ErrorBody {
+    /// What went wrong.
+    pub error: ErrorDetail,
 }
 
-#[derive(Serialize)]
-struct Inner<'a> {
-    code: &'a str,
-    message: &'a str,
+/// The inside of an `ErrorBody`.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct ErrorDetail {
+    /// Machine-readable code: `malformed_json`, `unauthorized`, `not_found`,
+    /// `invalid_transition`, `body_too_large`, `invalid_body`, `invalid_parameter`,
+    /// `unknown_parameter`, `invalid_scene`, `unknown_preset`, `needs_reset`, `limit_reached`,
+    /// `unavailable`.
+    pub code: String,
+    /// For people: what is wrong and what is allowed.
+    pub message: String,
+    /// The offending field, when there is one; absent otherwise (never null).
     #[serde(skip_serializing_if = "Option::is_none")]
-    field: Option<&'a str>,
+    #[schema(nullable = false)]
+    pub field: Option<String>,
 }
 
 impl ApiError {
@@ -115,11 +132,11 @@ impl From<OverrideError> for ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        let body = Body {
-            error: Inner {
-                code: self.code,
-                message: &self.message,
-                field: self.field.as_deref(),
+        let body = ErrorBody {
+            error: ErrorDetail {
+                code: self.code.to_string(),
+                message: self.message,
+                field: self.field,
             },
         };
         (self.status, Json(body)).into_response()

@@ -185,7 +185,7 @@ fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
     description = "Builds a world from a preset or an inline scene, with any subset of the \
                    parameters over the preset's (Table 1 for an inline scene), and starts \
                    stepping it. An empty body is `{}`: a honey_drop session at realtime pace.",
-    request_body(content = Option<CreateSession>, description = "The session to create"),
+    request_body(content = CreateSession, description = "The session to create"),
     security((), ("bearer" = [])),
     responses(
         (status = 201, description = "Created and running", body = Snapshot,
@@ -437,7 +437,7 @@ pub async fn resume(
     description = "Exactly `count` steps, now, after which the session is still paused (or \
                    failed, when the world diverged). An empty body is one step.",
     params(("id" = String, Path, description = "Session id", example = "s1")),
-    request_body(content = Option<StepSession>, description = "How many steps"),
+    request_body(content = StepSession, description = "How many steps"),
     security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The session after the steps", body = Snapshot),
@@ -490,7 +490,7 @@ pub async fn step(
                    those given. A finished or failed session runs again; a paused one stays \
                    paused.",
     params(("id" = String, Path, description = "Session id", example = "s1")),
-    request_body(content = Option<ResetSession>,
+    request_body(content = ResetSession,
         description = "A new scene and/or parameters; empty for the session's own"),
     security((), ("bearer" = [])),
     responses(
