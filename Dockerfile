@@ -1,0 +1,69 @@
+# pbf-server in a container: built with the official Rust image, run on Debian slim as the
+# non-root user `pbf` (uid 10001). See docs/docker.md.
+#
+#   docker build -t pbf-server .
+#   docker run -p 8080:8080 -v pbf-data:/data -e PBF_TOKEN pbf-server
+
+# The toolchain the project is developed with (Cargo.toml's rust-version is the floor).
+ARG RUST_VERSION=1.95
+
+# ---- build ---------------------------------------------------------------------------------
+FROM rust:${RUST_VERSION}-bookworm AS build
+WORKDIR /src
+
+# Dependencies first, in a layer that changes only with Cargo.toml or Cargo.lock: build them
+# against stub sources (the [[bench]] target must exist for the manifest to load).
+COPY Cargo.toml Cargo.lock ./
+RUN mkdir -p src benches \
+    && echo 'fn main() {}' > src/main.rs \
+    && touch src/lib.rs \
+    && echo 'fn main() {}' > benches/solver.rs \
+    && cargo build --release --locked \
+    && rm -rf src benches
+
+# The real sources. COPY keeps the files' own modification times, which may be older than the
+# stubs' build: touch them so that cargo rebuilds the package instead of shipping the stub.
+COPY src ./src
+COPY benches ./benches
+RUN touch src/main.rs src/lib.rs \
+    && cargo build --release --locked --bin pbf-server \
+    && cp target/release/pbf-server /usr/local/bin/pbf-server
+
+# ---- run -----------------------------------------------------------------------------------
+FROM debian:bookworm-slim
+
+# curl for the health check only.
+# hadolint ignore=DL3008
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends curl \
+    && rm -rf /var/lib/apt/lists/*
+
+# A fixed uid and gid, so that a bind-mounted /data can be chowned to them (10001:10001).
+RUN groupadd --system --gid 10001 pbf \
+    && useradd --system --uid 10001 --gid pbf --home-dir /data --no-create-home \
+        --shell /usr/sbin/nologin pbf \
+    && mkdir -p /data \
+    && chown pbf:pbf /data
+
+COPY --from=build /usr/local/bin/pbf-server /usr/local/bin/pbf-server
+
+# Data lives in /data, the working directory: recordings (a later issue) will be written
+# there. A named volume starts with the image's /data, owned by pbf.
+WORKDIR /data
+VOLUME /data
+
+# The server reads PBF_BIND (and PBF_TOKEN, PBF_NO_DEMO, PBF_MAX_*); listen on every interface
+# of the container.
+ENV PBF_BIND=0.0.0.0:8080
+EXPOSE 8080
+
+USER 10001:10001
+
+# Shell form on purpose: the port follows PBF_BIND (sh expands ${PBF_BIND##*:}), so change the
+# port there, not with --bind.
+# hadolint ignore=DL3025
+HEALTHCHECK --interval=30s --timeout=3s --start-period=10s --retries=3 \
+    CMD curl -fsS "http://127.0.0.1:${PBF_BIND##*:}/healthz" || exit 1
+
+# Exec form: pbf-server is PID 1 and gets SIGTERM itself (it closes viewers and stops runners).
+ENTRYPOINT ["pbf-server"]
