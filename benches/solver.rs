@@ -1,5 +1,5 @@
-//! Criterion-style micro benchmarks (divan) of the solver: one dam-break sub-step and the grid
-//! with its neighbour lists, at 8k and 32k particles.
+//! Micro benchmarks (divan): one dam-break sub-step and the grid with its neighbour lists at
+//! 8k and 32k particles, and the stream's frame encoder at 128k.
 //!
 //! `cargo bench --bench solver`. The headline figures come from `pbf-server bench`.
 
@@ -45,5 +45,26 @@ fn grid_and_neighbour_lists(bencher: Bencher, particles: usize) {
     bencher.bench_local(|| {
         grid.build(&positions, h);
         lists.build(&grid, &positions, h);
+    });
+}
+
+#[divan::bench(args = ["f32", "q16", "f32+speed", "q16+speed"], sample_count = 30)]
+fn encode_frame_128k(bencher: Bencher, variant: &str) {
+    let world = dam_break(128_000);
+    let speeds: Vec<f32> = world.velocities().iter().map(|v| v.length()).collect();
+    let encoding = if variant.starts_with("q16") {
+        pbf_server::proto::Encoding::Q16
+    } else {
+        pbf_server::proto::Encoding::F32
+    };
+    let channel = variant.ends_with("speed").then_some(&speeds[..]);
+    bencher.bench_local(|| {
+        pbf_server::proto::encode(
+            world.step_count(),
+            world.time(),
+            world.positions(),
+            channel,
+            encoding,
+        )
     });
 }

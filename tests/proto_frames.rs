@@ -3,8 +3,6 @@
 //! spec's worked examples), round trips and their error bounds, every `FrameError` from a
 //! crafted input, empty and degenerate frames, frame sizes, and the JSON messages' `type` tags.
 
-use std::time::Instant;
-
 use glam::Vec3A;
 use pbf_server::proto::frame::{
     decode, encode, frame_len, Encoding, FrameError, FrameHeader, ParseEncodingError, HEADER_LEN,
@@ -740,41 +738,4 @@ fn a_stats_message_from_step_statistics() {
 fn protocol_constants() {
     assert_eq!(PROTOCOL_VERSION, 1);
     assert_eq!(SUBPROTOCOL, "pbf.v1");
-}
-
-// ---------------------------------------------------------------------------------------------
-// Cost (prints figures; asserts nothing about time)
-// ---------------------------------------------------------------------------------------------
-
-/// Frame sizes and median encode and decode times at 128k particles. Run with
-/// `cargo test --release --test proto_frames -- --ignored --nocapture`.
-#[test]
-#[ignore = "prints timings; run by hand"]
-fn encode_cost_at_128k() {
-    let n = 128 * 1024;
-    let (positions, speeds) = cloud(n);
-    let median = |f: &mut dyn FnMut() -> usize| {
-        let mut times: Vec<f64> = (0..41)
-            .map(|_| {
-                let start = Instant::now();
-                std::hint::black_box(f());
-                start.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
-        times.sort_by(f64::total_cmp);
-        times[times.len() / 2]
-    };
-    for encoding in Encoding::ALL {
-        for speed in [false, true] {
-            let channel = speed.then_some(&speeds[..]);
-            let bytes = encode(1, 0.016, &positions, channel, encoding);
-            let enc = median(&mut || encode(1, 0.016, &positions, channel, encoding).len());
-            let dec = median(&mut || decode(&bytes).unwrap().positions.len());
-            println!(
-                "{n} particles, {encoding}, speed {speed}: {} bytes ({:.2} MiB), encode {enc:.3} ms, decode {dec:.3} ms",
-                bytes.len(),
-                bytes.len() as f64 / (1024.0 * 1024.0)
-            );
-        }
-    }
 }
