@@ -21,10 +21,12 @@ RUN mkdir -p src benches \
     && cargo build --release --locked \
     && rm -rf src benches
 
-# The real sources. COPY keeps the files' own modification times, which may be older than the
-# stubs' build: touch them so that cargo rebuilds the package instead of shipping the stub.
+# The real sources, and proto/ whose schemas the server embeds (include_str!). COPY keeps the
+# files' own modification times, which may be older than the stubs' build: touch the crate
+# roots so that cargo rebuilds the package instead of shipping the stub.
 COPY src ./src
 COPY benches ./benches
+COPY proto ./proto
 RUN touch src/main.rs src/lib.rs \
     && cargo build --release --locked --bin pbf-server \
     && cp target/release/pbf-server /usr/local/bin/pbf-server
