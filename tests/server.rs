@@ -565,6 +565,12 @@ async fn a_step_limit_finishes_the_session_and_reset_restarts_it() {
     assert_eq!(status, StatusCode::OK, "{reset}");
     assert_eq!(reset["particles"], 1000);
     assert_eq!(reset["scene"], "dam_break");
+    // A count without a scene says what it needs instead of being ignored.
+    let (status, body) = server
+        .post(&format!("/sessions/{id}/reset"), json!({"particles": 2000}))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(error_shape(&body).1, Some("particles"));
     server.stop().await;
 }
 

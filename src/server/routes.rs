@@ -520,7 +520,15 @@ pub async fn reset(
 ) -> Result<Json<Snapshot>, ApiError> {
     authorize(&state, &headers)?;
     let session = state.manager.get(&id)?;
-    let replacement = if body.scene.is_some() || body.params.is_some() || body.particles.is_some() {
+    if body.particles.is_some() && body.scene.is_none() {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_body",
+            "particles needs a scene: give the preset to fill, e.g. {\"scene\": \"dam_break\", \"particles\": 32000}",
+        )
+        .with_field("particles"));
+    }
+    let replacement = if body.scene.is_some() || body.params.is_some() {
         let (scene, base) = match &body.scene {
             Some(spec) => resolve_scene(Some(spec), body.particles)?,
             None => (
