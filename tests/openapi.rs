@@ -152,6 +152,7 @@ fn expected_routes() -> BTreeMap<&'static str, BTreeSet<&'static str>> {
         ("/api/v1/sessions", &["get", "post"][..]),
         ("/api/v1/sessions/{id}", &["get", "delete"]),
         ("/api/v1/sessions/{id}/params", &["patch"]),
+        ("/api/v1/sessions/{id}/options", &["patch"]),
         ("/api/v1/sessions/{id}/pause", &["post"]),
         ("/api/v1/sessions/{id}/resume", &["post"]),
         ("/api/v1/sessions/{id}/step", &["post"]),
@@ -159,6 +160,7 @@ fn expected_routes() -> BTreeMap<&'static str, BTreeSet<&'static str>> {
         ("/api/v1/sessions/{id}/stream", &["get"]),
         ("/api/v1/healthz", &["get"]),
         ("/api/v1/openapi.json", &["get"]),
+        ("/api/v1/presets", &["get"]),
         ("/healthz", &["get"]),
     ]
     .into_iter()

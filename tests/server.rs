@@ -446,6 +446,13 @@ async fn the_token_guards_mutating_routes_and_the_stream() {
         .patch(&format!("/sessions/{id}/params"), json!({"xsph": 0.1}))
         .await;
     assert_eq!(status, StatusCode::UNAUTHORIZED);
+    let (status, _) = server
+        .patch(
+            &format!("/sessions/{id}/options"),
+            json!({"pace": "realtime"}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
     let response = server
         .http
         .delete(format!("{}/sessions/{id}", server.base))
@@ -618,5 +625,122 @@ async fn cors_headers_only_for_configured_origins() {
         .headers()
         .get("access-control-allow-origin")
         .is_none());
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_viewer_is_served_from_the_binary_with_a_same_origin_policy() {
+    let server = TestServer::plain().await;
+    let origin = server.base.trim_end_matches("/api/v1").to_string();
+    let page = server.http.get(format!("{origin}/")).send().await.unwrap();
+    assert_eq!(page.status(), StatusCode::OK);
+    assert_eq!(page.headers()["content-type"], "text/html; charset=utf-8");
+    let policy = page.headers()["content-security-policy"]
+        .to_str()
+        .unwrap()
+        .to_string();
+    assert!(policy.contains("default-src 'self'"), "{policy}");
+    let html = page.text().await.unwrap();
+    assert!(html.contains(r#"<script type="module" src="/js/main.js">"#));
+    // Every embedded file is served with its type; the page's modules are among them.
+    for asset in server::web::ASSETS {
+        let response = server
+            .http
+            .get(format!("{origin}/{}", asset.path))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(response.status(), StatusCode::OK, "{}", asset.path);
+        assert_eq!(response.headers()["content-type"], asset.content_type);
+        assert_eq!(response.bytes().await.unwrap().len(), asset.bytes.len());
+    }
+    // Anything else is the API's JSON 404, a write to a file too.
+    for path in ["/js/nope.js", "/../Cargo.toml", "/api/v2/sessions"] {
+        let response = server
+            .http
+            .get(format!("{origin}{path}"))
+            .send()
+            .await
+            .unwrap();
+        let (status, body) = read(response).await;
+        assert_eq!(status, StatusCode::NOT_FOUND, "{path}");
+        assert_eq!(error_shape(&body).0, "not_found");
+    }
+    let response = server
+        .http
+        .post(format!("{origin}/js/main.js"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::NOT_FOUND);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn presets_are_listed_with_their_parameters() {
+    let server = TestServer::plain().await;
+    let (status, presets) = server.get("/presets").await;
+    assert_eq!(status, StatusCode::OK);
+    let names: Vec<&str> = presets
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["report2018", "dam_break", "honey_drop"]);
+    let report = &presets[0];
+    assert_eq!(report["particles"], 512);
+    assert_eq!(report["params"]["iterations"], 10);
+    assert!(!report["description"].as_str().unwrap().is_empty());
+    // A session created from a preset starts with the listed parameters.
+    let id = server.session(json!({"scene": "dam_break"})).await;
+    let (_, session) = server.get(&format!("/sessions/{id}")).await;
+    assert_eq!(session["params"], presets[1]["params"]);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn options_change_the_pace_and_the_step_limit_of_a_running_session() {
+    let server = TestServer::plain().await;
+    let id = server.session(json!({})).await;
+    let path = format!("/sessions/{id}/options");
+    let (status, session) = server
+        .patch(&path, json!({"pace": "realtime", "publish_every": 3}))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{session}");
+    assert_eq!(session["options"]["pace"], "realtime");
+    assert_eq!(session["options"]["publish_every"], 3);
+    assert_eq!(session["options"]["max_steps"], Value::Null);
+    // Realtime: about 60 steps per second of wall time, not thousands.
+    let (_, before) = server.get(&format!("/sessions/{id}")).await;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let (_, after) = server.get(&format!("/sessions/{id}")).await;
+    let advanced = after["step"].as_u64().unwrap() - before["step"].as_u64().unwrap();
+    assert!(advanced <= 60, "{advanced} steps in 0.5 s at realtime pace");
+    // A limit below the step taken finishes the session at once; null removes it.
+    let (status, session) = server.patch(&path, json!({"max_steps": 1})).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(session["state"], "finished");
+    assert_eq!(session["options"]["max_steps"], 1);
+    assert_eq!(
+        session["options"]["publish_every"], 3,
+        "untouched fields stay"
+    );
+    let (_, session) = server.patch(&path, json!({"max_steps": null})).await;
+    assert_eq!(session["options"]["max_steps"], Value::Null);
+    // Mistakes name their field.
+    for (body, field) in [
+        (json!({"publish_every": 0}), "publish_every"),
+        (json!({"pace": "warp"}), "pace"),
+        (json!({"speed": 2}), "speed"),
+    ] {
+        let (status, error) = server.patch(&path, body.clone()).await;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+        assert_eq!(error_shape(&error).1, Some(field), "{body}: {error}");
+    }
+    let (status, _) = server
+        .patch("/sessions/nope/options", json!({"pace": "max"}))
+        .await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
     server.stop().await;
 }

@@ -862,3 +862,34 @@ pub unsafe trait Raw {}"#;
     assert!(has_inner_docs("\n#![allow(dead_code)]\n//! Docs.\n"));
     assert!(!has_inner_docs("use x;\n//! Late.\n"));
 }
+
+/// (g) Every file of the viewer is embedded: one missing from `server::web::ASSETS` would work
+/// from a checkout (nothing serves web/ from disk) and 404 from a released binary, or the
+/// reverse. Listed files must exist, or the build fails on `include_bytes!` already.
+#[test]
+fn every_viewer_file_is_embedded() {
+    fn collect(dir: &Path, out: &mut Vec<String>, web: &Path) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                collect(&path, out, web);
+            } else {
+                let rel = path.strip_prefix(web).unwrap();
+                out.push(rel.to_string_lossy().replace('\\', "/"));
+            }
+        }
+    }
+    let web = root().join("web");
+    let mut on_disk = Vec::new();
+    collect(&web, &mut on_disk, &web);
+    on_disk.sort();
+    let mut embedded: Vec<String> = pbf_server::server::web::ASSETS
+        .iter()
+        .map(|a| a.path.to_string())
+        .collect();
+    embedded.sort();
+    assert_eq!(
+        on_disk, embedded,
+        "web/ and server::web::ASSETS must list the same files"
+    );
+}

@@ -5,7 +5,7 @@
 //! # Layout
 //! - `config`: limits and token. `manager`: sessions by id. `session`: the runner thread, its
 //!   commands and its published frames. `routes`: REST. `stream`: the WebSocket. `error`: the
-//!   one JSON error shape.
+//!   one JSON error shape. `presets`: the scene presets. `web`: the embedded browser viewer.
 
 pub mod config;
 pub mod cors;
@@ -13,15 +13,16 @@ pub mod error;
 pub mod manager;
 pub mod metrics;
 pub mod openapi;
+pub mod presets;
 pub mod routes;
 pub mod session;
 pub mod stream;
+pub mod web;
 
 use std::future::Future;
 use std::sync::Arc;
 
 use axum::extract::DefaultBodyLimit;
-use axum::response::Html;
 use axum::routing::{get, patch, post};
 use axum::Router;
 use tokio::net::TcpListener;
@@ -53,40 +54,27 @@ pub fn app(state: AppState) -> Router {
         .route("/sessions", post(routes::create).get(routes::list))
         .route("/sessions/{id}", get(routes::get).delete(routes::delete))
         .route("/sessions/{id}/params", patch(routes::patch_params))
+        .route("/sessions/{id}/options", patch(routes::set_options))
         .route("/sessions/{id}/pause", post(routes::pause))
         .route("/sessions/{id}/resume", post(routes::resume))
         .route("/sessions/{id}/step", post(routes::step))
         .route("/sessions/{id}/reset", post(routes::reset))
         .route("/sessions/{id}/stream", get(stream::stream))
+        .route("/presets", get(presets::list))
         .route("/openapi.json", get(openapi::serve))
         .route("/healthz", get(routes::healthz));
     Router::new()
         .nest("/api/v1", api)
         .route("/healthz", get(routes::healthz))
         .route("/metrics", get(metrics::serve))
-        .route("/", get(index))
-        .fallback(|| async {
-            error::ApiError::new(
-                axum::http::StatusCode::NOT_FOUND,
-                "not_found",
-                "no such route; the API is under /api/v1",
-            )
-        })
+        .route("/", get(web::index))
+        .fallback(web::file_or_not_found)
         .layer(DefaultBodyLimit::max(body_limit))
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
             cors::layer,
         ))
         .with_state(state)
-}
-
-async fn index() -> Html<&'static str> {
-    Html(
-        "<!doctype html><meta charset=utf-8><link rel=icon href=\"data:,\"><title>pbf-server</title>\
-         <h1>pbf-server</h1><p>The viewer is not built yet. The API is under \
-         <a href=\"/api/v1/sessions\">/api/v1/sessions</a>; particles stream from \
-         <code>/api/v1/sessions/{id}/stream</code> (WebSocket, subprotocol pbf.v1).</p>",
-    )
 }
 
 /// Serves on `listener` until `shutdown` resolves; then closes every viewer with a close

@@ -33,7 +33,7 @@ use utoipa::openapi::{Ref, RefOr};
 use utoipa::{Modify, OpenApi};
 
 use super::error::ErrorBody;
-use super::routes;
+use super::{presets, routes};
 use crate::proto::Encoding;
 use crate::sim::Preset;
 
@@ -61,10 +61,12 @@ const SCENE_SCHEMA: &str = include_str!("../../proto/scene.schema.json");
         routes::get,
         routes::delete,
         routes::patch_params,
+        routes::set_options,
         routes::pause,
         routes::resume,
         routes::step,
         routes::reset,
+        presets::list,
         stream,
         api_healthz,
         serve,

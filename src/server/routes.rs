@@ -50,10 +50,18 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
 fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     let value: Value =
         serde_json::from_slice(bytes).map_err(|e| ApiError::bad_json(format!("not JSON: {e}")))?;
-    serde_json::from_value(value).map_err(|e| {
-        let message = e.to_string();
-        let field = message.split('`').nth(1).map(str::to_string);
-        let mut error = ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_body", message);
+    // The path tells which field was wrong even when serde's message does not name it (an
+    // unknown enum variant names only the value).
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner().to_string();
+        let field = match inner.strip_prefix("unknown field `") {
+            // An unknown field is reported at its parent; name the field itself.
+            Some(rest) => rest.split('`').next().map(str::to_string),
+            None if path != "." => Some(path),
+            None => None,
+        };
+        let mut error = ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_body", inner);
         error.field = field;
         error
     })
@@ -101,6 +109,41 @@ pub struct ResetSession {
     #[serde(default)]
     #[schema(schema_with = super::openapi::sim_params)]
     pub params: Option<Value>,
+}
+
+/// `PATCH /sessions/{id}/options` body: the fields to change, the others stay.
+#[derive(Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SetOptions {
+    /// Realtime or max.
+    #[serde(default)]
+    pub pace: Option<Pace>,
+    /// Publish every k steps, [1, 1000].
+    #[serde(default)]
+    #[schema(minimum = 1, maximum = 1000)]
+    pub publish_every: Option<u32>,
+    /// Stop after this many steps in all (`null` removes the limit; absent keeps it).
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = Option<u64>)]
+    pub max_steps: Option<Option<u64>>,
+}
+
+/// Tells an explicit `null` (Some(None)) from an absent field (None, by `default`).
+fn present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<u64>>, D::Error> {
+    Option::<u64>::deserialize(d).map(Some)
+}
+
+/// `publish_every` within [1, 1000], or the 422 that names it.
+fn check_publish_every(publish_every: u32) -> Result<u32, ApiError> {
+    if (1..=1000).contains(&publish_every) {
+        return Ok(publish_every);
+    }
+    Err(ApiError::new(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "invalid_parameter",
+        format!("publish_every = {publish_every} is out of range: allowed [1, 1000]"),
+    )
+    .with_field("publish_every"))
 }
 
 /// `POST /sessions/{id}/step` body.
@@ -222,15 +265,7 @@ pub async fn create(
         Some(overrides) => overrides::apply(&base, overrides)?,
         None => base,
     };
-    let publish_every = body.publish_every.unwrap_or(1);
-    if !(1..=1000).contains(&publish_every) {
-        return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "invalid_parameter",
-            format!("publish_every = {publish_every} is out of range: allowed [1, 1000]"),
-        )
-        .with_field("publish_every"));
-    }
+    let publish_every = check_publish_every(body.publish_every.unwrap_or(1))?;
     let options = RunOptions {
         pace: body.pace,
         publish_every,
@@ -370,6 +405,53 @@ pub async fn patch_params(
     Ok(Json(
         session
             .ask(|reply| Command::SetParams(params, reply))
+            .await?,
+    ))
+}
+
+/// `PATCH /api/v1/sessions/{id}/options`.
+#[utoipa::path(
+    patch,
+    path = "/api/v1/sessions/{id}/options",
+    tag = "sessions",
+    summary = "Change how a session runs",
+    description = "Pace (`realtime` or `max`), `publish_every` and `max_steps`, from the next \
+                   step on. Fields left out keep their value. Reaching a lowered `max_steps` \
+                   finishes a running session.",
+    params(("id" = String, Path, description = "Session id", example = "s1")),
+    request_body(content = SetOptions, description = "The options to change"),
+    security((), ("bearer" = [])),
+    responses(
+        (status = 200, description = "The session with its new options", body = Snapshot),
+        (status = 400, description = "The body is not JSON (`bad_json`)", body = ErrorBody),
+        (status = 401, description = "A token is required and the right one did not come \
+                                      (`unauthorized`)", body = ErrorBody),
+        (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
+        (status = 409, description = "The session's runner has stopped (`invalid_transition`)",
+            body = ErrorBody),
+        (status = 413, description = "The body is larger than `--max-body-bytes` \
+                                      (`body_too_large`)", body = ErrorBody),
+        (status = 422, description = "An unknown field or a wrong value (`invalid_body`, \
+                                      `invalid_parameter`); `field` names it", body = ErrorBody)
+    )
+)]
+pub async fn set_options(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    JsonBody(body): JsonBody<SetOptions>,
+) -> Result<Json<Snapshot>, ApiError> {
+    authorize(&state, &headers)?;
+    let session = state.manager.get(&id)?;
+    let current = session.snapshot().options;
+    let options = RunOptions {
+        pace: body.pace.unwrap_or(current.pace),
+        publish_every: check_publish_every(body.publish_every.unwrap_or(current.publish_every))?,
+        max_steps: body.max_steps.unwrap_or(current.max_steps),
+    };
+    Ok(Json(
+        session
+            .ask(|reply| Command::SetOptions(options, reply))
             .await?,
     ))
 }

@@ -104,6 +104,7 @@ pub(crate) enum Command {
     Resume(Reply),
     Step(u64, Reply),
     Reset(Option<(Scene, SimParams)>, Reply),
+    SetOptions(RunOptions, Reply),
     Shutdown,
 }
 
@@ -367,6 +368,7 @@ impl Runner {
         s.stats = self.world.stats().clone();
         s.steps_per_s = steps_per_s;
         s.lag_s = lag_s;
+        s.options = self.options;
     }
 
     fn set_state(&mut self, state: SessionState, reason: Option<String>) {
@@ -449,6 +451,22 @@ impl Runner {
                     Err(e) => Err(e.into()),
                 };
                 (reply, outcome)
+            }
+            Command::SetOptions(options, reply) => {
+                if options.pace != self.options.pace {
+                    // Realtime pacing counts from now, not from when the session last ran
+                    // realtime (which would make it race to catch up).
+                    *clock = Clock::new(self.world.time());
+                }
+                self.options = options;
+                if options
+                    .max_steps
+                    .is_some_and(|max| self.world.step_count() >= max)
+                    && self.state == SessionState::Running
+                {
+                    self.set_state(SessionState::Finished, None);
+                }
+                (reply, Ok(()))
             }
             Command::Shutdown => return,
         };

@@ -42,6 +42,23 @@ impl Preset {
             })
     }
 
+    /// One sentence for people choosing a preset (the viewer's create form shows it).
+    pub fn description(self) -> &'static str {
+        match self {
+            Preset::Report2018 => {
+                "The report's scene: an 8 x 8 x 8 block falling into an open box, Table 1 \
+                 parameters."
+            }
+            Preset::DamBreak => {
+                "A 1 m water column collapsing across a tank: the benchmark scene (spacing \
+                 0.05 m, 4 iterations)."
+            }
+            Preset::HoneyDrop => {
+                "A block of honey falling into a glass box (heavy XSPH smoothing): the demo."
+            }
+        }
+    }
+
     /// Particles the preset holds when no count is asked for.
     pub fn default_particles(self) -> usize {
         match self {

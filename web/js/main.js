@@ -1,0 +1,305 @@
+// The viewer: wires the session bar, the stream, the 3D view, the controls and the overlay.
+//
+// State lives here; the other modules are views of it. `window.pbfViewer` exposes a read-only
+// summary for the browser tests (tests/browser/viewer.test.mjs) and for people at the console.
+
+import { Api, ApiError } from './api.js';
+import { OrbitCamera } from './camera.js';
+import { Renderer } from './renderer.js';
+import { CreateForm, SessionBar } from './sessions.js';
+import { FrameCounter, StatsOverlay } from './stats.js';
+import { SessionStream } from './stream.js';
+import { TuningPanel } from './tuning.js';
+
+/** How often the session list (and the selected session's snapshot) is refreshed, ms. */
+const POLL_MS = 1000;
+/** How often the overlay is redrawn, ms (the stream's stats come at most 10 per second). */
+const OVERLAY_MS = 250;
+
+const $ = (selector) => document.querySelector(selector);
+
+const token = tokenFromPage();
+const api = new Api(`${location.origin}/api/v1`, token);
+const camera = new OrbitCamera();
+const frames = new FrameCounter();
+const overlay = new StatsOverlay($('#stats'));
+
+const state = {
+  sessionId: null,
+  snapshot: null,
+  hello: null,
+  stats: null,
+  connection: { state: 'idle', detail: '' },
+  stream: null,
+  encoding: 'f32',
+  colour: 'honey',
+  frameCount: 0,
+  lastFrameStep: null,
+  draws: [],
+  errors: [],
+};
+
+let renderer = null;
+let tuning = null;
+let bar = null;
+
+window.pbfViewer = {
+  get sessionId() { return state.sessionId; },
+  get connection() { return state.connection.state; },
+  get framesReceived() { return state.stream?.framesReceived ?? 0; },
+  get lastFrameStep() { return state.lastFrameStep; },
+  get particles() { return state.frameCount; },
+  get encoding() { return state.encoding; },
+  get errors() { return [...state.errors]; },
+  /** Counts drawn, honey-coloured and central honey pixels of the canvas (see renderer.js). */
+  census: () => renderer?.pixelCensus() ?? null,
+  ready: false,
+};
+
+main().catch((error) => {
+  notice(`The viewer could not start: ${error.message}`, true);
+  state.errors.push(error.message);
+  console.error(error);
+});
+
+async function main() {
+  try {
+    renderer = new Renderer($('#view'));
+  } catch (error) {
+    notice(`${error.message}: the 3D view needs a browser with WebGL2 (current Chromium, Firefox or Safari).`, true);
+    throw error;
+  }
+  camera.attach($('#view'));
+  requestAnimationFrame(draw);
+
+  const [openapi, presets] = await Promise.all([api.openapi(), api.presets()]);
+  const schema = openapi.components.schemas.SimParams;
+  tuning = new TuningPanel($('#tuning'), schema, (patch) => api.patchParams(state.sessionId, patch));
+  bar = new SessionBar($('#sessions'), { select, remove });
+  const form = new CreateForm($('#create'), presets, schema, async (body) => {
+    const session = await api.createSession(body);
+    await refreshSessions();
+    select(session.id);
+    return session;
+  });
+  $('#new-session').addEventListener('click', () => form.open());
+  wireControls();
+
+  await refreshSessions();
+  const wanted = decodeURIComponent(location.hash.slice(1));
+  const sessions = state.sessions ?? [];
+  const first = sessions.find((s) => s.id === wanted) ?? sessions[0];
+  if (first) select(first.id);
+  else notice('No session yet: create one with "New session".');
+  setInterval(() => refreshSessions().catch(() => {}), POLL_MS);
+  setInterval(updateOverlay, OVERLAY_MS);
+  window.pbfViewer.ready = true;
+}
+
+/** Reads `?token=` (then keeps it for this tab, off the address bar). */
+function tokenFromPage() {
+  const url = new URL(location.href);
+  const fromUrl = url.searchParams.get('token');
+  if (fromUrl) {
+    sessionStorage.setItem('pbf-token', fromUrl);
+    url.searchParams.delete('token');
+    history.replaceState(null, '', url);
+    return fromUrl;
+  }
+  return sessionStorage.getItem('pbf-token');
+}
+
+async function refreshSessions() {
+  let sessions;
+  try {
+    sessions = await api.listSessions();
+  } catch (error) {
+    state.connection = { state: 'offline', detail: error.message };
+    return;
+  }
+  state.sessions = sessions;
+  bar.selected = state.sessionId;
+  bar.update(sessions);
+  const current = sessions.find((s) => s.id === state.sessionId);
+  if (current) {
+    state.snapshot = current;
+    showSessionState();
+  }
+}
+
+function select(id) {
+  if (state.sessionId === id && state.stream) return;
+  state.stream?.close();
+  state.sessionId = id;
+  state.snapshot = state.sessions?.find((s) => s.id === id) ?? null;
+  state.hello = null;
+  state.stats = null;
+  state.lastFrameStep = null;
+  frames.reset();
+  camera.userMoved = false;
+  history.replaceState(null, '', `#${encodeURIComponent(id)}`);
+  $('#session-name').textContent = id;
+  bar.selected = id;
+  if (state.sessions) bar.update(state.sessions);
+  showSessionState();
+  openStream();
+}
+
+function openStream() {
+  const id = state.sessionId;
+  state.stream = new SessionStream(
+    () => api.streamUrl(id, { encoding: state.encoding, speed: state.colour === 'speed' }),
+    async () => {
+      try {
+        await api.getSession(id);
+        return true;
+      } catch (error) {
+        if (error instanceof ApiError && error.status === 404) return false;
+        throw error;
+      }
+    },
+    {
+      onHello(hello) {
+        state.hello = hello;
+        renderer.setContainer(hello.container);
+        renderer.radius = hello.params.particle_spacing / 2;
+        const [min, max] = [hello.container.min, hello.container.max];
+        // Top of the speed colours: the speed of a fall from the top of the walls, sqrt(2 g H).
+        const g = Math.hypot(...hello.params.gravity);
+        renderer.speedRange = Math.max(Math.sqrt(2 * g * (max[1] - min[1])), 0.1);
+        showLegend();
+        if (!camera.userMoved) camera.frame(min, max);
+        tuning.setParams(hello.params);
+        notice('');
+      },
+      onFrame(frame) {
+        renderer.setFrame(frame);
+        state.frameCount = frame.count;
+        state.lastFrameStep = frame.step;
+        frames.add(frame.step, state.snapshot?.options?.publish_every ?? 1);
+      },
+      onMessage(message) {
+        if (message.type === 'stats') state.stats = message;
+        else if (message.type === 'params') tuning.setParams(message.params);
+        else if (message.type === 'state') {
+          if (state.snapshot) {
+            state.snapshot.state = message.state;
+            state.snapshot.reason = message.reason ?? null;
+          }
+          if (message.state === 'running') frames.lastStep = null; // A reset restarts the steps.
+          showSessionState();
+        } else if (message.type === 'error') {
+          sessionMessage(`${message.code}: ${message.message}`);
+        }
+      },
+      onStatus(status) {
+        state.connection = status;
+      },
+      onGone(reason) {
+        notice(`Session ${id} is gone (${reason}).`);
+        state.stream = null;
+        refreshSessions();
+      },
+    },
+  );
+}
+
+async function remove(id) {
+  try {
+    await api.deleteSession(id);
+  } catch (error) {
+    sessionMessage(error.message);
+    return;
+  }
+  if (state.sessionId === id) {
+    state.stream?.close();
+    state.stream = null;
+    state.sessionId = null;
+    renderer.count = 0;
+  }
+  await refreshSessions();
+  if (!state.sessionId && state.sessions?.length) select(state.sessions[0].id);
+}
+
+function wireControls() {
+  const act = async (call) => {
+    sessionMessage('');
+    if (!state.sessionId) return;
+    try {
+      state.snapshot = await call(state.sessionId);
+      showSessionState();
+    } catch (error) {
+      sessionMessage(error.message);
+    }
+  };
+  $('#play').addEventListener('click', () => act((id) => (state.snapshot?.state === 'running' ? api.pause(id) : api.resume(id))));
+  $('#step').addEventListener('click', () => act((id) => api.step(id, 1)));
+  $('#reset').addEventListener('click', () => act((id) => api.reset(id)));
+  $('#pace').addEventListener('change', (event) => act((id) => api.setOptions(id, { pace: event.target.value })));
+  $('#encoding').addEventListener('change', (event) => {
+    state.encoding = event.target.value;
+    state.stream?.reconnect();
+  });
+  $('#colour').addEventListener('change', (event) => {
+    state.colour = event.target.value;
+    renderer.colourMode = state.colour;
+    showLegend();
+    // The speed channel is only sent to viewers that ask for it.
+    state.stream?.reconnect();
+  });
+  window.addEventListener('keydown', (event) => {
+    if (event.target.closest('input, select, textarea, dialog')) return;
+    if (event.key === ' ') {
+      event.preventDefault();
+      $('#play').click();
+    } else if (event.key === '.') {
+      $('#step').click();
+    }
+  });
+}
+
+function showSessionState() {
+  const s = state.snapshot;
+  const running = s?.state === 'running';
+  $('#play').textContent = running ? 'Pause' : 'Play';
+  $('#play').disabled = !s || !['running', 'paused'].includes(s.state);
+  $('#step').disabled = s?.state !== 'paused';
+  $('#reset').disabled = !s;
+  if (s?.options) $('#pace').value = s.options.pace;
+}
+
+function showLegend() {
+  const legend = $('#colour-legend');
+  legend.hidden = state.colour !== 'speed';
+  legend.textContent = `0 m/s (violet) to ${renderer.speedRange.toFixed(1)} m/s (yellow), the speed of a fall from the top of the walls`;
+}
+
+function updateOverlay() {
+  const now = performance.now();
+  while (state.draws.length && now - state.draws[0] > 1000) state.draws.shift();
+  overlay.update({
+    connection: state.connection,
+    stats: state.stats,
+    snapshot: state.snapshot,
+    frames,
+    frameCount: state.frameCount,
+    drawRate: state.draws.length,
+  });
+}
+
+function draw() {
+  renderer.draw(camera);
+  state.draws.push(performance.now());
+  requestAnimationFrame(draw);
+}
+
+function notice(text, isError = false) {
+  const element = $('#notice');
+  element.textContent = text;
+  element.hidden = !text;
+  element.classList.toggle('error', isError);
+}
+
+function sessionMessage(text) {
+  $('#session-message').textContent = text;
+}

@@ -1,0 +1,127 @@
+// One session's WebSocket stream (proto/PROTOCOL.md): hello, binary frames, text messages.
+// Reconnects by itself with exponential backoff until it is closed or the session is gone.
+
+import { decodeFrame } from './frame.js';
+
+/** Backoff between reconnection attempts, ms: doubles from the first to the last. */
+const BACKOFF_FIRST_MS = 250;
+const BACKOFF_LAST_MS = 8000;
+
+/**
+ * A stream that keeps itself connected.
+ *
+ * Callbacks (all optional): onHello(hello), onFrame(frame), onMessage(message) for every text
+ * message after hello, onStatus({state, detail}) where state is 'connecting', 'open',
+ * 'retrying' or 'closed', and onGone(reason) when the session no longer exists (no retry).
+ */
+export class SessionStream {
+  /**
+   * @param {() => string} urlFor builds the WebSocket URL (called at every attempt, so a
+   *   changed encoding or token applies at the next connect)
+   * @param {() => Promise<boolean>} exists whether the session still exists (asked after a
+   *   failed connection, to stop retrying a deleted session)
+   */
+  constructor(urlFor, exists, callbacks = {}) {
+    this.urlFor = urlFor;
+    this.exists = exists;
+    this.callbacks = callbacks;
+    this.socket = null;
+    this.closed = false;
+    this.attempt = 0;
+    this.timer = null;
+    /** Frames received on this stream (all connections), and decode failures. */
+    this.framesReceived = 0;
+    this.badFrames = 0;
+    this.connect();
+  }
+
+  status(state, detail = '') {
+    this.callbacks.onStatus?.({ state, detail });
+  }
+
+  connect() {
+    if (this.closed) return;
+    this.status(this.attempt === 0 ? 'connecting' : 'retrying', `attempt ${this.attempt + 1}`);
+    const socket = new WebSocket(this.urlFor(), 'pbf.v1');
+    socket.binaryType = 'arraybuffer';
+    this.socket = socket;
+    let helloSeen = false;
+    socket.onmessage = (event) => {
+      if (typeof event.data === 'string') {
+        let message;
+        try {
+          message = JSON.parse(event.data);
+        } catch {
+          return; // Not JSON: nothing a v1 server sends; ignore it.
+        }
+        if (message.type === 'hello') {
+          helloSeen = true;
+          this.attempt = 0;
+          this.status('open');
+          this.callbacks.onHello?.(message);
+        } else {
+          this.callbacks.onMessage?.(message);
+        }
+        return;
+      }
+      if (!helloSeen) return;
+      let frame;
+      try {
+        frame = decodeFrame(event.data);
+      } catch (error) {
+        this.badFrames += 1;
+        console.warn(`frame refused: ${error.message}`);
+        return;
+      }
+      this.framesReceived += 1;
+      this.callbacks.onFrame?.(frame);
+    };
+    socket.onclose = (event) => {
+      if (this.socket !== socket || this.closed) return;
+      this.socket = null;
+      this.retry(event.reason || `closed (${event.code})`);
+    };
+    // An error is always followed by a close; the close handler decides.
+    socket.onerror = () => {};
+  }
+
+  async retry(reason) {
+    let exists = true;
+    try {
+      exists = await this.exists();
+    } catch {
+      // The server is unreachable: keep trying, it may be restarting.
+    }
+    if (this.closed) return;
+    if (!exists) {
+      this.closed = true;
+      this.status('closed', reason);
+      this.callbacks.onGone?.(reason);
+      return;
+    }
+    const delay = Math.min(BACKOFF_FIRST_MS * 2 ** this.attempt, BACKOFF_LAST_MS);
+    this.attempt += 1;
+    this.status('retrying', `${reason}; again in ${(delay / 1000).toFixed(1)} s`);
+    this.timer = setTimeout(() => this.connect(), delay);
+  }
+
+  /** Drops this connection and opens a new one now (a changed encoding, say). */
+  reconnect() {
+    if (this.closed) return;
+    clearTimeout(this.timer);
+    const old = this.socket;
+    this.socket = null;
+    old?.close(1000, 'reconnecting');
+    this.attempt = 0;
+    this.connect();
+  }
+
+  /** Closes for good. */
+  close() {
+    this.closed = true;
+    clearTimeout(this.timer);
+    this.socket?.close(1000, 'viewer closed');
+    this.socket = null;
+    this.status('closed');
+  }
+}

@@ -1,0 +1,198 @@
+// Live tuning: a slider and a number field per parameter. A change is sent as a PATCH of that
+// one field (debounced); the server's answer is the truth: a refused value shows the server's
+// message next to the control and the control goes back to the value in force.
+//
+// The controls' ranges and descriptions come from the server's own schema (SimParams in
+// /api/v1/openapi.json), so they cannot drift from what the server accepts. The slider covers
+// the range people tune in; the number field takes anything and lets the server judge it.
+
+/** Wait after the last movement of a control before sending, ms. */
+export const DEBOUNCE_MS = 150;
+
+/**
+ * The tunable parameters, in display order. `scale` is how the slider maps: 'linear' or 'log'
+ * (for parameters spanning decades); `slider` the slider's range; `axis` picks one component
+ * of a vector parameter (gravity's y).
+ */
+export const CONTROLS = [
+  { field: 'iterations', label: 'iterations', unit: '', scale: 'linear', slider: [1, 30], step: 1, integer: true },
+  { field: 'substeps', label: 'sub-steps', unit: 'per step', scale: 'linear', slider: [1, 8], step: 1, integer: true },
+  { field: 'relaxation', label: 'relaxation ε', unit: '1/m²', scale: 'log', slider: [0.1, 10000] },
+  { field: 's_corr_k', label: 's_corr k', unit: '', scale: 'log', slider: [1e-7, 0.1] },
+  { field: 's_corr_n', label: 's_corr n', unit: '', scale: 'linear', slider: [1, 8], step: 1, integer: true },
+  { field: 's_corr_delta_q', label: 's_corr Δq', unit: '× h', scale: 'linear', slider: [0.05, 0.95], step: 0.01 },
+  { field: 'vorticity', label: 'vorticity ε', unit: '', scale: 'linear', slider: [0, 2], step: 0.005 },
+  { field: 'xsph', label: 'XSPH c', unit: '', scale: 'linear', slider: [0, 1], step: 0.001 },
+  { field: 'viscosity', label: 'viscosity', unit: 'Pa·s', scale: 'log', slider: [0.001, 1000] },
+  { field: 'gravity', axis: 1, label: 'gravity y', unit: 'm/s²', scale: 'linear', slider: [-30, 5], step: 0.01 },
+];
+
+const LOG_STEPS = 1000;
+
+/** The range the server allows, as text, from a JSON Schema property. */
+export function rangeText(property) {
+  const schema = property?.items ?? property ?? {};
+  const low = schema.exclusiveMinimum !== undefined ? `(${schema.exclusiveMinimum}` : `[${schema.minimum ?? '-∞'}`;
+  const high = schema.exclusiveMaximum !== undefined ? `${schema.exclusiveMaximum})` : `${schema.maximum ?? '∞'}]`;
+  return `${low}, ${high}`;
+}
+
+/** The tuning panel of the current session. */
+export class TuningPanel {
+  /**
+   * @param {HTMLElement} element where the controls go
+   * @param {object} schema the SimParams JSON Schema (properties with ranges and descriptions)
+   * @param {(patch: object) => Promise<object>} send PATCHes the session's params, resolving
+   *   to the session snapshot or rejecting with an ApiError
+   */
+  constructor(element, schema, send) {
+    this.element = element;
+    this.send = send;
+    this.params = null;
+    this.controls = new Map();
+    element.replaceChildren();
+    for (const spec of CONTROLS) {
+      const property = schema?.properties?.[spec.field];
+      if (!property) continue; // Not a parameter of this server (viscosity before issue 6).
+      this.controls.set(this.key(spec), this.build(spec, property));
+    }
+  }
+
+  key(spec) {
+    return spec.axis === undefined ? spec.field : `${spec.field}[${spec.axis}]`;
+  }
+
+  build(spec, property) {
+    const row = document.createElement('div');
+    row.className = 'control';
+    row.dataset.field = this.key(spec);
+    const label = document.createElement('label');
+    const id = `tune-${this.key(spec).replace(/\W/g, '-')}`;
+    label.htmlFor = id;
+    label.textContent = spec.label;
+    label.title = property.description ?? '';
+    const slider = document.createElement('input');
+    slider.type = 'range';
+    slider.id = id;
+    slider.name = this.key(spec);
+    if (spec.scale === 'log') {
+      slider.min = '0';
+      slider.max = String(LOG_STEPS);
+      slider.step = '1';
+    } else {
+      slider.min = String(spec.slider[0]);
+      slider.max = String(spec.slider[1]);
+      slider.step = String(spec.step ?? 'any');
+    }
+    const number = document.createElement('input');
+    number.type = 'number';
+    number.step = spec.integer ? '1' : 'any';
+    number.setAttribute('aria-label', `${spec.label} value`);
+    const unit = document.createElement('span');
+    unit.className = 'unit';
+    unit.textContent = spec.unit;
+    const hint = document.createElement('small');
+    hint.className = 'hint';
+    hint.textContent = `allowed ${rangeText(property)}`;
+    const message = document.createElement('small');
+    message.className = 'message';
+    message.setAttribute('role', 'alert');
+    row.append(label, slider, number, unit, hint, message);
+    this.element.append(row);
+
+    const control = { spec, row, slider, number, message, timer: null, sequence: 0, editing: false };
+    slider.addEventListener('input', () => {
+      const value = this.fromSlider(spec, Number(slider.value));
+      number.value = format(value, spec);
+      this.schedule(control, value);
+    });
+    number.addEventListener('change', () => {
+      if (number.value.trim() === '') return;
+      const value = Number(number.value);
+      this.placeSlider(control, value);
+      this.schedule(control, value);
+    });
+    return control;
+  }
+
+  fromSlider(spec, position) {
+    if (spec.scale !== 'log') return position;
+    const [low, high] = spec.slider.map(Math.log10);
+    const value = 10 ** (low + ((high - low) * position) / LOG_STEPS);
+    // Three significant figures: what a person can tell apart on a log slider.
+    return Number(value.toPrecision(3));
+  }
+
+  placeSlider(control, value) {
+    const { spec, slider } = control;
+    if (spec.scale === 'log') {
+      const [low, high] = spec.slider.map(Math.log10);
+      const position = value > 0 ? ((Math.log10(value) - low) / (high - low)) * LOG_STEPS : 0;
+      slider.value = String(Math.min(LOG_STEPS, Math.max(0, Math.round(position))));
+    } else {
+      slider.value = String(value);
+    }
+  }
+
+  schedule(control, value) {
+    control.editing = true;
+    control.message.textContent = '';
+    control.row.classList.remove('refused');
+    clearTimeout(control.timer);
+    control.timer = setTimeout(() => this.commit(control, value), DEBOUNCE_MS);
+  }
+
+  async commit(control, value) {
+    const { spec } = control;
+    control.sequence += 1;
+    const sequence = control.sequence;
+    let patch;
+    if (spec.axis === undefined) {
+      patch = { [spec.field]: value };
+    } else {
+      const vector = [...(this.params?.[spec.field] ?? [0, 0, 0])];
+      vector[spec.axis] = value;
+      patch = { [spec.field]: vector };
+    }
+    control.row.classList.add('sending');
+    try {
+      const snapshot = await this.send(patch);
+      if (sequence !== control.sequence) return; // A later change is on its way.
+      control.editing = false;
+      this.setParams(snapshot.params);
+    } catch (error) {
+      if (sequence !== control.sequence) return;
+      control.editing = false;
+      control.row.classList.add('refused');
+      control.message.textContent = error.message;
+      // Back to the value in force.
+      if (this.params) this.show(control, this.params);
+    } finally {
+      if (sequence === control.sequence) control.row.classList.remove('sending');
+    }
+  }
+
+  /** Shows the parameters in force (from hello, a `params` message or a PATCH answer); a
+   * control the user is moving right now keeps what the user set. */
+  setParams(params) {
+    this.params = params;
+    for (const control of this.controls.values()) {
+      if (!control.editing) this.show(control, params);
+    }
+  }
+
+  show(control, params) {
+    const { spec } = control;
+    let value = params[spec.field];
+    if (spec.axis !== undefined) value = value?.[spec.axis];
+    if (value === undefined) return;
+    control.number.value = format(value, spec);
+    this.placeSlider(control, value);
+  }
+}
+
+function format(value, spec) {
+  if (spec.integer) return String(Math.round(value));
+  if (value !== 0 && (Math.abs(value) < 1e-3 || Math.abs(value) >= 1e5)) return value.toExponential(2);
+  return String(Number(value.toPrecision(4)));
+}
