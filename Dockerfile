@@ -21,12 +21,13 @@ RUN mkdir -p src benches \
     && cargo build --release --locked \
     && rm -rf src benches
 
-# The real sources, and proto/ whose schemas the server embeds (include_str!). COPY keeps the
+# The real sources, proto/ whose schemas and web/ whose viewer the server embeds. COPY keeps the
 # files' own modification times, which may be older than the stubs' build: touch the crate
 # roots so that cargo rebuilds the package instead of shipping the stub.
 COPY src ./src
 COPY benches ./benches
 COPY proto ./proto
+COPY web ./web
 RUN touch src/main.rs src/lib.rs \
     && cargo build --release --locked --bin pbf-server \
     && cp target/release/pbf-server /usr/local/bin/pbf-server

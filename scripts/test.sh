@@ -35,9 +35,43 @@ ensure_rust_tools() {
     rustup component add "${missing[@]}"
 }
 
-# Later phases go here, each an idempotent function called from `main` before the tests:
-#   ensure_browser       - apt-get install chromium, for the browser tests of the web client
-#   ensure_python_tools  - pip install of the Python tools
+# Runs a command as root: directly when we are root (CI, containers), else through sudo.
+as_root() {
+    if [[ "$(id -u)" == 0 ]]; then
+        "$@"
+    elif command -v sudo >/dev/null 2>&1; then
+        sudo "$@"
+    else
+        echo "error: '$*' needs root and sudo is not available" >&2
+        return 1
+    fi
+}
+
+# Chromium for the browser tests: Debian's package (it ships SwiftShader, so WebGL2 works
+# headless without a GPU). Installed only when missing; the package lists are refreshed only
+# when the first try fails (a fresh machine may have none).
+ensure_browser() {
+    header "ensure_browser: chromium"
+    if [[ -x "${CHROMIUM:-/usr/bin/chromium}" ]]; then
+        echo "chromium is installed: ${CHROMIUM:-/usr/bin/chromium}"
+        return 0
+    fi
+    local install=(env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium)
+    if ! as_root "${install[@]}"; then
+        as_root apt-get update
+        as_root "${install[@]}"
+    fi
+    [[ -x /usr/bin/chromium ]] || { echo "error: chromium did not install" >&2; return 1; }
+}
+
+# The Node test dependencies of tests/browser (playwright-core, which drives the system
+# Chromium and downloads no browser), exactly as the committed lock file says. `npm ci` takes a
+# second or two from npm's cache, so it simply runs every time.
+ensure_node_tools() {
+    header "ensure_node_tools: npm ci in tests/browser"
+    command -v npm >/dev/null 2>&1 || { echo "error: node and npm are not installed" >&2; return 1; }
+    (cd "$ROOT/tests/browser" && npm ci --no-audit --no-fund)
+}
 
 # --- Tests ----------------------------------------------------------------------------------
 
@@ -57,11 +91,24 @@ rust_doc_tests() {
     cargo test --release --no-fail-fast --doc
 }
 
+# The viewer: its frame decoder in Node, then the page in a real headless Chromium against the
+# release binary that rust_tests built. `node --test` takes the files, not the directory (a
+# bare directory breaks on Node 22+).
+browser_tests() {
+    header "browser_tests: node --test tests/browser/*.test.mjs"
+    cargo build --release --bin pbf-server
+    (cd "$ROOT/tests/browser" && node --test frame.test.mjs viewer.test.mjs)
+    echo "screenshot of the demo: $ROOT/target/browser/demo.png"
+}
+
 main() {
     cd "$ROOT"
     ensure_rust_tools
+    ensure_browser
+    ensure_node_tools
     rust_tests
     rust_doc_tests
+    browser_tests
     header "all tests passed"
 }
 

@@ -1,0 +1,206 @@
+// The viewer in a real headless Chromium against the real server binary on 127.0.0.1 port 0.
+//
+// Needs the release binary (scripts/test.sh builds it; PBF_SERVER_BIN overrides the path) and
+// Chromium (/usr/bin/chromium; CHROMIUM overrides). When either is missing the tests FAIL with
+// what is missing: they never skip. A screenshot of the demo is saved under
+// target/browser/demo.png for a person to look at.
+import { after, before, test } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { existsSync, mkdirSync } from 'node:fs';
+import { fileURLToPath } from 'node:url';
+import { dirname, join } from 'node:path';
+
+import { chromium } from 'playwright-core';
+
+const root = fileURLToPath(new URL('../../', import.meta.url));
+const binary = process.env.PBF_SERVER_BIN ?? join(root, 'target/release/pbf-server');
+const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
+const screenshotPath = join(root, 'target/browser/demo.png');
+
+// The flags that work on these machines (../shared/RESEARCH.md section 6): no sandbox as root,
+// no network beyond loopback, WebGL2 on SwiftShader without a GPU.
+const CHROMIUM_ARGS = [
+  '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+  '--disable-background-networking', '--disable-component-update', '--disable-sync',
+  '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
+];
+
+let server;
+let base;
+let browser;
+
+/** Starts the server and resolves to the URL it prints. */
+function startServer() {
+  assert.ok(existsSync(binary), `the server binary ${binary} is missing: run cargo build --release (scripts/test.sh does)`);
+  const child = spawn(binary, ['--bind', '127.0.0.1:0', '--max-sessions', '4'], {
+    env: { ...process.env, RUST_LOG: 'warn' },
+    stdio: ['ignore', 'pipe', 'inherit'],
+  });
+  return new Promise((resolve, reject) => {
+    let output = '';
+    const timer = setTimeout(() => reject(new Error(`no URL from the server within 20 s: ${output}`)), 20000);
+    child.on('exit', (code) => reject(new Error(`the server exited (${code}) before listening: ${output}`)));
+    child.stdout.on('data', (chunk) => {
+      output += chunk;
+      const match = output.match(/open (http:\/\/127\.0\.0\.1:\d+)\//);
+      if (match) {
+        clearTimeout(timer);
+        resolve({ child, url: match[1] });
+      }
+    });
+  });
+}
+
+async function getJson(path) {
+  const response = await fetch(`${base}${path}`);
+  assert.equal(response.status, 200, `GET ${path}`);
+  return response.json();
+}
+
+/** A fresh page on the viewer that records console errors, page errors and foreign requests. */
+async function openViewer(path = '/') {
+  const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  const problems = [];
+  page.on('console', (message) => {
+    if (message.type() === 'error') problems.push(`console: ${message.text()}`);
+  });
+  page.on('pageerror', (error) => problems.push(`page error: ${error.message}`));
+  page.on('request', (request) => {
+    const url = request.url();
+    if (!url.startsWith(base) && !url.startsWith(base.replace('http', 'ws')) && !url.startsWith('data:')) {
+      problems.push(`request outside the server: ${url}`);
+    }
+  });
+  await page.goto(`${base}${path}`);
+  await page.waitForFunction(() => window.pbfViewer?.ready === true, null, { timeout: 20000 });
+  return { page, problems };
+}
+
+async function framesAfter(page, count) {
+  await page.waitForFunction((n) => window.pbfViewer.framesReceived >= n, count, { timeout: 20000 });
+}
+
+before(async () => {
+  assert.ok(existsSync(browserPath), `Chromium is missing at ${browserPath}: apt-get install chromium (scripts/test.sh does)`);
+  const started = await startServer();
+  server = started.child;
+  base = started.url;
+  browser = await chromium.launch({ executablePath: browserPath, args: CHROMIUM_ARGS });
+});
+
+after(async () => {
+  await browser?.close();
+  server?.kill('SIGTERM');
+});
+
+test('the demo loads without errors, streams and draws honey where the camera looks', { timeout: 90000 }, async () => {
+  const { page, problems } = await openViewer();
+  await framesAfter(page, 10);
+  const viewer = await page.evaluate(() => ({
+    session: window.pbfViewer.sessionId,
+    connection: window.pbfViewer.connection,
+    particles: window.pbfViewer.particles,
+  }));
+  const [demo] = await getJson('/api/v1/sessions');
+  assert.equal(viewer.session, demo.id);
+  assert.equal(viewer.connection, 'open');
+  assert.equal(viewer.particles, demo.particles);
+  // Two animation frames after a stream frame, the canvas holds it.
+  await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+  const census = await page.evaluate(() => window.pbfViewer.census());
+  const pixels = census.width * census.height;
+  assert.ok(census.honey > pixels * 0.01, `honey pixels ${census.honey} of ${pixels}`);
+  assert.ok(census.honeyInMiddle > 0, `no honey in the middle third: ${JSON.stringify(census)}`);
+  // The overlay shows the stream's figures.
+  await page.waitForFunction(() => document.querySelector('[data-stat=steps]')?.textContent.length > 0, null, { timeout: 10000 });
+  const overlay = await page.locator('#stats').innerText();
+  for (const label of ['steps/s', 'ms/step', 'density error', 'particles', 'viewers', 'frames', 'stream']) {
+    assert.ok(overlay.includes(label), `overlay lacks ${label}: ${overlay}`);
+  }
+  mkdirSync(dirname(screenshotPath), { recursive: true });
+  await page.screenshot({ path: screenshotPath });
+  assert.deepEqual(problems, []);
+  await page.close();
+});
+
+test('q16 and the speed colours stream and draw too', { timeout: 60000 }, async () => {
+  const { page, problems } = await openViewer();
+  await framesAfter(page, 3);
+  await page.selectOption('#encoding', 'q16');
+  await page.waitForFunction(() => window.pbfViewer.encoding === 'q16' && window.pbfViewer.connection === 'open', null, { timeout: 10000 });
+  const before = await page.evaluate(() => window.pbfViewer.framesReceived);
+  await framesAfter(page, before + 5);
+  await page.selectOption('#colour', 'speed');
+  await framesAfter(page, before + 10);
+  await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+  const census = await page.evaluate(() => window.pbfViewer.census());
+  assert.ok(census.drawn > census.width * census.height * 0.01, `drawn pixels ${census.drawn}`);
+  assert.deepEqual(problems, []);
+  await page.close();
+});
+
+test('a slider PATCHes the session and a refused value shows the server message', { timeout: 60000 }, async () => {
+  const { page, problems } = await openViewer();
+  await framesAfter(page, 2);
+  const id = await page.evaluate(() => window.pbfViewer.sessionId);
+  const start = (await getJson(`/api/v1/sessions/${id}`)).params.xsph;
+  const slider = page.locator('#tuning [data-field=xsph] input[type=range]');
+  const patched = page.waitForResponse((r) => r.url().endsWith(`/sessions/${id}/params`) && r.request().method() === 'PATCH');
+  await slider.focus();
+  for (let i = 0; i < 5; i += 1) await page.keyboard.press('ArrowRight');
+  const response = await patched;
+  assert.equal(response.status(), 200);
+  const expected = Number((start + 0.005).toFixed(3));
+  const after = (await getJson(`/api/v1/sessions/${id}`)).params.xsph;
+  assert.ok(Math.abs(after - expected) < 1e-6, `xsph ${after}, expected ${expected}`);
+
+  const number = page.locator('#tuning [data-field=xsph] input[type=number]');
+  const refused = page.waitForResponse((r) => r.url().endsWith(`/sessions/${id}/params`) && r.status() === 422);
+  await number.fill('5');
+  await number.press('Enter');
+  const body = await (await refused).json();
+  assert.equal(body.error.field, 'xsph');
+  const message = page.locator('#tuning [data-field=xsph] .message');
+  await message.waitFor({ state: 'visible' });
+  assert.equal(await message.innerText(), body.error.message);
+  assert.match(body.error.message, /\[0, 1\]/);
+  // The control goes back to the value in force, which did not change.
+  await page.waitForFunction((v) => Number(document.querySelector('#tuning [data-field=xsph] input[type=number]').value) === v, expected);
+  assert.ok(Math.abs((await getJson(`/api/v1/sessions/${id}`)).params.xsph - expected) < 1e-6);
+  // The browser logs a failed fetch as a console error; that one is expected.
+  assert.deepEqual(problems.filter((p) => !p.includes('422')), []);
+  await page.close();
+});
+
+test('the create form refuses a bad value at its field and creates a session', { timeout: 60000 }, async () => {
+  const { page, problems } = await openViewer();
+  await framesAfter(page, 1);
+  const before = await getJson('/api/v1/sessions');
+  await page.click('#new-session');
+  await page.selectOption('#create-scene', 'report2018');
+  assert.equal(await page.inputValue('#create-particles'), '512');
+  assert.equal(Number(await page.inputValue('#create-iterations')), 10);
+
+  await page.fill('#create-xsph', '5');
+  await page.click('#create [type=submit]');
+  const message = page.locator('#create [data-field=xsph] .message');
+  await message.waitFor({ state: 'visible' });
+  assert.match(await message.innerText(), /xsph/);
+  assert.equal((await getJson('/api/v1/sessions')).length, before.length);
+
+  await page.fill('#create-xsph', '0.001');
+  await page.click('#create [type=submit]');
+  await page.waitForFunction((n) => document.querySelectorAll('#sessions li').length === n, before.length + 1, { timeout: 10000 });
+  const sessions = await getJson('/api/v1/sessions');
+  assert.equal(sessions.length, before.length + 1);
+  const created = sessions.find((s) => !before.some((b) => b.id === s.id));
+  assert.equal(created.scene, 'report2018');
+  assert.equal(created.particles, 512);
+  assert.ok(Math.abs(created.params.xsph - 0.001) < 1e-9);
+  // The viewer switches to it and streams its 512 particles.
+  await page.waitForFunction((id) => window.pbfViewer.sessionId === id && window.pbfViewer.particles === 512, created.id, { timeout: 15000 });
+  assert.ok(await page.locator(`#sessions li[data-session="${created.id}"]`).isVisible());
+  assert.deepEqual(problems.filter((p) => !p.includes('422')), []);
+  await page.close();
+});
