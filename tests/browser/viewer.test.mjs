@@ -30,10 +30,10 @@ let server;
 let base;
 let browser;
 
-/** Starts the server and resolves to the URL it prints. */
-function startServer() {
+/** Starts the server on `bind` and resolves to the URL it prints. */
+function startServer(bind = '127.0.0.1:0') {
   assert.ok(existsSync(binary), `the server binary ${binary} is missing: run cargo build --release (scripts/test.sh does)`);
-  const child = spawn(binary, ['--bind', '127.0.0.1:0', '--max-sessions', '4'], {
+  const child = spawn(binary, ['--bind', bind, '--max-sessions', '4'], {
     env: { ...process.env, RUST_LOG: 'warn' },
     stdio: ['ignore', 'pipe', 'inherit'],
   });
@@ -52,14 +52,14 @@ function startServer() {
   });
 }
 
-async function getJson(path) {
-  const response = await fetch(`${base}${path}`);
+async function getJson(path, origin = base) {
+  const response = await fetch(`${origin}${path}`);
   assert.equal(response.status, 200, `GET ${path}`);
   return response.json();
 }
 
 /** A fresh page on the viewer that records console errors, page errors and foreign requests. */
-async function openViewer(path = '/') {
+async function openViewer(path = '/', origin = base) {
   const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
   const problems = [];
   page.on('console', (message) => {
@@ -68,11 +68,11 @@ async function openViewer(path = '/') {
   page.on('pageerror', (error) => problems.push(`page error: ${error.message}`));
   page.on('request', (request) => {
     const url = request.url();
-    if (!url.startsWith(base) && !url.startsWith(base.replace('http', 'ws')) && !url.startsWith('data:')) {
+    if (!url.startsWith(origin) && !url.startsWith(origin.replace('http', 'ws')) && !url.startsWith('data:')) {
       problems.push(`request outside the server: ${url}`);
     }
   });
-  await page.goto(`${base}${path}`);
+  await page.goto(`${origin}${path}`);
   await page.waitForFunction(() => window.pbfViewer?.ready === true, null, { timeout: 20000 });
   return { page, problems };
 }
@@ -202,5 +202,54 @@ test('the create form refuses a bad value at its field and creates a session', {
   await page.waitForFunction((id) => window.pbfViewer.sessionId === id && window.pbfViewer.particles === 512, created.id, { timeout: 15000 });
   assert.ok(await page.locator(`#sessions li[data-session="${created.id}"]`).isVisible());
   assert.deepEqual(problems.filter((p) => !p.includes('422')), []);
+  await page.close();
+});
+
+test('the camera orbits with a drag and zooms with the wheel', { timeout: 60000 }, async () => {
+  const { page, problems } = await openViewer();
+  await framesAfter(page, 1);
+  const start = await page.evaluate(() => window.pbfViewer.camera);
+  const box = await page.locator('#view').boundingBox();
+  const [x, y] = [box.x + box.width / 2, box.y + box.height / 2];
+  await page.mouse.move(x, y);
+  await page.mouse.down();
+  await page.mouse.move(x + 120, y + 40, { steps: 6 });
+  await page.mouse.up();
+  const orbited = await page.evaluate(() => window.pbfViewer.camera);
+  assert.ok(Math.abs(orbited.yaw - start.yaw) > 0.5, `yaw ${start.yaw} -> ${orbited.yaw}`);
+  assert.ok(orbited.pitch > start.pitch, `pitch ${start.pitch} -> ${orbited.pitch}`);
+  assert.equal(orbited.distance, start.distance);
+  await page.mouse.wheel(0, -400);
+  await page.waitForFunction((d) => window.pbfViewer.camera.distance < d * 0.9, start.distance);
+  // A right drag pans: the target moves, the angles stay.
+  await page.mouse.move(x, y);
+  await page.mouse.down({ button: 'right' });
+  await page.mouse.move(x - 80, y, { steps: 4 });
+  await page.mouse.up({ button: 'right' });
+  const panned = await page.evaluate(() => window.pbfViewer.camera);
+  assert.notDeepEqual(panned.target, orbited.target);
+  assert.equal(panned.yaw, orbited.yaw);
+  assert.deepEqual(problems, []);
+  await page.close();
+});
+
+test('the stream reconnects by itself when the server comes back', { timeout: 90000 }, async () => {
+  const first = await startServer();
+  const port = new URL(first.url).port;
+  const { page, problems } = await openViewer('/', first.url);
+  await framesAfter(page, 3);
+  const exited = new Promise((resolve) => first.child.on('exit', resolve));
+  first.child.kill('SIGTERM');
+  await exited;
+  await page.waitForFunction(() => window.pbfViewer.connection === 'retrying', null, { timeout: 10000 });
+  const before = await page.evaluate(() => window.pbfViewer.framesReceived);
+  const second = await startServer(`127.0.0.1:${port}`);
+  try {
+    await page.waitForFunction((n) => window.pbfViewer.connection === 'open' && window.pbfViewer.framesReceived > n + 2, before, { timeout: 30000 });
+  } finally {
+    second.child.kill('SIGTERM');
+  }
+  // While the server was away the browser logged failed connections; nothing else.
+  assert.deepEqual(problems.filter((p) => !/ERR_CONNECTION_REFUSED|WebSocket connection|Failed to load resource/.test(p)), []);
   await page.close();
 });

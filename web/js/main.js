@@ -51,6 +51,8 @@ window.pbfViewer = {
   get particles() { return state.frameCount; },
   get encoding() { return state.encoding; },
   get errors() { return [...state.errors]; },
+  /** Where the camera is: yaw and pitch (radians), distance (m) and target (m). */
+  get camera() { return { yaw: camera.yaw, pitch: camera.pitch, distance: camera.distance, target: [...camera.target] }; },
   /** Counts drawn, honey-coloured and central honey pixels of the canvas (see renderer.js). */
   census: () => renderer?.pixelCensus() ?? null,
   ready: false,
