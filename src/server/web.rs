@@ -40,10 +40,12 @@ pub static ASSETS: &[Asset] = &[
     asset!("js/camera.js", JS),
     asset!("js/frame.js", JS),
     asset!("js/main.js", JS),
+    asset!("js/recording.js", JS),
     asset!("js/renderer.js", JS),
     asset!("js/sessions.js", JS),
     asset!("js/stats.js", JS),
     asset!("js/stream.js", JS),
+    asset!("js/timeline.js", JS),
     asset!("js/tuning.js", JS),
 ];
 

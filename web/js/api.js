@@ -73,6 +73,15 @@ export class Api {
   resume(id) { return this.request('POST', `/sessions/${encodeURIComponent(id)}/resume`); }
   step(id, count = 1) { return this.request('POST', `/sessions/${encodeURIComponent(id)}/step`, { count }); }
   reset(id, spec = {}) { return this.request('POST', `/sessions/${encodeURIComponent(id)}/reset`, spec); }
+  startRecording(id, options = {}) { return this.request('POST', `/sessions/${encodeURIComponent(id)}/recording`, options); }
+  stopRecording(id) { return this.request('DELETE', `/sessions/${encodeURIComponent(id)}/recording`); }
+  listRecordings() { return this.request('GET', '/recordings'); }
+  deleteRecording(name) { return this.request('DELETE', `/recordings/${encodeURIComponent(name)}`); }
+  /** The download URL of a recording (a plain GET: a link works, no token needed). */
+  recordingUrl(name) { return `${this.base}/recordings/${encodeURIComponent(name)}`; }
+  createReplay(spec) { return this.request('POST', '/replays', spec); }
+  seekReplay(id, target) { return this.request('POST', `/replays/${encodeURIComponent(id)}/seek`, target); }
+  patchReplay(id, changes) { return this.request('PATCH', `/replays/${encodeURIComponent(id)}`, changes); }
   presets() { return this.request('GET', '/presets'); }
   openapi() { return this.request('GET', '/openapi.json'); }
 

@@ -5,16 +5,20 @@
 
 import { Api, ApiError } from './api.js';
 import { OrbitCamera } from './camera.js';
+import { RecordControl, RecordingList } from './recording.js';
 import { Renderer } from './renderer.js';
 import { CreateForm, SessionBar } from './sessions.js';
 import { FrameCounter, StatsOverlay } from './stats.js';
 import { SessionStream } from './stream.js';
+import { Timeline } from './timeline.js';
 import { TuningPanel } from './tuning.js';
 
 /** How often the session list (and the selected session's snapshot) is refreshed, ms. */
 const POLL_MS = 1000;
 /** How often the overlay is redrawn, ms (the stream's stats come at most 10 per second). */
 const OVERLAY_MS = 250;
+/** How often the list of recordings is refreshed, ms. */
+const RECORDINGS_MS = 3000;
 
 const $ = (selector) => document.querySelector(selector);
 
@@ -42,6 +46,9 @@ const state = {
 let renderer = null;
 let tuning = null;
 let bar = null;
+let recordControl = null;
+let recordings = null;
+let timeline = null;
 
 window.pbfViewer = {
   get sessionId() { return state.sessionId; },
@@ -85,6 +92,23 @@ async function main() {
     return session;
   });
   $('#new-session').addEventListener('click', () => form.open());
+  recordControl = new RecordControl({ button: $('#record'), status: $('#recording-status'), download: $('#download') }, api, sessionMessage);
+  timeline = new Timeline({
+    section: $('#replay'), slider: $('#timeline'), position: $('#timeline-position'),
+    speed: $('#replay-speed'), loop: $('#replay-loop'), name: $('#replay-name'),
+  }, api, sessionMessage);
+  recordings = new RecordingList($('#recordings'), api, {
+    async replay(name) {
+      try {
+        const session = await api.createReplay({ recording: name });
+        await refreshSessions();
+        select(session.id);
+      } catch (error) {
+        sessionMessage(error.message);
+      }
+    },
+    report: sessionMessage,
+  });
   wireControls();
 
   await refreshSessions();
@@ -95,6 +119,8 @@ async function main() {
   else notice('No session yet: create one with "New session".');
   setInterval(() => refreshSessions().catch(() => {}), POLL_MS);
   setInterval(updateOverlay, OVERLAY_MS);
+  await recordings.refresh();
+  setInterval(() => recordings.refresh(), RECORDINGS_MS);
   window.pbfViewer.ready = true;
 }
 
@@ -178,6 +204,7 @@ function openStream() {
         renderer.setFrame(frame);
         state.frameCount = frame.count;
         state.lastFrameStep = frame.step;
+        timeline.setStep(frame.step);
         frames.add(frame.step, state.snapshot?.options?.publish_every ?? 1);
       },
       onMessage(message) {
@@ -268,6 +295,12 @@ function showSessionState() {
   $('#step').disabled = s?.state !== 'paused';
   $('#reset').disabled = !s;
   if (s?.options) $('#pace').value = s.options.pace;
+  // A replay plays what was recorded: nothing to tune, no pace of its own.
+  const replay = s?.kind === 'replay';
+  $('#tuning-section').hidden = replay;
+  $('#pace').disabled = replay;
+  recordControl.update(s);
+  timeline.update(s);
 }
 
 function showLegend() {
