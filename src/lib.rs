@@ -5,13 +5,14 @@
 //! - [`overrides`]: parameters given as a JSON subset over a base set.
 //! - [`bench`]: the dam-break benchmark behind `pbf-server bench`.
 //! - [`proto`]: the stream's wire types, binary particle frames and JSON messages (no I/O).
+//! - [`record`]: recording to MCAP, reading back, recovery (std threads and files, no async).
 //! - [`server`]: the axum app: REST, WebSocket, sessions on their own threads.
 //!
-//! Recording (`record`) comes next; see ARCHITECTURE.md for the layers and the rules between
-//! them.
+//! See ARCHITECTURE.md for the layers and the rules between them.
 
 pub mod bench;
 pub mod overrides;
 pub mod proto;
+pub mod record;
 pub mod server;
 pub mod sim;

@@ -1,10 +1,10 @@
 //! What a step reports: density error, energy, speed, escaped particles, time per stage, and
 //! whether the world still runs or has diverged.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Wall-clock time of one step by stage, milliseconds (summed over its sub-steps).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimes {
     /// Emission, external forces, prediction and the first boundary pass.
     pub prediction: f64,
@@ -34,7 +34,7 @@ impl StageTimes {
 }
 
 /// Whether a world steps on.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "state", rename_all = "snake_case")]
 pub enum WorldStatus {
     /// Stepping normally.
@@ -50,7 +50,7 @@ pub enum WorldStatus {
 }
 
 /// Statistics of the state after a step.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepStats {
     /// Steps taken so far.
     pub step: u64,

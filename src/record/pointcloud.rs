@@ -1,0 +1,329 @@
+//! `foxglove.PointCloud` as protobuf: the encoding of every `/particles` message, so that
+//! Foxglove's 3D panel renders a recording as it is.
+//!
+//! A small hand-written encoder instead of the `foxglove` crate: the message has six fields,
+//! and the crate would bring prost and its derive macros to a 2-core build for them. The
+//! schema's `FileDescriptorSet` ([`DESCRIPTOR`], 1,364 bytes: `foxglove/PointCloud.proto` and
+//! the files it imports) is the one the `foxglove` crate 0.30 ships (MIT licence, Foxglove
+//! Technologies); a test checks its size, hash and the names in it, and the independent Python
+//! reader of `tests/record.rs` decodes every message through it.
+//!
+//! Each point is `x, y, z` as little-endian `f32` (metres) and optionally `speed` as `f32`
+//! (m/s), packed with no padding: a stride of 12 or 16 bytes.
+//!
+//! ```
+//! use glam::Vec3A;
+//! use pbf_server::record::pointcloud::{decode, encode};
+//!
+//! let mut bytes = Vec::new();
+//! encode(&mut bytes, 1_500_000_000, &[Vec3A::new(1.0, 2.0, 3.0)], Some(&[0.5]));
+//! let cloud = decode(&bytes).unwrap();
+//! assert_eq!(cloud.timestamp_ns, 1_500_000_000);
+//! assert_eq!(cloud.positions, vec![Vec3A::new(1.0, 2.0, 3.0)]);
+//! assert_eq!(cloud.speeds, Some(vec![0.5]));
+//! ```
+
+use glam::Vec3A;
+
+use super::error::RecordError;
+
+/// The schema's name in the MCAP file.
+pub const SCHEMA_NAME: &str = "foxglove.PointCloud";
+/// The schema's encoding in the MCAP file.
+pub const SCHEMA_ENCODING: &str = "protobuf";
+/// The messages' encoding in the MCAP file.
+pub const MESSAGE_ENCODING: &str = "protobuf";
+/// The coordinate frame every cloud is in (the container's frame; y is up).
+pub const FRAME_ID: &str = "world";
+/// The serialized `google.protobuf.FileDescriptorSet` of `foxglove.PointCloud`.
+pub const DESCRIPTOR: &[u8] = include_bytes!("data/PointCloud.fds");
+
+/// `PackedElementField.NumericType.FLOAT32`.
+const FLOAT32: u64 = 7;
+
+// Wire types.
+const VARINT: u64 = 0;
+const FIXED64: u64 = 1;
+const LEN: u64 = 2;
+const FIXED32: u64 = 5;
+
+fn varint(out: &mut Vec<u8>, mut v: u64) {
+    while v >= 0x80 {
+        out.push((v as u8) | 0x80);
+        v >>= 7;
+    }
+    out.push(v as u8);
+}
+
+fn key(out: &mut Vec<u8>, field: u64, wire: u64) {
+    varint(out, (field << 3) | wire);
+}
+
+fn len_field(out: &mut Vec<u8>, field: u64, bytes: &[u8]) {
+    key(out, field, LEN);
+    varint(out, bytes.len() as u64);
+    out.extend_from_slice(bytes);
+}
+
+fn packed_field(name: &str, offset: u32) -> Vec<u8> {
+    let mut f = Vec::with_capacity(16);
+    len_field(&mut f, 1, name.as_bytes());
+    key(&mut f, 2, FIXED32);
+    f.extend_from_slice(&offset.to_le_bytes());
+    key(&mut f, 3, VARINT);
+    varint(&mut f, FLOAT32);
+    f
+}
+
+/// Writes one `foxglove.PointCloud` into `out` (cleared first): timestamp `timestamp_ns`
+/// (simulated time, ns), frame [`FRAME_ID`], the identity pose, and one point per position with
+/// its speed when `speeds` is given (same length as `positions`).
+pub fn encode(out: &mut Vec<u8>, timestamp_ns: u64, positions: &[Vec3A], speeds: Option<&[f32]>) {
+    out.clear();
+    let stride: u32 = if speeds.is_some() { 16 } else { 12 };
+    let data_len = positions.len() * stride as usize;
+    out.reserve(data_len + 128);
+    // 1: timestamp {seconds: int64 = 1, nanos: int32 = 2}
+    let mut ts = Vec::with_capacity(12);
+    key(&mut ts, 1, VARINT);
+    varint(&mut ts, timestamp_ns / 1_000_000_000);
+    key(&mut ts, 2, VARINT);
+    varint(&mut ts, timestamp_ns % 1_000_000_000);
+    len_field(out, 1, &ts);
+    // 2: frame_id
+    len_field(out, 2, FRAME_ID.as_bytes());
+    // 3: pose {position: Vector3 = 1 (zero), orientation: Quaternion = 2 {w: double = 4}}
+    let mut orientation = Vec::with_capacity(9);
+    key(&mut orientation, 4, FIXED64);
+    orientation.extend_from_slice(&1.0f64.to_le_bytes());
+    let mut pose = Vec::with_capacity(16);
+    len_field(&mut pose, 1, &[]);
+    len_field(&mut pose, 2, &orientation);
+    len_field(out, 3, &pose);
+    // 4: point_stride (fixed32)
+    key(out, 4, FIXED32);
+    out.extend_from_slice(&stride.to_le_bytes());
+    // 5: fields
+    for (name, offset) in [("x", 0), ("y", 4), ("z", 8)] {
+        len_field(out, 5, &packed_field(name, offset));
+    }
+    if speeds.is_some() {
+        len_field(out, 5, &packed_field("speed", 12));
+    }
+    // 6: data
+    key(out, 6, LEN);
+    varint(out, data_len as u64);
+    match speeds {
+        Some(speeds) => {
+            for (p, s) in positions.iter().zip(speeds) {
+                for v in [p.x, p.y, p.z, *s] {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+        }
+        None => {
+            for p in positions {
+                for v in [p.x, p.y, p.z] {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+        }
+    }
+}
+
+/// A decoded cloud: what [`encode`] wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Cloud {
+    /// The timestamp, ns.
+    pub timestamp_ns: u64,
+    /// Point positions, m.
+    pub positions: Vec<Vec3A>,
+    /// Point speeds, m/s, when the cloud has a `speed` field.
+    pub speeds: Option<Vec<f32>>,
+}
+
+fn malformed(why: impl Into<String>) -> RecordError {
+    RecordError::Malformed {
+        topic: "/particles",
+        why: why.into(),
+    }
+}
+
+struct Fields<'a> {
+    bytes: &'a [u8],
+}
+
+enum Value<'a> {
+    Int(u64),
+    Bytes(&'a [u8]),
+}
+
+impl<'a> Fields<'a> {
+    fn read_varint(&mut self) -> Result<u64, RecordError> {
+        let mut v = 0u64;
+        for shift in (0..64).step_by(7) {
+            let (&b, rest) = self
+                .bytes
+                .split_first()
+                .ok_or_else(|| malformed("truncated varint"))?;
+            self.bytes = rest;
+            v |= u64::from(b & 0x7f) << shift;
+            if b < 0x80 {
+                return Ok(v);
+            }
+        }
+        Err(malformed("varint longer than 10 bytes"))
+    }
+
+    fn take(&mut self, n: usize) -> Result<&'a [u8], RecordError> {
+        if self.bytes.len() < n {
+            return Err(malformed("truncated field"));
+        }
+        let (head, rest) = self.bytes.split_at(n);
+        self.bytes = rest;
+        Ok(head)
+    }
+
+    fn next_field(&mut self) -> Option<Result<(u64, Value<'a>), RecordError>> {
+        if self.bytes.is_empty() {
+            return None;
+        }
+        Some((|| {
+            let k = self.read_varint()?;
+            let value = match k & 7 {
+                VARINT => Value::Int(self.read_varint()?),
+                FIXED64 => Value::Int(u64::from_le_bytes(self.take(8)?.try_into().unwrap_or([0; 8]))),
+                FIXED32 => Value::Int(u64::from(u32::from_le_bytes(
+                    self.take(4)?.try_into().unwrap_or([0; 4]),
+                ))),
+                LEN => {
+                    let n = self.read_varint()? as usize;
+                    Value::Bytes(self.take(n)?)
+                }
+                other => return Err(malformed(format!("unsupported wire type {other}"))),
+            };
+            Ok((k >> 3, value))
+        })())
+    }
+}
+
+/// Decodes a cloud that has float32 `x`, `y`, `z` and optionally `speed` fields.
+pub fn decode(bytes: &[u8]) -> Result<Cloud, RecordError> {
+    let mut fields = Fields { bytes };
+    let mut timestamp_ns = 0u64;
+    let mut stride = 0usize;
+    let mut offsets: [Option<usize>; 4] = [None; 4];
+    let mut data: &[u8] = &[];
+    while let Some(field) = fields.next_field() {
+        match field? {
+            (1, Value::Bytes(ts)) => {
+                let mut ts = Fields { bytes: ts };
+                while let Some(f) = ts.next_field() {
+                    match f? {
+                        (1, Value::Int(s)) => timestamp_ns += s * 1_000_000_000,
+                        (2, Value::Int(n)) => timestamp_ns += n,
+                        _ => {}
+                    }
+                }
+            }
+            (4, Value::Int(s)) => stride = s as usize,
+            (5, Value::Bytes(f)) => {
+                let mut f = Fields { bytes: f };
+                let (mut name, mut offset, mut kind) = (&b""[..], 0usize, 0u64);
+                while let Some(x) = f.next_field() {
+                    match x? {
+                        (1, Value::Bytes(n)) => name = n,
+                        (2, Value::Int(o)) => offset = o as usize,
+                        (3, Value::Int(t)) => kind = t,
+                        _ => {}
+                    }
+                }
+                let slot = match name {
+                    b"x" => 0,
+                    b"y" => 1,
+                    b"z" => 2,
+                    b"speed" => 3,
+                    _ => continue,
+                };
+                if kind != FLOAT32 {
+                    return Err(malformed("a field is not float32"));
+                }
+                offsets[slot] = Some(offset);
+            }
+            (6, Value::Bytes(d)) => data = d,
+            _ => {}
+        }
+    }
+    let [Some(ox), Some(oy), Some(oz), speed] = offsets else {
+        return Err(malformed("x, y and z fields are required"));
+    };
+    let widest = [Some(ox), Some(oy), Some(oz), speed]
+        .into_iter()
+        .flatten()
+        .max()
+        .unwrap_or(0);
+    if stride < widest + 4 || data.len() % stride != 0 {
+        return Err(malformed(format!(
+            "point_stride {stride} does not fit the fields or {} data bytes",
+            data.len()
+        )));
+    }
+    let f32_at = |point: &[u8], o: usize| f32::from_le_bytes([point[o], point[o + 1], point[o + 2], point[o + 3]]);
+    let points = data.chunks_exact(stride);
+    let positions = points
+        .clone()
+        .map(|p| Vec3A::new(f32_at(p, ox), f32_at(p, oy), f32_at(p, oz)))
+        .collect();
+    let speeds = speed.map(|o| points.map(|p| f32_at(p, o)).collect());
+    Ok(Cloud {
+        timestamp_ns,
+        positions,
+        speeds,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_descriptor_is_foxglove_s() {
+        assert_eq!(DESCRIPTOR.len(), 1364);
+        let text = String::from_utf8_lossy(DESCRIPTOR);
+        for name in [
+            "foxglove/PointCloud.proto",
+            "foxglove/PackedElementField.proto",
+            "foxglove/Pose.proto",
+            "google/protobuf/timestamp.proto",
+            "point_stride",
+            "FLOAT32",
+        ] {
+            assert!(text.contains(name), "{name} missing from the descriptor");
+        }
+    }
+
+    #[test]
+    fn round_trip_with_and_without_speed() {
+        let positions: Vec<Vec3A> = (0..100)
+            .map(|i| Vec3A::new(i as f32, -(i as f32) * 0.5, 1e-3 * i as f32))
+            .collect();
+        let speeds: Vec<f32> = (0..100).map(|i| i as f32 * 0.25).collect();
+        let mut out = Vec::new();
+        encode(&mut out, 3_250_000_001, &positions, None);
+        let cloud = decode(&out).unwrap();
+        assert_eq!(cloud.timestamp_ns, 3_250_000_001);
+        assert_eq!(cloud.positions, positions);
+        assert_eq!(cloud.speeds, None);
+        encode(&mut out, 0, &positions, Some(&speeds));
+        let cloud = decode(&out).unwrap();
+        assert_eq!(cloud.positions, positions);
+        assert_eq!(cloud.speeds.unwrap(), speeds);
+    }
+
+    #[test]
+    fn garbage_is_an_error_not_a_panic() {
+        for bytes in [&b"\xff\xff\xff"[..], b"\x32\x05ab", b"hello world", b""] {
+            assert!(decode(bytes).is_err());
+        }
+    }
+}

@@ -1,0 +1,607 @@
+//! Reading a recording back: open it, seek by time or by step, iterate its messages.
+//!
+//! A finished file is read through its summary: [`Recording::open`] reads the footer, the
+//! summary and the metadata record with a few seeks, and [`Recording::messages_from`] starts
+//! at the chunk that holds the asked time (mcap's indexed reader). An unfinished file (a
+//! crash, a kill, a recording in progress) has no summary: it is scanned once, linearly, up to
+//! its last complete chunk, and every later read is linear from the start. Seeking to a step
+//! on a finished file is a binary search over its chunks (a chunk's first frame carries its
+//! step in the message `sequence`), then a short linear read inside the chunk found.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+use mcap::records::Record;
+use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions};
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
+use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
+use mcap::Summary;
+use serde_json::Value;
+
+use super::error::RecordError;
+use super::pointcloud::{self, Cloud};
+use super::{METADATA_NAME, PARAMS_TOPIC, PARTICLES_TOPIC, STATS_TOPIC};
+use crate::sim::{Scene, SimParams};
+
+/// Which of the recording's topics a message is on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Topic {
+    /// `/particles`.
+    Particles,
+    /// `/stats`.
+    Stats,
+    /// `/params`.
+    Params,
+    /// Anything else (ignored).
+    Other,
+}
+
+impl Topic {
+    fn of(name: &str) -> Topic {
+        match name {
+            PARTICLES_TOPIC => Topic::Particles,
+            STATS_TOPIC => Topic::Stats,
+            PARAMS_TOPIC => Topic::Params,
+            _ => Topic::Other,
+        }
+    }
+}
+
+/// One message as stored.
+#[derive(Clone, Debug)]
+pub struct RawMessage {
+    /// Its topic.
+    pub topic: Topic,
+    /// Simulated time, ns.
+    pub log_time: u64,
+    /// The step (mod 2³²) for `/particles` and `/stats`; 0 for `/params`.
+    pub sequence: u32,
+    /// The payload.
+    pub data: Vec<u8>,
+}
+
+/// A decoded message.
+#[derive(Clone, Debug)]
+pub enum Entry {
+    /// A frame of particles.
+    Frame {
+        /// The step (mod 2³²).
+        step: u64,
+        /// Simulated time, ns.
+        time_ns: u64,
+        /// The points.
+        cloud: Cloud,
+    },
+    /// A step's statistics, as recorded (JSON).
+    Stats(Value),
+    /// The parameters from this time on.
+    Params(Box<SimParams>),
+    /// A message of another topic.
+    Other,
+}
+
+impl RawMessage {
+    /// Decodes the payload.
+    pub fn decode(&self) -> Result<Entry, RecordError> {
+        Ok(match self.topic {
+            Topic::Particles => Entry::Frame {
+                step: u64::from(self.sequence),
+                time_ns: self.log_time,
+                cloud: pointcloud::decode(&self.data)?,
+            },
+            Topic::Stats => Entry::Stats(serde_json::from_slice(&self.data).map_err(|e| {
+                RecordError::Malformed {
+                    topic: "/stats",
+                    why: e.to_string(),
+                }
+            })?),
+            Topic::Params => Entry::Params(Box::new(serde_json::from_slice(&self.data).map_err(
+                |e| RecordError::Malformed {
+                    topic: "/params",
+                    why: e.to_string(),
+                },
+            )?)),
+            Topic::Other => Entry::Other,
+        })
+    }
+}
+
+/// What the metadata record says.
+#[derive(Clone, Debug)]
+pub struct Meta {
+    /// The scene recorded.
+    pub scene: Scene,
+    /// The parameters at the start.
+    pub params: SimParams,
+    /// The session's id.
+    pub session: String,
+    /// The version of the server that wrote it.
+    pub server_version: String,
+    /// Wall-clock start, RFC 3339 UTC.
+    pub started: String,
+    /// Recorded every this many steps.
+    pub every: u32,
+    /// Whether clouds carry speeds.
+    pub speed: bool,
+}
+
+impl Meta {
+    fn parse(path: &Path, map: &std::collections::BTreeMap<String, String>) -> Result<Meta, RecordError> {
+        let bad = |why: String| RecordError::NotARecording {
+            path: path.display().to_string(),
+            why,
+        };
+        let get = |key: &str| {
+            map.get(key)
+                .cloned()
+                .ok_or_else(|| bad(format!("its metadata has no {key:?}")))
+        };
+        let scene: Scene = serde_json::from_str(&get("scene")?)
+            .map_err(|e| bad(format!("its metadata's scene: {e}")))?;
+        let params: SimParams = serde_json::from_str(&get("params")?)
+            .map_err(|e| bad(format!("its metadata's params: {e}")))?;
+        Ok(Meta {
+            scene,
+            params,
+            session: get("session").unwrap_or_default(),
+            server_version: get("server_version").unwrap_or_default(),
+            started: get("started").unwrap_or_default(),
+            every: get("every").ok().and_then(|e| e.parse().ok()).unwrap_or(1),
+            speed: get("speed").ok().is_some_and(|s| s == "true"),
+        })
+    }
+}
+
+/// An open recording.
+pub struct Recording {
+    path: PathBuf,
+    summary: Option<Summary>,
+    /// Its metadata.
+    pub meta: Meta,
+    /// Frames (`/particles` messages) in it, up to its last complete chunk.
+    pub frames: u64,
+    /// Log time of the first frame, ns.
+    pub first_time_ns: u64,
+    /// Log time of the last frame, ns.
+    pub last_time_ns: u64,
+    /// Step of the first frame.
+    pub first_step: u64,
+    /// Step of the last frame.
+    pub last_step: u64,
+    /// The file's size, bytes.
+    pub size: u64,
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> RecordError + '_ {
+    move |e| RecordError::io(path, e)
+}
+
+impl Recording {
+    /// Opens a recording: through its summary when finished, by one linear scan when not.
+    pub fn open(path: &Path) -> Result<Recording, RecordError> {
+        let mut file = File::open(path).map_err(io(path))?;
+        let size = file.metadata().map_err(io(path))?.len();
+        let mut magic = [0u8; 8];
+        let not_mcap = || RecordError::NotARecording {
+            path: path.display().to_string(),
+            why: "it does not start with the MCAP magic".into(),
+        };
+        file.read_exact(&mut magic).map_err(|_| not_mcap())?;
+        if &magic != b"\x89MCAP0\r\n" {
+            return Err(not_mcap());
+        }
+        file.seek(SeekFrom::Start(0)).map_err(io(path))?;
+        let summary = read_summary(&mut file).ok().flatten();
+        match summary {
+            Some(summary) => Self::open_indexed(path, file, summary, size),
+            None => Self::open_linear(path, size),
+        }
+    }
+
+    fn open_indexed(path: &Path, mut file: File, summary: Summary, size: u64) -> Result<Recording, RecordError> {
+        let not = |why: &str| RecordError::NotARecording {
+            path: path.display().to_string(),
+            why: why.into(),
+        };
+        let index = summary
+            .metadata_indexes
+            .iter()
+            .find(|m| m.name == METADATA_NAME)
+            .ok_or_else(|| not("it has no pbf-server metadata"))?;
+        file.seek(SeekFrom::Start(index.offset)).map_err(io(path))?;
+        let mut record = vec![0u8; index.length as usize];
+        file.read_exact(&mut record).map_err(io(path))?;
+        if record.len() < 9 {
+            return Err(not("its metadata record is truncated"));
+        }
+        let body_len = u64::from_le_bytes(record[1..9].try_into().unwrap_or([0; 8])) as usize;
+        let body = record
+            .get(9..9 + body_len)
+            .ok_or_else(|| not("its metadata record is truncated"))?;
+        let meta = match mcap::parse_record(record[0], body)? {
+            Record::Metadata(m) => Meta::parse(path, &m.metadata)?,
+            _ => return Err(not("its metadata index points elsewhere")),
+        };
+        let particles = summary
+            .channels
+            .values()
+            .find(|c| c.topic == PARTICLES_TOPIC)
+            .ok_or_else(|| not("it has no /particles channel"))?
+            .id;
+        let frames = summary
+            .stats
+            .as_ref()
+            .and_then(|s| s.channel_message_counts.get(&particles).copied())
+            .unwrap_or(0);
+        let mut recording = Recording {
+            path: path.to_path_buf(),
+            summary: Some(summary),
+            meta,
+            frames,
+            first_time_ns: 0,
+            last_time_ns: 0,
+            first_step: 0,
+            last_step: 0,
+            size,
+        };
+        if let Some((step, time)) = recording.first_frame_from(0)? {
+            recording.first_step = step;
+            recording.first_time_ns = time;
+        }
+        // The last frame: from the start of the last chunk that holds one.
+        let last_chunk_start = recording
+            .chunks()
+            .iter()
+            .filter(|c| c.message_index_offsets.contains_key(&particles))
+            .map(|c| c.message_start_time)
+            .max()
+            .unwrap_or(0);
+        for message in recording.messages_from(last_chunk_start)? {
+            let message = message?;
+            if message.topic == Topic::Particles {
+                recording.last_step = u64::from(message.sequence);
+                recording.last_time_ns = message.log_time;
+            }
+        }
+        Ok(recording)
+    }
+
+    fn open_linear(path: &Path, size: u64) -> Result<Recording, RecordError> {
+        let mut messages = Messages::linear(path, 0)?;
+        let (mut frames, mut first, mut last) = (0u64, None, (0u64, 0u64));
+        for message in messages.by_ref() {
+            let message = message?;
+            if message.topic == Topic::Particles {
+                frames += 1;
+                let at = (u64::from(message.sequence), message.log_time);
+                first.get_or_insert(at);
+                last = at;
+            }
+        }
+        let meta = match messages.metadata.take() {
+            Some(map) => Meta::parse(path, &map)?,
+            None => {
+                return Err(RecordError::NotARecording {
+                    path: path.display().to_string(),
+                    why: "it has no pbf-server metadata".into(),
+                })
+            }
+        };
+        let first = first.unwrap_or((0, 0));
+        Ok(Recording {
+            path: path.to_path_buf(),
+            summary: None,
+            meta,
+            frames,
+            first_time_ns: first.1,
+            last_time_ns: last.1,
+            first_step: first.0,
+            last_step: last.0,
+            size,
+        })
+    }
+
+    /// Whether the file is finished (summary and index present).
+    pub fn finished(&self) -> bool {
+        self.summary.is_some()
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Simulated seconds from the first frame to the last.
+    pub fn duration_s(&self) -> f64 {
+        self.last_time_ns.saturating_sub(self.first_time_ns) as f64 * 1e-9
+    }
+
+    fn chunks(&self) -> Vec<mcap::records::ChunkIndex> {
+        let mut chunks = self
+            .summary
+            .as_ref()
+            .map(|s| s.chunk_indexes.clone())
+            .unwrap_or_default();
+        chunks.sort_by_key(|c| (c.message_start_time, c.chunk_start_offset));
+        chunks
+    }
+
+    /// Every message with a log time at or after `time_ns`, in log-time order (file order for
+    /// an unfinished file, which is the same: the recorder writes in time order).
+    pub fn messages_from(&self, time_ns: u64) -> Result<Messages, RecordError> {
+        match &self.summary {
+            Some(summary) => Messages::indexed(&self.path, summary, time_ns),
+            None => Messages::linear(&self.path, time_ns),
+        }
+    }
+
+    fn first_frame_from(&self, time_ns: u64) -> Result<Option<(u64, u64)>, RecordError> {
+        for message in self.messages_from(time_ns)? {
+            let message = message?;
+            if message.topic == Topic::Particles {
+                return Ok(Some((u64::from(message.sequence), message.log_time)));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The log time (ns) of the first frame whose step is at least `step`; none past the end.
+    pub fn time_of_step(&self, step: u64) -> Result<Option<u64>, RecordError> {
+        let mut from = 0;
+        if self.summary.is_some() {
+            // Binary search: the last chunk whose first frame is at or before `step`.
+            let starts: Vec<u64> = self.chunks().iter().map(|c| c.message_start_time).collect();
+            let (mut lo, mut hi) = (0usize, starts.len());
+            while lo < hi {
+                let mid = (lo + hi) / 2;
+                match self.first_frame_from(starts[mid])? {
+                    Some((s, _)) if s <= step => lo = mid + 1,
+                    _ => hi = mid,
+                }
+            }
+            from = if lo == 0 { 0 } else { starts[lo - 1] };
+        }
+        for message in self.messages_from(from)? {
+            let message = message?;
+            if message.topic == Topic::Particles && u64::from(message.sequence) >= step {
+                return Ok(Some(message.log_time));
+            }
+        }
+        Ok(None)
+    }
+}
+
+fn read_summary(file: &mut File) -> Result<Option<Summary>, RecordError> {
+    let mut reader = SummaryReader::new();
+    while let Some(event) = reader.next_event() {
+        match event? {
+            SummaryReadEvent::ReadRequest(need) => {
+                let n = file.read(reader.insert(need)).map_err(|e| RecordError::io("summary", e))?;
+                reader.notify_read(n);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let at = file.seek(to).map_err(|e| RecordError::io("summary", e))?;
+                reader.notify_seeked(at);
+            }
+        }
+    }
+    Ok(reader.finish())
+}
+
+enum Source {
+    Linear {
+        file: BufReader<File>,
+        reader: Box<LinearReader>,
+        channels: HashMap<u16, Topic>,
+        at_eof: bool,
+    },
+    Indexed {
+        file: File,
+        reader: Box<IndexedReader>,
+        channels: HashMap<u16, Topic>,
+        chunk: Vec<u8>,
+    },
+}
+
+/// The messages of a recording from a time on (see [`Recording::messages_from`]). A linear
+/// read ends quietly at the first incomplete record: that is where an unfinished file ends.
+pub struct Messages {
+    source: Source,
+    from: u64,
+    done: bool,
+    /// The metadata record, once a linear read has passed it.
+    pub metadata: Option<std::collections::BTreeMap<String, String>>,
+    /// Whether a linear read ended at an incomplete record rather than at the file's end.
+    pub truncated: bool,
+    path: PathBuf,
+}
+
+enum Step {
+    Read(usize),
+    Message(RawMessage),
+    Nothing,
+    End,
+    Truncated,
+}
+
+impl Messages {
+    fn linear(path: &Path, from: u64) -> Result<Messages, RecordError> {
+        let file = File::open(path).map_err(io(path))?;
+        Ok(Messages {
+            source: Source::Linear {
+                file: BufReader::with_capacity(1 << 20, file),
+                reader: Box::new(LinearReader::new()),
+                channels: HashMap::new(),
+                at_eof: false,
+            },
+            from,
+            done: false,
+            metadata: None,
+            truncated: false,
+            path: path.to_path_buf(),
+        })
+    }
+
+    fn indexed(path: &Path, summary: &Summary, from: u64) -> Result<Messages, RecordError> {
+        let file = File::open(path).map_err(io(path))?;
+        let reader = IndexedReader::new_with_options(
+            summary,
+            IndexedReaderOptions::new().starting_at(from),
+        )?;
+        let channels = summary
+            .channels
+            .iter()
+            .map(|(id, c)| (*id, Topic::of(&c.topic)))
+            .collect();
+        Ok(Messages {
+            source: Source::Indexed {
+                file,
+                reader: Box::new(reader),
+                channels,
+                chunk: Vec::new(),
+            },
+            from,
+            done: false,
+            metadata: None,
+            truncated: false,
+            path: path.to_path_buf(),
+        })
+    }
+
+    fn next_linear(&mut self) -> Result<Option<RawMessage>, RecordError> {
+        let Source::Linear {
+            file,
+            reader,
+            channels,
+            at_eof,
+        } = &mut self.source
+        else {
+            return Ok(None);
+        };
+        loop {
+            let step = match reader.next_event() {
+                None => Step::End,
+                Some(Err(_)) => Step::Truncated,
+                Some(Ok(LinearReadEvent::ReadRequest(need))) => Step::Read(need),
+                Some(Ok(LinearReadEvent::Record { opcode, data })) => {
+                    match mcap::parse_record(opcode, data) {
+                        Err(_) => Step::Truncated,
+                        Ok(Record::Channel(c)) => {
+                            channels.insert(c.id, Topic::of(&c.topic));
+                            Step::Nothing
+                        }
+                        Ok(Record::Metadata(m)) if m.name == METADATA_NAME => {
+                            self.metadata = Some(m.metadata);
+                            Step::Nothing
+                        }
+                        Ok(Record::Message { header, data }) => {
+                            match channels.get(&header.channel_id) {
+                                Some(&topic) if header.log_time >= self.from => {
+                                    Step::Message(RawMessage {
+                                        topic,
+                                        log_time: header.log_time,
+                                        sequence: header.sequence,
+                                        data: data.into_owned(),
+                                    })
+                                }
+                                _ => Step::Nothing,
+                            }
+                        }
+                        Ok(Record::DataEnd(_)) | Ok(Record::Footer(_)) => Step::End,
+                        Ok(_) => Step::Nothing,
+                    }
+                }
+            };
+            match step {
+                Step::Read(need) => {
+                    let n = file
+                        .read(reader.insert(need))
+                        .map_err(|e| RecordError::io(&self.path, e))?;
+                    if n == 0 {
+                        if *at_eof {
+                            // The reader wants more and there is none: an unfinished file.
+                            self.truncated = true;
+                            return Ok(None);
+                        }
+                        *at_eof = true;
+                    } else {
+                        *at_eof = false;
+                    }
+                    reader.notify_read(n);
+                }
+                Step::Message(m) => return Ok(Some(m)),
+                Step::Nothing => {}
+                Step::End => return Ok(None),
+                Step::Truncated => {
+                    self.truncated = true;
+                    return Ok(None);
+                }
+            }
+        }
+    }
+
+    fn next_indexed(&mut self) -> Result<Option<RawMessage>, RecordError> {
+        let Source::Indexed {
+            file,
+            reader,
+            channels,
+            chunk,
+        } = &mut self.source
+        else {
+            return Ok(None);
+        };
+        loop {
+            let request = match reader.next_event() {
+                None => return Ok(None),
+                Some(Err(e)) => return Err(e.into()),
+                Some(Ok(IndexedReadEvent::Message { header, data })) => {
+                    let topic = channels
+                        .get(&header.channel_id)
+                        .copied()
+                        .unwrap_or(Topic::Other);
+                    return Ok(Some(RawMessage {
+                        topic,
+                        log_time: header.log_time,
+                        sequence: header.sequence,
+                        data: data.to_vec(),
+                    }));
+                }
+                Some(Ok(IndexedReadEvent::ReadChunkRequest { offset, length })) => (offset, length),
+            };
+            let (offset, length) = request;
+            file.seek(SeekFrom::Start(offset))
+                .map_err(|e| RecordError::io(&self.path, e))?;
+            chunk.resize(length, 0);
+            file.read_exact(chunk)
+                .map_err(|e| RecordError::io(&self.path, e))?;
+            reader.insert_chunk_record_data(offset, chunk)?;
+        }
+    }
+}
+
+impl Iterator for Messages {
+    type Item = Result<RawMessage, RecordError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let next = match self.source {
+            Source::Linear { .. } => self.next_linear(),
+            Source::Indexed { .. } => self.next_indexed(),
+        };
+        match next {
+            Ok(Some(m)) => Some(Ok(m)),
+            Ok(None) => {
+                self.done = true;
+                None
+            }
+            Err(e) => {
+                self.done = true;
+                Some(Err(e))
+            }
+        }
+    }
+}
