@@ -1,5 +1,5 @@
 //! The `pbf-server` command line: `serve` (the default), `run` (headless), `bench` (the solver
-//! benchmark).
+//! benchmark), `recover` (an unfinished recording into a finished one).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use pbf_server::bench;
 use pbf_server::overrides;
+use pbf_server::record::{self, FrameIn, RecordOptions, Recorder, RecorderState, RecordingStart};
 use pbf_server::server::{self, ServerConfig, ServerLimits};
 use pbf_server::sim::{Limits, Preset, Scene, SimError, SimParams, World, WorldStatus};
 
@@ -38,6 +39,17 @@ enum Command {
     /// Benchmark the solver on the dam break (a 1 m water column, spacing 0.05 m, h 0.1 m,
     /// 4 iterations per sub-step).
     Bench(BenchArgs),
+    /// Rewrite an unfinished recording (a crash, a kill) into a finished, indexed one: every
+    /// frame up to its last flush.
+    Recover(RecoverArgs),
+}
+
+#[derive(clap::Args)]
+struct RecoverArgs {
+    /// The unfinished recording.
+    broken: PathBuf,
+    /// Where to write the finished one (must not exist).
+    fixed: PathBuf,
 }
 
 #[derive(clap::Args, Clone)]
@@ -70,6 +82,15 @@ struct ServeArgs {
     /// default.
     #[arg(long = "cors-origin", env = "PBF_CORS_ORIGINS", value_delimiter = ',')]
     cors_origins: Vec<String>,
+    /// Where recordings are written and replayed from (created at the first recording).
+    #[arg(long, env = "PBF_DATA_DIR", default_value = server::config::DEFAULT_DATA_DIR)]
+    data_dir: PathBuf,
+    /// Replays at once.
+    #[arg(long, env = "PBF_MAX_REPLAYS", default_value_t = ServerLimits::default().max_replays)]
+    max_replays: usize,
+    /// Largest recording, bytes; one that grows past it is stopped (finished, state failed).
+    #[arg(long, env = "PBF_MAX_RECORDING_BYTES", default_value_t = ServerLimits::default().max_recording_bytes)]
+    max_recording_bytes: u64,
 }
 
 #[derive(clap::Args)]
@@ -95,6 +116,12 @@ struct RunArgs {
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
+    /// Record the run into this MCAP file (never overwritten).
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
+    /// With --record: one frame every this many steps.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    record_every: u32,
 }
 
 #[derive(clap::Args)]
@@ -128,6 +155,7 @@ fn main() -> ExitCode {
     let outcome = match cli.command {
         Some(Command::Run(args)) => run(args),
         Some(Command::Bench(args)) => bench_cmd(args),
+        Some(Command::Recover(args)) => recover(args),
         Some(Command::Serve(args)) => serve(args),
         None => serve(cli.serve),
     };
@@ -155,10 +183,13 @@ fn serve(args: ServeArgs) -> Result<()> {
             max_total_particles: args.max_total_particles,
             max_viewers: args.max_viewers,
             max_body_bytes: args.max_body_bytes,
+            max_replays: args.max_replays,
+            max_recording_bytes: args.max_recording_bytes,
         },
         token: args.token.clone(),
         demo: !args.no_demo,
         cors_origins: args.cors_origins.clone(),
+        data_dir: args.data_dir.clone(),
     };
     let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
     runtime.block_on(async move {
@@ -234,24 +265,64 @@ fn run(args: RunArgs) -> Result<()> {
         ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  eta {eta}  {msg}")
             .expect("valid template"),
     );
+    let recorder = match &args.record {
+        None => None,
+        Some(path) => {
+            let name = path.display().to_string();
+            let start = RecordingStart {
+                session: "run".into(),
+                scene: world.scene().clone(),
+                params: world.params().clone(),
+                started: std::time::SystemTime::now(),
+            };
+            let options = RecordOptions {
+                every: args.record_every,
+                ..RecordOptions::default()
+            };
+            let recorder = Recorder::create(path, &name, start, options)
+                .with_context(|| format!("cannot record into {name}"))?;
+            recorder.params(world.time(), world.params())?;
+            Some(recorder)
+        }
+    };
+    let record = |world: &World| -> Result<()> {
+        if let Some(recorder) = &recorder {
+            if world.step_count() % u64::from(recorder.every()) == 0 {
+                recorder.record(FrameIn {
+                    step: world.step_count(),
+                    time: world.time(),
+                    positions: world.positions().to_vec(),
+                    velocities: Some(world.velocities().to_vec()),
+                    stats: world.stats().clone(),
+                })?;
+            }
+        }
+        Ok(())
+    };
+    record(&world)?;
     let started = Instant::now();
     let mut compression_sum = 0.0;
-    pool.install(|| {
+    pool.install(|| -> Result<()> {
         for _ in 0..args.steps {
             let stats = world.step();
             compression_sum += stats.mean_compression;
+            let diverged = matches!(stats.status, WorldStatus::Diverged { .. });
+            record(&world)?;
+            let stats = world.stats();
             bar.set_message(format!(
                 "compression {:.2} %  {:.1} ms/step",
                 stats.mean_compression * 100.0,
                 stats.stage_ms.total()
             ));
             bar.inc(1);
-            if matches!(stats.status, WorldStatus::Diverged { .. }) {
+            if diverged {
                 break;
             }
         }
-    });
+        Ok(())
+    })?;
     bar.finish_and_clear();
+    let recorded = recorder.map(Recorder::finish);
     let elapsed = started.elapsed().as_secs_f64();
     let stats = world.stats();
     let steps = world.step_count();
@@ -291,9 +362,46 @@ fn run(args: RunArgs) -> Result<()> {
             stats.kinetic_energy, stats.max_speed, stats.outside
         );
     }
+    if let Some(status) = recorded {
+        if status.state == RecorderState::Failed {
+            bail!(
+                "the recording {} failed: {}",
+                status.name,
+                status.error.unwrap_or_default()
+            );
+        }
+        if !args.json {
+            println!(
+                "recorded {} frames, {} bytes, into {}",
+                status.frames, status.bytes, status.name
+            );
+        }
+    }
     if let WorldStatus::Diverged { reason, step } = &stats.status {
         bail!("the simulation diverged at step {step}: {reason}");
     }
+    Ok(())
+}
+
+fn recover(args: RecoverArgs) -> Result<()> {
+    let report = record::recover::recover(&args.broken, &args.fixed).with_context(|| {
+        format!(
+            "cannot recover {} into {}",
+            args.broken.display(),
+            args.fixed.display()
+        )
+    })?;
+    println!(
+        "recovered {} frames ({} messages) into {}{}",
+        report.frames,
+        report.messages,
+        args.fixed.display(),
+        if report.truncated {
+            "; the source ended in an incomplete record after its last flush"
+        } else {
+            ""
+        }
+    );
     Ok(())
 }
 

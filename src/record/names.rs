@@ -38,7 +38,11 @@ pub fn file_name(name: &str) -> Result<String, RecordError> {
             "it is longer than {MAX_STEM_LEN} characters"
         )));
     }
-    if !stem.chars().next().is_some_and(|c| c.is_ascii_alphanumeric()) {
+    if !stem
+        .chars()
+        .next()
+        .is_some_and(|c| c.is_ascii_alphanumeric())
+    {
         return Err(refuse("it must start with a letter or a digit"));
     }
     if let Some(bad) = stem

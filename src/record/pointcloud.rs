@@ -192,7 +192,9 @@ impl<'a> Fields<'a> {
             let k = self.read_varint()?;
             let value = match k & 7 {
                 VARINT => Value::Int(self.read_varint()?),
-                FIXED64 => Value::Int(u64::from_le_bytes(self.take(8)?.try_into().unwrap_or([0; 8]))),
+                FIXED64 => Value::Int(u64::from_le_bytes(
+                    self.take(8)?.try_into().unwrap_or([0; 8]),
+                )),
                 FIXED32 => Value::Int(u64::from(u32::from_le_bytes(
                     self.take(4)?.try_into().unwrap_or([0; 4]),
                 ))),
@@ -268,7 +270,9 @@ pub fn decode(bytes: &[u8]) -> Result<Cloud, RecordError> {
             data.len()
         )));
     }
-    let f32_at = |point: &[u8], o: usize| f32::from_le_bytes([point[o], point[o + 1], point[o + 2], point[o + 3]]);
+    let f32_at = |point: &[u8], o: usize| {
+        f32::from_le_bytes([point[o], point[o + 1], point[o + 2], point[o + 3]])
+    };
     let points = data.chunks_exact(stride);
     let positions = points
         .clone()

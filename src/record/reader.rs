@@ -128,7 +128,10 @@ pub struct Meta {
 }
 
 impl Meta {
-    fn parse(path: &Path, map: &std::collections::BTreeMap<String, String>) -> Result<Meta, RecordError> {
+    fn parse(
+        path: &Path,
+        map: &std::collections::BTreeMap<String, String>,
+    ) -> Result<Meta, RecordError> {
         let bad = |why: String| RecordError::NotARecording {
             path: path.display().to_string(),
             why,
@@ -200,7 +203,12 @@ impl Recording {
         }
     }
 
-    fn open_indexed(path: &Path, mut file: File, summary: Summary, size: u64) -> Result<Recording, RecordError> {
+    fn open_indexed(
+        path: &Path,
+        mut file: File,
+        summary: Summary,
+        size: u64,
+    ) -> Result<Recording, RecordError> {
         let not = |why: &str| RecordError::NotARecording {
             path: path.display().to_string(),
             why: why.into(),
@@ -378,7 +386,9 @@ fn read_summary(file: &mut File) -> Result<Option<Summary>, RecordError> {
     while let Some(event) = reader.next_event() {
         match event? {
             SummaryReadEvent::ReadRequest(need) => {
-                let n = file.read(reader.insert(need)).map_err(|e| RecordError::io("summary", e))?;
+                let n = file
+                    .read(reader.insert(need))
+                    .map_err(|e| RecordError::io("summary", e))?;
                 reader.notify_read(n);
             }
             SummaryReadEvent::SeekRequest(to) => {

@@ -49,7 +49,10 @@ pub fn recover(source: &Path, destination: &Path) -> Result<RecoverReport, Recor
     let output = create_new(destination)?;
     let mut writer = mcap::WriteOptions::new()
         .compression_threads(0)
-        .library(format!("pbf-server {} (recovered)", env!("CARGO_PKG_VERSION")))
+        .library(format!(
+            "pbf-server {} (recovered)",
+            env!("CARGO_PKG_VERSION")
+        ))
         .create(BufWriter::with_capacity(1 << 20, output))?;
     let mut schemas: HashMap<u16, u16> = HashMap::new();
     let mut channels: HashMap<u16, (u16, bool)> = HashMap::new();
@@ -96,8 +99,12 @@ pub fn recover(source: &Path, destination: &Path) -> Result<RecoverReport, Recor
                     }
                     Record::Channel(c) => {
                         let schema = schemas.get(&c.schema_id).copied().unwrap_or(0);
-                        let id =
-                            writer.add_channel(schema, &c.topic, &c.message_encoding, &c.metadata)?;
+                        let id = writer.add_channel(
+                            schema,
+                            &c.topic,
+                            &c.message_encoding,
+                            &c.metadata,
+                        )?;
                         channels.insert(c.id, (id, c.topic == PARTICLES_TOPIC));
                     }
                     Record::Metadata(m) => writer.write_metadata(&m)?,

@@ -490,7 +490,13 @@ impl WriterThread {
         }
     }
 
-    fn write(&mut self, channel: u16, sequence: u32, log_time: u64, data: &[u8]) -> Result<(), RecordError> {
+    fn write(
+        &mut self,
+        channel: u16,
+        sequence: u32,
+        log_time: u64,
+        data: &[u8],
+    ) -> Result<(), RecordError> {
         let Some(w) = self.writer.as_mut() else {
             return Ok(());
         };
@@ -581,7 +587,9 @@ mod tests {
         FrameIn {
             step,
             time: step as f64 * 0.01,
-            positions: (0..2000).map(|i| Vec3A::splat(i as f32 * step as f32)).collect(),
+            positions: (0..2000)
+                .map(|i| Vec3A::splat(i as f32 * step as f32))
+                .collect(),
             velocities: None,
             stats: StepStats::default(),
         }

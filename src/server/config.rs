@@ -1,4 +1,6 @@
-//! What the server is configured with: its limits and its token.
+//! What the server is configured with: its limits, its token and its data directory.
+
+use std::path::PathBuf;
 
 /// Limits on what clients may create. Each is a `serve` flag and a `PBF_` environment variable.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -13,6 +15,11 @@ pub struct ServerLimits {
     pub max_viewers: usize,
     /// Largest request body, bytes. Default 1 MiB.
     pub max_body_bytes: usize,
+    /// Replays at once (they do not count against `max_sessions`). Default 4.
+    pub max_replays: usize,
+    /// Largest recording, bytes: a recording that grows past it is stopped (its file
+    /// finished) with state `failed`. Default 10 GiB.
+    pub max_recording_bytes: u64,
 }
 
 impl Default for ServerLimits {
@@ -23,12 +30,17 @@ impl Default for ServerLimits {
             max_total_particles: 2_000_000,
             max_viewers: 32,
             max_body_bytes: 1 << 20,
+            max_replays: 4,
+            max_recording_bytes: 10 << 30,
         }
     }
 }
 
+/// The default data directory: `./recordings`.
+pub const DEFAULT_DATA_DIR: &str = "recordings";
+
 /// The server's configuration.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct ServerConfig {
     /// The limits.
     pub limits: ServerLimits,
@@ -40,4 +52,19 @@ pub struct ServerConfig {
     /// Origins allowed to call the API from another site's page (CORS). None by default: the
     /// viewer is served from the same origin and needs none.
     pub cors_origins: Vec<String>,
+    /// Where recordings are written, listed and replayed from (created at the first
+    /// recording). Default [`DEFAULT_DATA_DIR`].
+    pub data_dir: PathBuf,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self {
+            limits: ServerLimits::default(),
+            token: None,
+            demo: false,
+            cors_origins: Vec::new(),
+            data_dir: PathBuf::from(DEFAULT_DATA_DIR),
+        }
+    }
 }

@@ -8,6 +8,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use crate::overrides::OverrideError;
+use crate::record::RecordError;
 use crate::sim::SimError;
 
 /// An error answered to a client.
@@ -42,7 +43,7 @@ pub struct ErrorDetail {
     /// Machine-readable code: `malformed_json`, `unauthorized`, `not_found`,
     /// `invalid_transition`, `body_too_large`, `invalid_body`, `invalid_parameter`,
     /// `unknown_parameter`, `invalid_scene`, `unknown_preset`, `needs_reset`, `limit_reached`,
-    /// `unavailable`.
+    /// `unavailable`, `invalid_name`, `name_taken`, `not_a_recording`, `recording_failed`.
     pub code: String,
     /// For people: what is wrong and what is allowed.
     pub message: String,
@@ -126,6 +127,32 @@ impl From<OverrideError> for ApiError {
                 error.field = field.filter(|f| !f.is_empty());
                 error
             }
+        }
+    }
+}
+
+impl From<RecordError> for ApiError {
+    fn from(e: RecordError) -> Self {
+        let message = e.to_string();
+        match e {
+            RecordError::InvalidName { .. } => {
+                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_name", message)
+                    .with_field("name")
+            }
+            RecordError::Exists(_) => {
+                ApiError::new(StatusCode::CONFLICT, "name_taken", message).with_field("name")
+            }
+            RecordError::NotFound(_) => ApiError::new(StatusCode::NOT_FOUND, "not_found", message),
+            RecordError::NotARecording { .. } | RecordError::Malformed { .. } => {
+                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "not_a_recording", message)
+                    .with_field("recording")
+            }
+            // The server's own trouble (disk, permissions), not the client's.
+            _ => ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                "recording_failed",
+                message,
+            ),
         }
     }
 }

@@ -5,7 +5,8 @@
 //! # Layout
 //! - `config`: limits and token. `manager`: sessions by id. `session`: the runner thread, its
 //!   commands and its published frames. `routes`: REST. `stream`: the WebSocket. `error`: the
-//!   one JSON error shape.
+//!   one JSON error shape. `recordings`: recording, the data directory and replays over REST;
+//!   `replay`: the replay runner thread.
 
 pub mod config;
 pub mod cors;
@@ -13,6 +14,8 @@ pub mod error;
 pub mod manager;
 pub mod metrics;
 pub mod openapi;
+pub mod recordings;
+pub mod replay;
 pub mod routes;
 pub mod session;
 pub mod stream;
@@ -26,6 +29,7 @@ use axum::routing::{get, patch, post};
 use axum::Router;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
+use tracing::{info, warn};
 
 pub use config::{ServerConfig, ServerLimits};
 pub use manager::SessionManager;
@@ -58,6 +62,18 @@ pub fn app(state: AppState) -> Router {
         .route("/sessions/{id}/step", post(routes::step))
         .route("/sessions/{id}/reset", post(routes::reset))
         .route("/sessions/{id}/stream", get(stream::stream))
+        .route(
+            "/sessions/{id}/recording",
+            post(recordings::start).delete(recordings::stop),
+        )
+        .route("/recordings", get(recordings::list))
+        .route(
+            "/recordings/{name}",
+            get(recordings::download).delete(recordings::delete),
+        )
+        .route("/replays", post(recordings::create_replay))
+        .route("/replays/{id}", patch(recordings::patch_replay))
+        .route("/replays/{id}/seek", post(recordings::seek))
         .route("/openapi.json", get(openapi::serve))
         .route("/healthz", get(routes::healthz));
     Router::new()
@@ -98,6 +114,21 @@ pub async fn serve(
 ) -> std::io::Result<()> {
     let manager = Arc::new(SessionManager::new(config.limits));
     let (stop_tx, stop_rx) = watch::channel(false);
+    // Recordings a crash left unfinished are finished (summary, index) before anything else.
+    let dir = config.data_dir.clone();
+    let recovered =
+        tokio::task::spawn_blocking(move || crate::record::catalog::recover_unfinished(&dir))
+            .await
+            .map_err(std::io::Error::other)?;
+    for (name, outcome) in recovered {
+        match outcome {
+            Ok(report) => info!(
+                "recovered the unfinished recording {name}: {} frames up to its last flush",
+                report.frames
+            ),
+            Err(e) => warn!("cannot recover the unfinished recording {name}: {e}"),
+        }
+    }
     if config.demo {
         let (scene, params) = Preset::HoneyDrop
             .build(None)

@@ -84,6 +84,9 @@ pub struct CreateSession {
     /// Stop after this many steps.
     #[serde(default)]
     pub max_steps: Option<u64>,
+    /// Record from the first step (as `POST /sessions/{id}/recording` with this body).
+    #[serde(default)]
+    pub record: Option<super::recordings::StartRecording>,
 }
 
 /// `POST /sessions/{id}/reset` body: all optional; the session's own scene and params by default.
@@ -157,7 +160,7 @@ fn resolve_scene(
 }
 
 /// Refuses a mutating request without the configured token.
-fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
+pub(crate) fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
     let Some(token) = &state.config.token else {
         return Ok(());
     };
@@ -236,12 +239,36 @@ pub async fn create(
         publish_every,
         max_steps: body.max_steps,
     };
+    // A bad recording request creates no session.
+    let plan = body
+        .record
+        .as_ref()
+        .map(|r| super::recordings::RecordingPlan::check(&state, r))
+        .transpose()
+        .map_err(|e| {
+            let field = e.field.clone().map(|f| format!("record.{f}"));
+            ApiError { field, ..e }
+        })?;
     let manager = state.manager.clone();
+    let paused = plan.is_some();
     // Building a world fills its blocks: off the async workers.
-    let session = tokio::task::spawn_blocking(move || manager.create(scene, params, options))
-        .await
-        .map_err(|_| ApiError::conflict("the session could not be built"))??;
-    let snapshot = session.snapshot();
+    let session =
+        tokio::task::spawn_blocking(move || manager.create_with(scene, params, options, paused))
+            .await
+            .map_err(|_| ApiError::conflict("the session could not be built"))??;
+    let snapshot = match plan {
+        None => session.snapshot(),
+        // Paused at step 0 until the recording is in place, so step 0 is its first frame.
+        Some(plan) => match super::recordings::start_on(&state, &session, plan).await {
+            Ok(_) => session.ask(Command::Resume).await?,
+            Err(e) => {
+                if let Ok(session) = state.manager.remove(&session.id) {
+                    stop(session).await;
+                }
+                return Err(e);
+            }
+        },
+    };
     let location = format!("/api/v1/sessions/{}", snapshot.id);
     Ok((
         StatusCode::CREATED,

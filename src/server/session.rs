@@ -14,8 +14,21 @@ use utoipa::ToSchema;
 
 use super::error::ApiError;
 use super::metrics::Metrics;
+use super::recordings::{RecordingView, ReplayView};
 use crate::proto::{self, Encoding};
+use crate::record::{FrameIn, Recorder, RecorderStatus};
 use crate::sim::{Limits, Scene, SimParams, StepStats, World, WorldStatus};
+
+/// Whether a session computes or plays a recording back.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SessionKind {
+    /// A simulation stepped by its runner.
+    #[default]
+    Live,
+    /// A recording played back (`POST /api/v1/replays`).
+    Replay,
+}
 
 /// How fast a session steps.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
@@ -86,6 +99,12 @@ pub struct Snapshot {
     pub lag_s: f64,
     /// Connected viewers.
     pub viewers: usize,
+    /// Live or replay.
+    pub kind: SessionKind,
+    /// The session's recording, in progress or the last one (live sessions; null when none).
+    pub recording: Option<RecordingView>,
+    /// Where the replay is: its recording, position, range, speed and loop (replays only).
+    pub replay: Option<ReplayView>,
 }
 
 /// A change the stream tells every viewer about.
@@ -104,10 +123,30 @@ pub(crate) enum Command {
     Resume(Reply),
     Step(u64, Reply),
     Reset(Option<(Scene, SimParams)>, Reply),
+    StartRecording(Box<Recorder>, Reply),
+    StopRecording(Reply),
+    Seek(SeekTo, Reply),
+    SetReplay {
+        speed: Option<f64>,
+        looping: Option<bool>,
+        reply: Reply,
+    },
     Shutdown,
 }
 
-type Reply = oneshot::Sender<Result<Snapshot, ApiError>>;
+/// Where a replay seeks to.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum SeekTo {
+    /// The first frame at or after this step.
+    Step(u64),
+    /// The first frame at or after this simulated time, s.
+    Time(f64),
+}
+
+pub(crate) type Reply = oneshot::Sender<Result<Snapshot, ApiError>>;
+
+/// The recording status a session shows: the recorder's, in progress or the last one.
+pub(crate) type RecordingCell = Arc<Mutex<Option<Arc<Mutex<RecorderStatus>>>>>;
 
 /// The latest frame of each stream variant (encoding x speed channel).
 pub struct Frames {
@@ -115,7 +154,7 @@ pub struct Frames {
 }
 
 impl Frames {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self {
             cells: std::array::from_fn(|_| watch::channel(Bytes::new()).0),
         }
@@ -132,6 +171,33 @@ impl Frames {
     /// A receiver of the latest frames of that variant.
     pub fn subscribe(&self, encoding: Encoding, speed: bool) -> watch::Receiver<Bytes> {
         self.cells[Self::index(encoding, speed)].subscribe()
+    }
+
+    /// Encodes a recorded frame for every variant somebody watches that has not had it yet
+    /// (`fresh`, cleared for a new frame), and publishes it. A replay calls it again while
+    /// it waits, so a viewer who joins a paused replay gets the frame shown. Without recorded
+    /// speeds, the speed variants get frames without them.
+    pub(crate) fn publish_cloud(
+        &self,
+        fresh: &mut [bool; 4],
+        step: u64,
+        time: f64,
+        positions: &[glam::Vec3A],
+        speeds: Option<&[f32]>,
+    ) {
+        for encoding in [Encoding::F32, Encoding::Q16] {
+            for speed in [false, true] {
+                let index = Self::index(encoding, speed);
+                let cell = &self.cells[index];
+                if fresh[index] || cell.receiver_count() == 0 {
+                    continue;
+                }
+                let channel = if speed { speeds } else { None };
+                let bytes = proto::frame::encode(step, time, positions, channel, encoding);
+                cell.send_replace(Bytes::from(bytes));
+                fresh[index] = true;
+            }
+        }
     }
 
     /// Encodes the world once per variant somebody watches, and publishes it.
@@ -166,7 +232,6 @@ impl Frames {
 pub struct Session {
     /// Session id.
     pub id: String,
-    commands: mpsc::Sender<Command>,
     /// The latest snapshot.
     pub snapshot: Arc<Mutex<Snapshot>>,
     /// The latest frames.
@@ -179,11 +244,16 @@ pub struct Session {
     pub viewers: Arc<AtomicUsize>,
     /// Turns true when the session is deleted: its viewers close.
     pub deleted: watch::Sender<bool>,
-    thread: Mutex<Option<JoinHandle<()>>>,
+    /// Live or replay.
+    pub kind: SessionKind,
+    pub(crate) recording: RecordingCell,
+    pub(crate) replay: Option<Arc<Mutex<ReplayView>>>,
+    pub(crate) commands: mpsc::Sender<Command>,
+    pub(crate) thread: Mutex<Option<JoinHandle<()>>>,
 }
 
 impl Session {
-    /// Builds the world (validated) and starts its runner thread.
+    /// Builds the world (validated) and starts its runner thread, running or `paused`.
     pub fn start(
         id: String,
         scene: Scene,
@@ -191,11 +261,17 @@ impl Session {
         options: RunOptions,
         limits: Limits,
         metrics: Arc<Metrics>,
+        paused: bool,
     ) -> Result<Arc<Session>, ApiError> {
         let world = World::new(scene.clone(), params.clone(), &limits)?;
+        let state = if paused {
+            SessionState::Paused
+        } else {
+            SessionState::Running
+        };
         let snapshot = Arc::new(Mutex::new(Snapshot {
             id: id.clone(),
-            state: SessionState::Running,
+            state,
             reason: None,
             step: 0,
             time: 0.0,
@@ -207,7 +283,11 @@ impl Session {
             steps_per_s: 0.0,
             lag_s: 0.0,
             viewers: 0,
+            kind: SessionKind::Live,
+            recording: None,
+            replay: None,
         }));
+        let recording: RecordingCell = Arc::new(Mutex::new(None));
         let (commands, inbox) = mpsc::channel();
         let frames = Arc::new(Frames::new());
         let (events, _) = broadcast::channel(64);
@@ -216,13 +296,15 @@ impl Session {
             world,
             limits,
             options,
-            state: SessionState::Running,
+            state,
             snapshot: snapshot.clone(),
             frames: frames.clone(),
             events: events.clone(),
             scene: scene.clone(),
             speeds: Vec::new(),
             metrics,
+            recorder: None,
+            recording: recording.clone(),
         };
         let thread = std::thread::Builder::new()
             .name(format!("session-{id}"))
@@ -243,15 +325,34 @@ impl Session {
             scene: Arc::new(Mutex::new(scene)),
             viewers,
             deleted: watch::channel(false).0,
+            kind: SessionKind::Live,
+            recording,
+            replay: None,
             thread: Mutex::new(Some(thread)),
         }))
     }
 
-    /// The latest snapshot, with the viewer count.
+    /// The latest snapshot, with the viewer count, the recording and the replay.
     pub fn snapshot(&self) -> Snapshot {
         let mut s = lock(&self.snapshot).clone();
-        s.viewers = self.viewers.load(Ordering::Relaxed);
+        self.decorate(&mut s);
         s
+    }
+
+    fn decorate(&self, s: &mut Snapshot) {
+        s.viewers = self.viewers.load(Ordering::Relaxed);
+        s.kind = self.kind;
+        s.recording = lock(&self.recording)
+            .as_ref()
+            .map(|cell| RecordingView::from(&*lock(cell)));
+        s.replay = self.replay.as_ref().map(|cell| lock(cell).clone());
+    }
+
+    /// The name of the file this session records into now, if it records.
+    pub fn recording_now(&self) -> Option<String> {
+        let cell = lock(&self.recording).clone()?;
+        let status = lock(&cell);
+        (status.state == crate::record::RecorderState::Recording).then(|| status.name.clone())
     }
 
     /// Sends a command and waits for the runner's answer.
@@ -266,7 +367,7 @@ impl Session {
         let mut snapshot = answer
             .await
             .map_err(|_| ApiError::conflict("the session has stopped"))??;
-        snapshot.viewers = self.viewers.load(Ordering::Relaxed);
+        self.decorate(&mut snapshot);
         Ok(snapshot)
     }
 
@@ -280,7 +381,7 @@ impl Session {
     }
 }
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+pub(crate) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     // A poisoned lock only means a panic elsewhere; the data is still the last snapshot.
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
@@ -296,6 +397,8 @@ struct Runner {
     scene: Scene,
     speeds: Vec<f32>,
     metrics: Arc<Metrics>,
+    recorder: Option<Recorder>,
+    recording: RecordingCell,
 }
 
 impl Runner {
@@ -322,7 +425,11 @@ impl Runner {
                 inbox.recv().map_err(|_| true)
             };
             match next {
-                Ok(Command::Shutdown) | Err(true) => return,
+                Ok(Command::Shutdown) | Err(true) => {
+                    // Deletion and shutdown finish the file: summary and index.
+                    self.stop_recording();
+                    return;
+                }
                 Ok(command) => {
                     self.obey(command, &mut clock);
                     continue;
@@ -333,6 +440,7 @@ impl Runner {
                 continue;
             }
             let stats = self.world.step().clone();
+            self.record_if_due();
             self.metrics.observe_step(stats.stage_ms.total());
             rate.tick();
             if let WorldStatus::Diverged { reason, .. } = &stats.status {
@@ -356,6 +464,44 @@ impl Runner {
         }
     }
 
+    /// Hands the frame to the recorder when this step is a recorded one. Waits while the
+    /// writer's channel is full (a slow disk slows the solver; no frame is dropped). A writer
+    /// that has failed is finished and let go; the session goes on.
+    fn record_if_due(&mut self) {
+        let Some(recorder) = &self.recorder else {
+            return;
+        };
+        if self.world.step_count() % u64::from(recorder.every()) != 0 {
+            return;
+        }
+        self.record_now();
+    }
+
+    fn record_now(&mut self) {
+        let Some(recorder) = &self.recorder else {
+            return;
+        };
+        let frame = FrameIn {
+            step: self.world.step_count(),
+            time: self.world.time(),
+            positions: self.world.positions().to_vec(),
+            velocities: recorder
+                .wants_speed()
+                .then(|| self.world.velocities().to_vec()),
+            stats: self.world.stats().clone(),
+        };
+        if recorder.record(frame).is_err() {
+            self.stop_recording();
+        }
+    }
+
+    fn stop_recording(&mut self) {
+        if let Some(recorder) = self.recorder.take() {
+            // Joins the writer: queued frames are written, then the summary and the index.
+            let _ = recorder.finish();
+        }
+    }
+
     fn update_snapshot(&self, steps_per_s: f64, lag_s: f64) {
         let mut s = lock(&self.snapshot);
         s.state = self.state;
@@ -370,6 +516,10 @@ impl Runner {
     }
 
     fn set_state(&mut self, state: SessionState, reason: Option<String>) {
+        if matches!(state, SessionState::Finished | SessionState::Failed) {
+            // Nothing more will be stepped: finish the file now, so it can be replayed.
+            self.stop_recording();
+        }
         if self.state != state {
             self.state = state;
             lock(&self.snapshot).reason = reason.clone();
@@ -385,6 +535,11 @@ impl Runner {
                     .set_params(params.clone())
                     .map_err(ApiError::from);
                 if outcome.is_ok() {
+                    if let Some(recorder) = &self.recorder {
+                        if recorder.params(self.world.time(), &params).is_err() {
+                            self.stop_recording();
+                        }
+                    }
                     let _ = self.events.send(Event::Params(params));
                 }
                 (reply, outcome)
@@ -417,6 +572,7 @@ impl Runner {
                         for _ in 0..count {
                             let ms = self.world.step().stage_ms.total();
                             self.metrics.observe_step(ms);
+                            self.record_if_due();
                             if !matches!(self.world.status(), WorldStatus::Running) {
                                 break;
                             }
@@ -436,6 +592,8 @@ impl Runner {
                     .unwrap_or_else(|| (self.scene.clone(), self.world.params().clone()));
                 let outcome = match World::new(scene.clone(), params.clone(), &self.limits) {
                     Ok(world) => {
+                        // Time starts again at 0: the recording ends here, finished.
+                        self.stop_recording();
                         self.world = world;
                         self.scene = scene;
                         *clock = Clock::new(0.0);
@@ -450,6 +608,40 @@ impl Runner {
                 };
                 (reply, outcome)
             }
+            Command::StartRecording(recorder, reply) => {
+                let outcome = if self.recorder.is_some() {
+                    Err(ApiError::conflict(
+                        "the session records already: DELETE its recording first",
+                    ))
+                } else {
+                    *lock(&self.recording) = Some(recorder.status_cell());
+                    let params_ok = recorder.params(self.world.time(), self.world.params());
+                    self.recorder = Some(*recorder);
+                    if params_ok.is_ok() {
+                        // The current state is the recording's first frame.
+                        self.record_now();
+                    } else {
+                        self.stop_recording();
+                    }
+                    Ok(())
+                };
+                (reply, outcome)
+            }
+            Command::StopRecording(reply) => {
+                let outcome = if self.recorder.is_some() {
+                    self.stop_recording();
+                    Ok(())
+                } else {
+                    Err(ApiError::conflict("the session is not recording"))
+                };
+                (reply, outcome)
+            }
+            Command::Seek(_, reply) | Command::SetReplay { reply, .. } => (
+                reply,
+                Err(ApiError::conflict(
+                    "seek, speed and loop are for replays (POST /api/v1/replays); this session is live",
+                )),
+            ),
             Command::Shutdown => return,
         };
         self.update_snapshot(0.0, 0.0);
@@ -458,7 +650,7 @@ impl Runner {
     }
 }
 
-fn transition(action: &str, state: SessionState) -> ApiError {
+pub(crate) fn transition(action: &str, state: SessionState) -> ApiError {
     ApiError::conflict(format!("cannot {action} a session that is {state:?}").to_lowercase())
 }
 
@@ -490,14 +682,14 @@ impl Clock {
 
 /// Steps per second over about the last second.
 #[derive(Default)]
-struct Rate {
+pub(crate) struct Rate {
     window_start: Option<Instant>,
     count: u32,
     last: f64,
 }
 
 impl Rate {
-    fn tick(&mut self) {
+    pub(crate) fn tick(&mut self) {
         let now = Instant::now();
         let start = *self.window_start.get_or_insert(now);
         self.count += 1;
@@ -511,7 +703,7 @@ impl Rate {
         }
     }
 
-    fn per_second(&self) -> f64 {
+    pub(crate) fn per_second(&self) -> f64 {
         self.last
     }
 }
