@@ -49,8 +49,9 @@ RUN groupadd --system --gid 10001 pbf \
 
 COPY --from=build /usr/local/bin/pbf-server /usr/local/bin/pbf-server
 
-# Data lives in /data, the working directory: recordings (a later issue) will be written
-# there. A named volume starts with the image's /data, owned by pbf.
+# Data lives in /data, the working directory: recordings are written to /data/recordings
+# (the default --data-dir, ./recordings). A named volume starts with the image's /data, owned
+# by pbf.
 WORKDIR /data
 VOLUME /data
 

@@ -35,9 +35,48 @@ ensure_rust_tools() {
     rustup component add "${missing[@]}"
 }
 
+# The independent MCAP reader of tests/record.rs (tests/mcap_read.py): Python `mcap` 1.6.0
+# and `mcap-protobuf-support` 0.6.0 in a virtual environment under target/pytools, installed
+# from PyPI only when missing. Exports PBF_TEST_PYTHON, the interpreter the test runs; in CI
+# (CI set) the test fails, never skips, without it. Where `python3 -m venv` is unavailable
+# (Debian without python3-venv) the packages go to target/pytools/lib with pip --target, and
+# PYTHONPATH points there.
+ensure_python_tools() {
+    header "ensure_python_tools: mcap 1.6.0, mcap-protobuf-support 0.6.0 (target/pytools)"
+    local tools="$ROOT/target/pytools"
+    local check='import sys
+from importlib.metadata import version
+import mcap.reader, mcap_protobuf.decoder
+sys.exit(0 if (version("mcap"), version("mcap-protobuf-support")) == ("1.6.0", "0.6.0") else 1)'
+    local packages=(mcap==1.6.0 mcap-protobuf-support==0.6.0)
+    if [[ -x "$tools/bin/python" ]] && "$tools/bin/python" -c "$check" 2>/dev/null; then
+        echo "installed in $tools"
+        export PBF_TEST_PYTHON="$tools/bin/python"
+        return 0
+    fi
+    if [[ -d "$tools/lib/mcap" ]] && PYTHONPATH="$tools/lib" python3 -c "$check" 2>/dev/null; then
+        echo "installed in $tools/lib"
+        export PYTHONPATH="$tools/lib${PYTHONPATH:+:$PYTHONPATH}"
+        export PBF_TEST_PYTHON="$(command -v python3)"
+        return 0
+    fi
+    if python3 -m venv "$tools" 2>/dev/null; then
+        "$tools/bin/python" -m pip install --quiet --disable-pip-version-check "${packages[@]}"
+        "$tools/bin/python" -c "$check"
+        export PBF_TEST_PYTHON="$tools/bin/python"
+    else
+        echo "python3 -m venv is unavailable: pip install --target $tools/lib"
+        rm -rf "$tools"
+        python3 -m pip install --quiet --disable-pip-version-check --target "$tools/lib" "${packages[@]}"
+        export PYTHONPATH="$tools/lib${PYTHONPATH:+:$PYTHONPATH}"
+        export PBF_TEST_PYTHON="$(command -v python3)"
+        python3 -c "$check"
+    fi
+    echo "installed: $PBF_TEST_PYTHON"
+}
+
 # Later phases go here, each an idempotent function called from `main` before the tests:
 #   ensure_browser       - apt-get install chromium, for the browser tests of the web client
-#   ensure_python_tools  - pip install of the Python tools
 
 # --- Tests ----------------------------------------------------------------------------------
 
@@ -60,6 +99,7 @@ rust_doc_tests() {
 main() {
     cd "$ROOT"
     ensure_rust_tools
+    ensure_python_tools
     rust_tests
     rust_doc_tests
     header "all tests passed"

@@ -3,8 +3,8 @@
 //! - (a) `src/sim` is pure computation: no async runtime, HTTP, recording format, files,
 //!   sockets, logging or printing, and no `use` of `serde_json`.
 //! - (b) `src/proto` (once it exists) does no I/O: no `std::fs`, `std::net`, `tokio`.
-//! - (c) `src/record` (once it exists) does not reach into the server: no `crate::server`,
-//!   no `tokio`.
+//! - (c) `src/record` does not reach into the server: no `crate::server`, no `tokio`, `axum`
+//!   or `hyper` (it is std threads and files).
 //! - (d) only `src/server` and `src/main.rs` mention `axum` or `tokio`.
 //! - (e) `anyhow` appears only in `src/main.rs`: library errors are typed.
 //! - (f) every `pub` fn, struct, enum, const, trait, mod and field has a `///` doc comment.
@@ -658,10 +658,20 @@ fn proto_does_no_io() {
 #[test]
 fn record_does_not_reach_into_server() {
     let all = sources();
-    let forbidden = [Pattern::CrateItem("server"), Pattern::Crate("tokio")];
+    let record = module(&all, "record");
+    assert!(
+        !record.is_empty(),
+        "src/record has no .rs files: tidy would check nothing"
+    );
+    let forbidden = [
+        Pattern::CrateItem("server"),
+        Pattern::Crate("tokio"),
+        Pattern::Crate("axum"),
+        Pattern::Crate("hyper"),
+    ];
     assert_none(
-        "src/record must not use the server or the async runtime",
-        violations(module(&all, "record"), &forbidden),
+        "src/record must not use the server, the async runtime or HTTP",
+        violations(record, &forbidden),
     );
 }
 

@@ -33,6 +33,7 @@ use utoipa::openapi::{Ref, RefOr};
 use utoipa::{Modify, OpenApi};
 
 use super::error::ErrorBody;
+use super::recordings;
 use super::routes;
 use crate::proto::Encoding;
 use crate::sim::Preset;
@@ -65,6 +66,14 @@ const SCENE_SCHEMA: &str = include_str!("../../proto/scene.schema.json");
         routes::resume,
         routes::step,
         routes::reset,
+        recordings::start,
+        recordings::stop,
+        recordings::list,
+        recordings::download,
+        recordings::delete,
+        recordings::create_replay,
+        recordings::seek,
+        recordings::patch_replay,
         stream,
         api_healthz,
         serve,
@@ -74,6 +83,10 @@ const SCENE_SCHEMA: &str = include_str!("../../proto/scene.schema.json");
     modifiers(&Security),
     tags(
         (name = "sessions", description = "Simulation sessions: create, read, steer, delete."),
+        (name = "recordings", description = "Recording sessions to MCAP, and the data \
+                                             directory's files."),
+        (name = "replays", description = "Recordings played back as sessions: seek, speed, \
+                                          loop."),
         (name = "stream", description = "The WebSocket of one viewer (proto/PROTOCOL.md)."),
         (name = "meta", description = "Health and this document.")
     )

@@ -332,6 +332,7 @@ pub(crate) async fn start_on(
 #[utoipa::path(
     post,
     path = "/api/v1/sessions/{id}/recording",
+    operation_id = "start_recording",
     tag = "recordings",
     summary = "Start recording a session",
     description = "Records the session into an MCAP file of the data directory from its current \
@@ -378,6 +379,7 @@ pub async fn start(
 #[utoipa::path(
     delete,
     path = "/api/v1/sessions/{id}/recording",
+    operation_id = "stop_recording",
     tag = "recordings",
     summary = "Stop recording a session",
     description = "Writes what is queued, then the summary and the index; the session goes on. \
@@ -421,6 +423,7 @@ fn in_progress(state: &AppState) -> Vec<(String, RecordingView, String)> {
 #[utoipa::path(
     get,
     path = "/api/v1/recordings",
+    operation_id = "list_recordings",
     tag = "recordings",
     summary = "List the recordings",
     description = "Every `.mcap` file of the data directory, by name: size, frames, duration, \
@@ -470,6 +473,7 @@ fn recording_path(state: &AppState, name: &str) -> Result<(String, PathBuf), Api
 #[utoipa::path(
     get,
     path = "/api/v1/recordings/{name}",
+    operation_id = "download_recording",
     tag = "recordings",
     summary = "Download a recording",
     description = "The MCAP file, streamed, as an attachment (open it in Foxglove). A file \
@@ -530,6 +534,7 @@ pub async fn download(
 #[utoipa::path(
     delete,
     path = "/api/v1/recordings/{name}",
+    operation_id = "delete_recording",
     tag = "recordings",
     summary = "Delete a recording",
     description = "Removes the file. A replay playing it goes on (it holds the file open).",
@@ -635,6 +640,7 @@ pub async fn create_replay(
 #[utoipa::path(
     post,
     path = "/api/v1/replays/{id}/seek",
+    operation_id = "seek_replay",
     tag = "replays",
     summary = "Seek a replay",
     description = "Lands on the first recorded frame at or after `step` or `time` (exactly one) \
@@ -665,6 +671,7 @@ pub async fn seek(
     JsonBody(body): JsonBody<SeekReplay>,
 ) -> Result<Json<Snapshot>, ApiError> {
     authorize(&state, &headers)?;
+    let session = state.manager.get(&id)?;
     let target = match (body.step, body.time) {
         (Some(step), None) => SeekTo::Step(step),
         (None, Some(time)) if time.is_finite() => SeekTo::Time(time),
@@ -678,7 +685,6 @@ pub async fn seek(
             .with_field("step"))
         }
     };
-    let session = state.manager.get(&id)?;
     Ok(Json(
         session.ask(|reply| Command::Seek(target, reply)).await?,
     ))
@@ -715,8 +721,8 @@ pub async fn patch_replay(
     JsonBody(body): JsonBody<PatchReplay>,
 ) -> Result<Json<Snapshot>, ApiError> {
     authorize(&state, &headers)?;
-    check_speed(body.speed)?;
     let session = state.manager.get(&id)?;
+    check_speed(body.speed)?;
     Ok(Json(
         session
             .ask(|reply| Command::SetReplay {

@@ -163,11 +163,14 @@ struct ReplayRunner {
     /// Wall instant and log time (ns) that line up: frame t is due at base.0 + (t - base.1) / speed.
     base: (Instant, u64),
     rate: Rate,
-    /// The frame shown: step, time (s), positions, speeds.
-    shown: Option<(u64, f64, Vec<Vec3A>, Option<Vec<f32>>)>,
+    /// The frame shown.
+    shown: Option<Shown>,
     /// Which stream variants have the frame shown.
     fresh: [bool; 4],
 }
+
+/// The frame a replay shows: step, simulated time (s), positions (m), speeds (m/s).
+type Shown = (u64, f64, Vec<Vec3A>, Option<Vec<f32>>);
 
 /// How often a waiting replay looks for viewers who joined and lack the frame shown.
 const REFRESH: Duration = Duration::from_millis(50);
@@ -281,12 +284,10 @@ impl ReplayRunner {
                     lock(&self.snapshot).stats = stats;
                 }
             }
-            Ok(Entry::Params(params)) => {
-                if *params != self.params {
-                    self.params = (*params).clone();
-                    lock(&self.snapshot).params = self.params.clone();
-                    let _ = self.events.send(Event::Params(*params));
-                }
+            Ok(Entry::Params(params)) if *params != self.params => {
+                self.params = (*params).clone();
+                lock(&self.snapshot).params = self.params.clone();
+                let _ = self.events.send(Event::Params(*params));
             }
             _ => {}
         }
