@@ -12,7 +12,8 @@
 //! blocks when the writer is behind), and the window's wall time runs until the file is
 //! finished. Printed, per condition: the median ms per step, the slowdown against not
 //! recording, bytes per frame, and the MB/s that reached the file (bytes over the window's
-//! wall time, finish included).
+//! wall time, finish included). Last, the writer alone: 40 frames of one world handed over as
+//! fast as it takes them (its capacity in ms per frame and MB/s, with and without zstd).
 
 use std::path::PathBuf;
 use std::time::{Instant, SystemTime};
@@ -152,5 +153,52 @@ fn main() {
         "raw positions + speeds: {} bytes/frame (16 per particle)",
         particles * 16
     );
+    // The writer alone: frames of one world handed over as fast as it takes them, so the
+    // figure is the writer thread's capacity (encoding, compression, disk), not the solver's.
+    let mut world = World::new(scene.clone(), params.clone(), &limits).expect("a valid world");
+    for _ in 0..10 {
+        world.step();
+    }
+    for compression in [true, false] {
+        let path = dir.join(format!("alone-{compression}.mcap"));
+        let recorder = Recorder::create(
+            &path,
+            "bench",
+            RecordingStart {
+                session: "bench".into(),
+                scene: scene.clone(),
+                params: params.clone(),
+                started: SystemTime::now(),
+            },
+            RecordOptions {
+                compression,
+                ..RecordOptions::default()
+            },
+        )
+        .expect("the recording starts");
+        let frames = 40u64;
+        let started = Instant::now();
+        for i in 0..frames {
+            recorder
+                .record(FrameIn {
+                    step: i,
+                    time: i as f64 * 0.01,
+                    positions: world.positions().to_vec(),
+                    velocities: Some(world.velocities().to_vec()),
+                    stats: world.stats().clone(),
+                })
+                .expect("the frame is taken");
+        }
+        let status = recorder.finish();
+        let wall = started.elapsed().as_secs_f64();
+        println!(
+            "writer alone, {}: {:.1} ms/frame, {:.1} MB/s written, {} bytes/frame",
+            if compression { "zstd" } else { "uncompressed" },
+            wall * 1e3 / frames as f64,
+            status.bytes as f64 / wall / 1e6,
+            status.bytes / frames
+        );
+        let _ = std::fs::remove_file(&path);
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -53,9 +53,18 @@ pub enum RecordError {
         #[source]
         source: std::io::Error,
     },
-    /// The MCAP library refused to read or write.
-    #[error("mcap: {0}")]
+    /// The MCAP library refused to read or write (an I/O error says its cause: a full disk).
+    #[error("mcap: {0}{cause}", cause = io_cause(.0))]
     Mcap(#[from] mcap::McapError),
+}
+
+/// The operating system's words for an I/O error inside the MCAP library, which its own
+/// message leaves out.
+fn io_cause(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => format!(": {io}"),
+        _ => String::new(),
+    }
 }
 
 impl RecordError {

@@ -615,3 +615,134 @@ impl Iterator for Messages {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::recover::recover;
+    use crate::record::{FrameIn, RecordOptions, Recorder, RecordingStart};
+    use crate::sim::{Preset, StepStats};
+    use glam::Vec3A;
+    use std::time::SystemTime;
+
+    fn temp(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("pbf-reader-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    /// Frames of 4000 points, every 3 steps from step 0, uncompressed: many 1 MiB chunks.
+    fn write(path: &Path, frames: u64) {
+        let (scene, params) = Preset::Report2018.build(None).unwrap();
+        let recorder = Recorder::create(
+            path,
+            "t",
+            RecordingStart {
+                session: "t".into(),
+                scene,
+                params,
+                started: SystemTime::now(),
+            },
+            RecordOptions {
+                compression: false,
+                every: 3,
+                ..RecordOptions::default()
+            },
+        )
+        .unwrap();
+        for i in 0..frames {
+            let step = i * 3;
+            recorder
+                .record(FrameIn {
+                    step,
+                    time: step as f64 * 0.01,
+                    positions: vec![Vec3A::splat(step as f32); 4000],
+                    velocities: None,
+                    stats: StepStats::default(),
+                })
+                .unwrap();
+        }
+        recorder.finish();
+    }
+
+    #[test]
+    fn seeking_by_step_and_time_through_the_index_and_linearly_agree() {
+        let dir = temp("seek");
+        let path = dir.join("r.mcap");
+        write(&path, 200);
+        let finished = Recording::open(&path).unwrap();
+        assert!(finished.finished());
+        assert!(finished.summary.as_ref().unwrap().chunk_indexes.len() > 8);
+        assert_eq!(
+            (finished.frames, finished.first_step, finished.last_step),
+            (200, 0, 597)
+        );
+        let cut = dir.join("cut.mcap");
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let unfinished = Recording::open(&cut).unwrap();
+        assert!(!unfinished.finished());
+        assert!(unfinished.frames > 100 && unfinished.frames < 200);
+        for step in [0u64, 1, 2, 3, 4, 150, 299, 300, 301, 597] {
+            let landed = step.div_ceil(3) * 3;
+            let expected = crate::record::writer::time_ns(landed as f64 * 0.01);
+            assert_eq!(
+                finished.time_of_step(step).unwrap(),
+                Some(expected),
+                "step {step}"
+            );
+            if landed <= unfinished.last_step {
+                assert_eq!(
+                    unfinished.time_of_step(step).unwrap(),
+                    Some(expected),
+                    "step {step}"
+                );
+            }
+        }
+        assert_eq!(finished.time_of_step(598).unwrap(), None);
+        // From a time on: the first frame at or after it, both ways.
+        let from = crate::record::writer::time_ns(1.005);
+        for recording in [&finished, &unfinished] {
+            let first = recording
+                .messages_from(from)
+                .unwrap()
+                .map(|m| m.unwrap())
+                .find(|m| m.topic == Topic::Particles)
+                .unwrap();
+            assert_eq!(first.sequence, 102);
+        }
+        // Recovery keeps every frame the unfinished file had, and finishes it.
+        let fixed = dir.join("fixed.mcap");
+        let report = recover(&cut, &fixed).unwrap();
+        assert!(report.truncated);
+        assert_eq!(report.frames, unfinished.frames);
+        let recovered = Recording::open(&fixed).unwrap();
+        assert!(recovered.finished());
+        assert_eq!(recovered.frames, unfinished.frames);
+        assert_eq!(recovered.last_step, unfinished.last_step);
+        assert!(matches!(recover(&cut, &fixed), Err(RecordError::Exists(_))));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn files_that_are_not_recordings_are_named_errors() {
+        let dir = temp("junk");
+        let junk = dir.join("junk.mcap");
+        std::fs::write(&junk, b"not mcap at all").unwrap();
+        assert!(matches!(
+            Recording::open(&junk),
+            Err(RecordError::NotARecording { .. })
+        ));
+        std::fs::write(&junk, b"\x89MCAP0\r\n").unwrap();
+        assert!(matches!(
+            Recording::open(&junk),
+            Err(RecordError::NotARecording { .. })
+        ));
+        assert!(matches!(
+            Recording::open(&dir.join("missing.mcap")),
+            Err(RecordError::Io { .. })
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
