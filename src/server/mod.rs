@@ -6,6 +6,8 @@
 //! - `config`: limits and token. `manager`: sessions by id. `session`: the runner thread, its
 //!   commands and its published frames. `routes`: REST. `stream`: the WebSocket. `error`: the
 //!   one JSON error shape. `presets`: the scene presets. `web`: the embedded browser viewer.
+//!   `recordings`: recording, the data directory and replays over REST; `replay`: the replay
+//!   runner thread.
 
 pub mod config;
 pub mod cors;
@@ -14,6 +16,8 @@ pub mod manager;
 pub mod metrics;
 pub mod openapi;
 pub mod presets;
+pub mod recordings;
+pub mod replay;
 pub mod routes;
 pub mod session;
 pub mod stream;
@@ -27,6 +31,7 @@ use axum::routing::{get, patch, post};
 use axum::Router;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
+use tracing::{info, warn};
 
 pub use config::{ServerConfig, ServerLimits};
 pub use manager::SessionManager;
@@ -61,6 +66,18 @@ pub fn app(state: AppState) -> Router {
         .route("/sessions/{id}/reset", post(routes::reset))
         .route("/sessions/{id}/stream", get(stream::stream))
         .route("/presets", get(presets::list))
+        .route(
+            "/sessions/{id}/recording",
+            post(recordings::start).delete(recordings::stop),
+        )
+        .route("/recordings", get(recordings::list))
+        .route(
+            "/recordings/{name}",
+            get(recordings::download).delete(recordings::delete),
+        )
+        .route("/replays", post(recordings::create_replay))
+        .route("/replays/{id}", patch(recordings::patch_replay))
+        .route("/replays/{id}/seek", post(recordings::seek))
         .route("/openapi.json", get(openapi::serve))
         .route("/healthz", get(routes::healthz));
     Router::new()
@@ -86,6 +103,21 @@ pub async fn serve(
 ) -> std::io::Result<()> {
     let manager = Arc::new(SessionManager::new(config.limits));
     let (stop_tx, stop_rx) = watch::channel(false);
+    // Recordings a crash left unfinished are finished (summary, index) before anything else.
+    let dir = config.data_dir.clone();
+    let recovered =
+        tokio::task::spawn_blocking(move || crate::record::catalog::recover_unfinished(&dir))
+            .await
+            .map_err(std::io::Error::other)?;
+    for (name, outcome) in recovered {
+        match outcome {
+            Ok(report) => info!(
+                "recovered the unfinished recording {name}: {} frames up to its last flush",
+                report.frames
+            ),
+            Err(e) => warn!("cannot recover the unfinished recording {name}: {e}"),
+        }
+    }
     if config.demo {
         let (scene, params) = Preset::HoneyDrop
             .build(None)
