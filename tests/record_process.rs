@@ -157,3 +157,65 @@ async fn a_killed_recording_recovers_every_frame_up_to_the_last_flush() {
     assert!(served.child.wait().unwrap().success());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn run_records_a_headless_run_and_never_overwrites() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("pbf-record-run-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("run.mcap");
+    let run = || {
+        Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+            .args([
+                "run",
+                "--scene",
+                "report2018",
+                "--steps",
+                "12",
+                "--record-every",
+                "3",
+                "--record",
+            ])
+            .arg(&path)
+            .output()
+            .unwrap()
+    };
+    let first = run();
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    assert!(String::from_utf8_lossy(&first.stdout).contains("recorded 5 frames"));
+    let recording = Recording::open(&path).unwrap();
+    assert!(recording.finished());
+    assert_eq!(
+        (recording.frames, recording.first_step, recording.last_step),
+        (5, 0, 12)
+    );
+    assert_eq!(recording.meta.scene.name, "report2018");
+    let size = std::fs::metadata(&path).unwrap().len();
+    let second = run();
+    assert!(!second.status.success());
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        stderr.starts_with("error:") && stderr.contains("exists"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::metadata(&path).unwrap().len(), size, "untouched");
+    let junk = dir.join("junk.mcap");
+    std::fs::write(&junk, b"nope").unwrap();
+    let refused = Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+        .arg("recover")
+        .arg(&junk)
+        .arg(dir.join("out.mcap"))
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        stderr.contains("not a pbf-server MCAP recording") && stderr.lines().count() == 1,
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
