@@ -761,3 +761,72 @@ async fn shutdown_and_deletion_finish_the_files() {
         );
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replay_shows_the_parameters_recorded_where_it_seeks() {
+    let dir = TempDir::new("params");
+    let server = TestServer::in_dir(&dir.0).await;
+    let (_, session) = server
+        .post("/sessions", json!({"scene": "report2018"}))
+        .await;
+    let id = session["id"].as_str().unwrap().to_string();
+    let initial = session["params"]["iterations"].as_u64().unwrap();
+    let (_, paused) = server
+        .post(&format!("/sessions/{id}/pause"), json!({}))
+        .await;
+    let start = paused["step"].as_u64().unwrap();
+    let (status, _) = server
+        .post(&format!("/sessions/{id}/recording"), json!({"name": "p"}))
+        .await;
+    assert_eq!(status, StatusCode::CREATED);
+    server
+        .post(&format!("/sessions/{id}/step"), json!({"count": 30}))
+        .await;
+    let (status, _) = server
+        .call(
+            reqwest::Method::PATCH,
+            &format!("/sessions/{id}/params"),
+            Some(json!({"iterations": 3})),
+        )
+        .await;
+    assert_eq!(status, StatusCode::OK);
+    server
+        .post(&format!("/sessions/{id}/step"), json!({"count": 30}))
+        .await;
+    let (status, stopped) = server
+        .call(
+            reqwest::Method::DELETE,
+            &format!("/sessions/{id}/recording"),
+            None,
+        )
+        .await;
+    assert_eq!(status, StatusCode::OK, "{stopped}");
+    assert_eq!(stopped["recording"]["state"], "finished");
+    assert_eq!(stopped["recording"]["frames"], 61);
+
+    let (_, replay) = server
+        .post("/replays", json!({"recording": "p", "paused": true}))
+        .await;
+    let rid = replay["id"].as_str().unwrap();
+    assert_eq!(replay["step"], start);
+    assert_eq!(replay["params"]["iterations"], initial);
+    let (_, later) = server
+        .post(&format!("/replays/{rid}/seek"), json!({"step": start + 45}))
+        .await;
+    assert_eq!(later["params"]["iterations"], 3, "{later}");
+    let (_, back) = server
+        .post(&format!("/replays/{rid}/seek"), json!({"step": start + 10}))
+        .await;
+    assert_eq!(back["params"]["iterations"], initial, "{back}");
+    // Frame by frame across the change: the recorded parameters come with it.
+    let (_, near) = server
+        .post(&format!("/replays/{rid}/seek"), json!({"step": start + 29}))
+        .await;
+    assert_eq!(near["params"]["iterations"], initial);
+    let (_, stepped) = server
+        .post(&format!("/sessions/{rid}/step"), json!({"count": 2}))
+        .await;
+    assert_eq!(stepped["step"], start + 31);
+    assert_eq!(stepped["params"]["iterations"], 3, "{stepped}");
+    server.stop().await;
+}

@@ -355,6 +355,43 @@ impl Recording {
         Ok(None)
     }
 
+    /// The parameters in force at `time_ns`: the last `/params` message logged at or before
+    /// it (none when there is none). A finished file reads only the chunks that hold a
+    /// `/params` message (its chunk index says which); an unfinished one reads up to `time_ns`.
+    pub fn params_at(&self, time_ns: u64) -> Result<Option<SimParams>, RecordError> {
+        let mut found = None;
+        let mut take = |message: RawMessage| -> Result<(), RecordError> {
+            if let Entry::Params(params) = message.decode()? {
+                found = Some(*params);
+            }
+            Ok(())
+        };
+        match &self.summary {
+            Some(summary) => {
+                let options = IndexedReaderOptions::new()
+                    .include_topics([PARAMS_TOPIC])
+                    .ending_at(time_ns);
+                let reader = IndexedReader::new_with_options(summary, options)?;
+                let mut messages = Messages::with_reader(&self.path, summary, reader, 0)?;
+                for message in messages.by_ref() {
+                    take(message?)?;
+                }
+            }
+            None => {
+                for message in Messages::linear(&self.path, 0)? {
+                    let message = message?;
+                    if message.log_time > time_ns {
+                        break;
+                    }
+                    if message.topic == Topic::Params {
+                        take(message)?;
+                    }
+                }
+            }
+        }
+        Ok(found)
+    }
+
     /// The log time (ns) of the first frame whose step is at least `step`; none past the end.
     pub fn time_of_step(&self, step: u64) -> Result<Option<u64>, RecordError> {
         let mut from = 0;
@@ -455,11 +492,20 @@ impl Messages {
     }
 
     fn indexed(path: &Path, summary: &Summary, from: u64) -> Result<Messages, RecordError> {
-        let file = File::open(path).map_err(io(path))?;
         let reader = IndexedReader::new_with_options(
             summary,
             IndexedReaderOptions::new().starting_at(from),
         )?;
+        Self::with_reader(path, summary, reader, from)
+    }
+
+    fn with_reader(
+        path: &Path,
+        summary: &Summary,
+        reader: IndexedReader,
+        from: u64,
+    ) -> Result<Messages, RecordError> {
+        let file = File::open(path).map_err(io(path))?;
         let channels = summary
             .channels
             .iter()
@@ -653,6 +699,11 @@ mod tests {
         .unwrap();
         for i in 0..frames {
             let step = i * 3;
+            if step == 300 {
+                let mut changed = Preset::Report2018.build(None).unwrap().1;
+                changed.iterations = 3;
+                recorder.params(step as f64 * 0.01, &changed).unwrap();
+            }
             recorder
                 .record(FrameIn {
                     step,
@@ -701,6 +752,15 @@ mod tests {
             }
         }
         assert_eq!(finished.time_of_step(598).unwrap(), None);
+        // The parameters in force: the change logged at step 300 (3.0 s) on.
+        for recording in [&finished, &unfinished] {
+            let before = crate::record::writer::time_ns(2.99);
+            assert_eq!(recording.params_at(before).unwrap(), None);
+            let at = crate::record::writer::time_ns(3.0);
+            assert_eq!(recording.params_at(at).unwrap().unwrap().iterations, 3);
+            let later = crate::record::writer::time_ns(3.9);
+            assert_eq!(recording.params_at(later).unwrap().unwrap().iterations, 3);
+        }
         // From a time on: the first frame at or after it, both ways.
         let from = crate::record::writer::time_ns(1.005);
         for recording in [&finished, &unfinished] {

@@ -333,14 +333,16 @@ impl ReplayRunner {
     fn seek_ns(&mut self, time_ns: u64) -> Result<(), ApiError> {
         self.cursor = Some(self.recording.messages_from(time_ns).map_err(failed)?);
         self.deferred.clear();
-        if time_ns < self.shown_time_ns || time_ns <= self.recording.first_time_ns {
-            // Back in time: the parameters recorded from there on will come again.
-            let initial = self.recording.meta.params.clone();
-            if initial != self.params {
-                self.params = initial.clone();
-                lock(&self.snapshot).params = initial.clone();
-                let _ = self.events.send(Event::Params(initial));
-            }
+        // The parameters in force there: the last change logged before, or the initial ones.
+        let in_force = self
+            .recording
+            .params_at(time_ns)
+            .map_err(failed)?
+            .unwrap_or_else(|| self.recording.meta.params.clone());
+        if in_force != self.params {
+            self.params = in_force.clone();
+            lock(&self.snapshot).params = in_force.clone();
+            let _ = self.events.send(Event::Params(in_force));
         }
         self.pending = None;
         while let Some(message) = self.next_message()? {
