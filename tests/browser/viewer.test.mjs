@@ -7,7 +7,8 @@
 import { after, before, test } from 'node:test';
 import assert from 'node:assert/strict';
 import { spawn } from 'node:child_process';
-import { existsSync, mkdirSync } from 'node:fs';
+import { existsSync, mkdirSync, mkdtempSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
 import { fileURLToPath } from 'node:url';
 import { dirname, join } from 'node:path';
 
@@ -29,11 +30,13 @@ const CHROMIUM_ARGS = [
 let server;
 let base;
 let browser;
+/** Recordings go to a fresh directory, never to ./recordings. */
+const dataDir = mkdtempSync(join(tmpdir(), 'pbf-viewer-test-'));
 
 /** Starts the server on `bind` and resolves to the URL it prints. */
 function startServer(bind = '127.0.0.1:0') {
   assert.ok(existsSync(binary), `the server binary ${binary} is missing: run cargo build --release (scripts/test.sh does)`);
-  const child = spawn(binary, ['--bind', bind, '--max-sessions', '4'], {
+  const child = spawn(binary, ['--bind', bind, '--max-sessions', '4', '--data-dir', dataDir], {
     env: { ...process.env, RUST_LOG: 'warn' },
     stdio: ['ignore', 'pipe', 'inherit'],
   });
@@ -77,8 +80,25 @@ async function openViewer(path = '/', origin = base) {
   return { page, problems };
 }
 
+/** Waits for `predicate(arg)` in the page; a timeout says what the viewer was doing. */
+async function waitInPage(page, predicate, arg, timeout = 20000) {
+  try {
+    await page.waitForFunction(predicate, arg, { timeout });
+  } catch (error) {
+    const viewer = await page.evaluate(() => ({
+      session: window.pbfViewer.sessionId,
+      connection: window.pbfViewer.connection,
+      detail: window.pbfViewer.connectionDetail,
+      frames: window.pbfViewer.framesReceived,
+      lastFrameStep: window.pbfViewer.lastFrameStep,
+      recentSteps: window.pbfViewer.recentSteps,
+    }));
+    throw new Error(`${error.message}\nwaiting for ${predicate} (${JSON.stringify(arg)}); the viewer: ${JSON.stringify(viewer)}`);
+  }
+}
+
 async function framesAfter(page, count) {
-  await page.waitForFunction((n) => window.pbfViewer.framesReceived >= n, count, { timeout: 20000 });
+  await waitInPage(page, (n) => window.pbfViewer.framesReceived >= n, count);
 }
 
 before(async () => {
@@ -91,7 +111,12 @@ before(async () => {
 
 after(async () => {
   await browser?.close();
-  server?.kill('SIGTERM');
+  if (server) {
+    const exited = new Promise((resolve) => server.on('exit', resolve));
+    server.kill('SIGTERM');
+    await exited;
+  }
+  rmSync(dataDir, { recursive: true, force: true });
 });
 
 test('the demo loads without errors, streams and draws honey where the camera looks', { timeout: 90000 }, async () => {
@@ -151,8 +176,15 @@ test('a slider PATCHes the session and a refused value shows the server message'
   for (let i = 0; i < 5; i += 1) await page.keyboard.press('ArrowRight');
   const response = await patched;
   assert.equal(response.status(), 200);
+  // Under load the presses may come further apart than the debounce: then more than one PATCH
+  // goes out, and the last one carries the final value.
   const expected = Number((start + 0.005).toFixed(3));
-  const after = (await getJson(`/api/v1/sessions/${id}`)).params.xsph;
+  let after;
+  for (let tries = 0; tries < 50; tries += 1) {
+    after = (await getJson(`/api/v1/sessions/${id}`)).params.xsph;
+    if (Math.abs(after - expected) < 1e-6) break;
+    await new Promise((r) => setTimeout(r, 100));
+  }
   assert.ok(Math.abs(after - expected) < 1e-6, `xsph ${after}, expected ${expected}`);
 
   const number = page.locator('#tuning [data-field=xsph] input[type=number]');
@@ -241,7 +273,7 @@ test('the stream reconnects by itself when the server comes back', { timeout: 90
   const exited = new Promise((resolve) => first.child.on('exit', resolve));
   first.child.kill('SIGTERM');
   await exited;
-  await page.waitForFunction(() => window.pbfViewer.connection === 'retrying', null, { timeout: 10000 });
+  await waitInPage(page, () => window.pbfViewer.connection === 'retrying', null, 10000);
   const before = await page.evaluate(() => window.pbfViewer.framesReceived);
   const second = await startServer(`127.0.0.1:${port}`);
   try {
@@ -251,5 +283,83 @@ test('the stream reconnects by itself when the server comes back', { timeout: 90
   }
   // While the server was away the browser logged failed connections; nothing else.
   assert.deepEqual(problems.filter((p) => !/ERR_CONNECTION_REFUSED|WebSocket connection|Failed to load resource/.test(p)), []);
+  await page.close();
+});
+
+test('record, download, replay, then scrub, speed and loop from the timeline', { timeout: 120000 }, async () => {
+  const { page, problems } = await openViewer();
+  await framesAfter(page, 2);
+  const live = await page.evaluate(() => window.pbfViewer.sessionId);
+  await page.click('#record');
+  await page.waitForFunction(() => document.querySelector('#record').textContent === 'Stop recording', null, { timeout: 10000 });
+  const recording = (await getJson(`/api/v1/sessions/${live}`)).recording;
+  assert.equal(recording.state, 'recording');
+  // About a second of realtime steps.
+  await page.waitForFunction((id) => fetch(`/api/v1/sessions/${id}`).then((r) => r.json()).then((s) => s.recording.frames >= 30), live, { timeout: 20000, polling: 250 });
+  await page.click('#record');
+  await page.waitForFunction(() => document.querySelector('#recording-status').textContent.startsWith('finished'), null, { timeout: 10000 });
+  const download = page.locator('#download');
+  assert.ok(await download.isVisible());
+  const href = await download.getAttribute('href');
+  assert.equal(href, `${base}/api/v1/recordings/${encodeURIComponent(recording.name)}`);
+  const file = new Uint8Array(await (await fetch(href)).arrayBuffer());
+  // The MCAP magic, at both ends of a finished file.
+  const magic = [0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a];
+  assert.deepEqual([...file.slice(0, 8)], magic);
+  assert.deepEqual([...file.slice(-8)], magic);
+
+  // The recordings list offers it; Replay makes a replay session and shows it.
+  const item = page.locator(`#recordings li[data-recording="${recording.name}"]`);
+  await item.waitFor({ timeout: 10000 });
+  await item.locator('button', { hasText: 'Replay' }).click();
+  await page.waitForFunction((id) => window.pbfViewer.sessionId && window.pbfViewer.sessionId !== id, live, { timeout: 10000 });
+  const replayId = await page.evaluate(() => window.pbfViewer.sessionId);
+  const replay = await getJson(`/api/v1/sessions/${replayId}`);
+  assert.equal(replay.kind, 'replay');
+  assert.equal(replay.replay.recording, recording.name);
+  // A frame of the replay's own stream (a short replay may end before a slow page sees more:
+  // a viewer gets the latest frame, not every one).
+  await framesAfter(page, 1);
+  assert.ok(await page.locator('#replay').isVisible());
+  assert.ok(await page.locator('#tuning-section').isHidden());
+  assert.ok(await page.locator('#record').isHidden());
+
+  // The recording is about a second long: the replay reaches its end and finishes. Seeking
+  // from the timeline lands on the step asked for and leaves it paused there.
+  const ended = async () => (await getJson(`/api/v1/sessions/${replayId}`)).state === 'finished';
+  for (let tries = 0; tries < 100 && !(await ended()); tries += 1) await new Promise((r) => setTimeout(r, 200));
+  assert.ok(await ended(), 'the replay finishes at the end of its recording');
+  await page.waitForFunction(() => document.querySelector('#play').textContent === 'Play' && !document.querySelector('#play').disabled, null, { timeout: 10000 });
+  const { first_step: first, last_step: last, every } = replay.replay;
+  const target = first + every * Math.floor((last - first) / every / 2);
+  const sought = page.waitForResponse((r) => r.url().endsWith(`/replays/${replayId}/seek`));
+  await page.evaluate((value) => {
+    const slider = document.querySelector('#timeline');
+    slider.value = String(value);
+    slider.dispatchEvent(new Event('input'));
+    slider.dispatchEvent(new Event('change'));
+  }, target);
+  const seekAnswer = await sought;
+  assert.equal(seekAnswer.status(), 200);
+  const atTarget = await seekAnswer.json();
+  assert.equal(atTarget.step, target);
+  assert.equal(atTarget.state, 'paused');
+  await waitInPage(page, (step) => window.pbfViewer.lastFrameStep === step, target, 10000);
+  await page.waitForFunction((text) => document.querySelector('#timeline-position').textContent.startsWith(text), `step ${target.toLocaleString('en')} of`, { timeout: 10000 });
+  // Play goes on from there.
+  await page.click('#play');
+  await page.waitForFunction((step) => window.pbfViewer.lastFrameStep > step, target, { timeout: 10000 });
+
+  // Speed and loop.
+  const patched = page.waitForResponse((r) => r.url().endsWith(`/replays/${replayId}`) && r.request().method() === 'PATCH');
+  await page.selectOption('#replay-speed', '2');
+  assert.equal((await patched).status(), 200);
+  const looped = page.waitForResponse((r) => r.url().endsWith(`/replays/${replayId}`) && r.request().method() === 'PATCH');
+  await page.check('#replay-loop');
+  await looped;
+  const after = (await getJson(`/api/v1/sessions/${replayId}`)).replay;
+  assert.equal(after.speed, 2);
+  assert.equal(after.loop, true);
+  assert.deepEqual(problems, []);
   await page.close();
 });

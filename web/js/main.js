@@ -39,8 +39,11 @@ const state = {
   colour: 'honey',
   frameCount: 0,
   lastFrameStep: null,
+  recentSteps: [],
   draws: [],
   errors: [],
+  /** Why the last REST poll failed, or null. */
+  serverError: null,
 };
 
 let renderer = null;
@@ -53,8 +56,11 @@ let timeline = null;
 window.pbfViewer = {
   get sessionId() { return state.sessionId; },
   get connection() { return state.connection.state; },
+  get connectionDetail() { return state.connection.detail; },
   get framesReceived() { return state.stream?.framesReceived ?? 0; },
   get lastFrameStep() { return state.lastFrameStep; },
+  /** Steps of the last 16 frames received, oldest first. */
+  get recentSteps() { return [...state.recentSteps]; },
   get particles() { return state.frameCount; },
   get encoding() { return state.encoding; },
   get errors() { return [...state.errors]; },
@@ -142,9 +148,11 @@ async function refreshSessions() {
   try {
     sessions = await api.listSessions();
   } catch (error) {
-    state.connection = { state: 'offline', detail: error.message };
+    // The stream reports its own state (it retries by itself); this is the REST side.
+    state.serverError = error.message;
     return;
   }
+  state.serverError = null;
   state.sessions = sessions;
   bar.selected = state.sessionId;
   bar.update(sessions);
@@ -204,6 +212,8 @@ function openStream() {
         renderer.setFrame(frame);
         state.frameCount = frame.count;
         state.lastFrameStep = frame.step;
+        state.recentSteps.push(frame.step);
+        if (state.recentSteps.length > 16) state.recentSteps.shift();
         timeline.setStep(frame.step);
         frames.add(frame.step, state.snapshot?.options?.publish_every ?? 1);
       },
@@ -291,7 +301,10 @@ function showSessionState() {
   const s = state.snapshot;
   const running = s?.state === 'running';
   $('#play').textContent = running ? 'Pause' : 'Play';
-  $('#play').disabled = !s || !['running', 'paused'].includes(s.state);
+  // A finished replay plays again from its first frame, like a player; a finished live
+  // session needs a reset.
+  const playable = ['running', 'paused'].includes(s?.state) || (s?.kind === 'replay' && s?.state === 'finished');
+  $('#play').disabled = !playable;
   $('#step').disabled = s?.state !== 'paused';
   $('#reset').disabled = !s;
   if (s?.options) $('#pace').value = s.options.pace;
@@ -314,6 +327,7 @@ function updateOverlay() {
   while (state.draws.length && now - state.draws[0] > 1000) state.draws.shift();
   overlay.update({
     connection: state.connection,
+    serverError: state.serverError,
     stats: state.stats,
     snapshot: state.snapshot,
     frames,

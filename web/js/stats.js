@@ -72,8 +72,9 @@ export class StatsOverlay {
   }
 
   /** Shows the latest `stats` message, session snapshot and frame counts. */
-  update({ connection, stats, snapshot, frames, frameCount, drawRate }) {
+  update({ connection, serverError, stats, snapshot, frames, frameCount, drawRate }) {
     this.set('connection', 'stream', connection.state + (connection.detail ? ` (${connection.detail})` : ''), connection.state !== 'open');
+    this.set('server', 'server', serverError ? `unreachable (${serverError})` : 'ok', Boolean(serverError));
     if (snapshot) {
       this.set('state', 'state', snapshot.state + (snapshot.reason ? `: ${snapshot.reason}` : ''), snapshot.state === 'failed');
       this.set('viewers', 'viewers', String(snapshot.viewers));

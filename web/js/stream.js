@@ -87,10 +87,15 @@ export class SessionStream {
 
   async retry(reason) {
     let exists = true;
-    try {
-      exists = await this.exists();
-    } catch {
-      // The server is unreachable: keep trying, it may be restarting.
+    // A server going away (close code 1001, "server shutting down") may already have dropped
+    // its sessions while it still answers HTTP: that is no reason to give up on the session,
+    // which a restarted server may have again (the demo does).
+    if (!/shutting down/.test(reason)) {
+      try {
+        exists = await this.exists();
+      } catch {
+        // The server is unreachable: keep trying, it may be restarting.
+      }
     }
     if (this.closed) return;
     if (!exists) {

@@ -17,6 +17,9 @@ export class Timeline {
     this.report = report;
     this.snapshot = null;
     this.scrubbing = false;
+    /** PATCHes in flight: until they answer, a polled snapshot must not undo what the user
+     * just set. */
+    this.pending = 0;
     this.speed.replaceChildren(...SPEEDS.map((s) => new Option(`${s}×`, String(s))));
     this.slider.addEventListener('input', () => {
       this.scrubbing = true;
@@ -37,8 +40,10 @@ export class Timeline {
     this.slider.min = String(replay.first_step);
     this.slider.max = String(replay.last_step);
     this.slider.step = String(Math.max(replay.every, 1));
-    if (document.activeElement !== this.speed) this.speed.value = String(SPEEDS.includes(replay.speed) ? replay.speed : 1);
-    this.loop.checked = replay.loop;
+    if (this.pending === 0) {
+      if (document.activeElement !== this.speed) this.speed.value = String(SPEEDS.includes(replay.speed) ? replay.speed : 1);
+      this.loop.checked = replay.loop;
+    }
     if (!this.scrubbing) this.setStep(snapshot.step);
   }
 
@@ -69,11 +74,15 @@ export class Timeline {
   }
 
   async patch(changes) {
+    this.pending += 1;
+    let answer = this.snapshot;
     try {
-      this.update(await this.api.patchReplay(this.snapshot.id, changes));
+      answer = await this.api.patchReplay(this.snapshot.id, changes);
     } catch (error) {
       this.report(error.message);
-      this.update(this.snapshot);
+    } finally {
+      this.pending -= 1;
     }
+    this.update(answer);
   }
 }
