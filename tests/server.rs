@@ -418,6 +418,15 @@ async fn the_token_guards_mutating_routes_and_the_stream() {
         .await;
     assert_eq!(status, StatusCode::UNAUTHORIZED);
     assert_eq!(error_shape(&body).0, "unauthorized");
+    // The token is checked before the body is read: no token, bad JSON, still 401.
+    let response = server
+        .http
+        .post(format!("{}/sessions", server.base))
+        .body("{not json")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::UNAUTHORIZED);
     let response = server
         .http
         .post(format!("{}/sessions", server.base))

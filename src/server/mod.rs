@@ -79,7 +79,12 @@ pub fn app(state: AppState) -> Router {
         .route("/replays/{id}", patch(recordings::patch_replay))
         .route("/replays/{id}/seek", post(recordings::seek))
         .route("/openapi.json", get(openapi::serve))
-        .route("/healthz", get(routes::healthz));
+        .route("/healthz", get(routes::healthz))
+        // Only matched routes: an unknown path stays a 404 with or without the token.
+        .route_layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            routes::require_token,
+        ));
     Router::new()
         .nest("/api/v1", api)
         .route("/healthz", get(routes::healthz))

@@ -10,7 +10,7 @@ use std::time::SystemTime;
 
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, State};
-use axum::http::{header, HeaderMap, StatusCode};
+use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
@@ -18,7 +18,7 @@ use tokio::io::AsyncReadExt;
 use utoipa::ToSchema;
 
 use super::error::{ApiError, ErrorBody};
-use super::routes::{authorize, JsonBody};
+use super::routes::JsonBody;
 use super::session::{Command, SeekTo, Session, SessionKind, Snapshot};
 use super::AppState;
 use crate::record::{self, catalog, names, RecordOptions, Recorder, RecorderState, RecorderStatus};
@@ -365,10 +365,8 @@ pub(crate) async fn start_on(
 pub async fn start(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
     JsonBody(body): JsonBody<StartRecording>,
 ) -> Result<Response, ApiError> {
-    authorize(&state, &headers)?;
     let session = state.manager.get(&id)?;
     let plan = RecordingPlan::check(&state, &body)?;
     let snapshot = start_on(&state, &session, plan).await?;
@@ -398,9 +396,7 @@ pub async fn start(
 pub async fn stop(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
 ) -> Result<Json<Snapshot>, ApiError> {
-    authorize(&state, &headers)?;
     let session = state.manager.get(&id)?;
     Ok(Json(session.ask(Command::StopRecording).await?))
 }
@@ -553,9 +549,7 @@ pub async fn download(
 pub async fn delete(
     State(state): State<AppState>,
     Path(name): Path<String>,
-    headers: HeaderMap,
 ) -> Result<StatusCode, ApiError> {
-    authorize(&state, &headers)?;
     let (file_name, path) = recording_path(&state, &name)?;
     if let Some((_, _, session)) = in_progress(&state)
         .into_iter()
@@ -609,10 +603,8 @@ pub async fn delete(
 )]
 pub async fn create_replay(
     State(state): State<AppState>,
-    headers: HeaderMap,
     JsonBody(body): JsonBody<CreateReplay>,
 ) -> Result<Response, ApiError> {
-    authorize(&state, &headers)?;
     check_speed(body.speed)?;
     let (file_name, path) =
         recording_path(&state, &body.recording).map_err(|e| e.with_field("recording"))?;
@@ -667,10 +659,8 @@ pub async fn create_replay(
 pub async fn seek(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
     JsonBody(body): JsonBody<SeekReplay>,
 ) -> Result<Json<Snapshot>, ApiError> {
-    authorize(&state, &headers)?;
     let session = state.manager.get(&id)?;
     let target = match (body.step, body.time) {
         (Some(step), None) => SeekTo::Step(step),
@@ -717,10 +707,8 @@ pub async fn seek(
 pub async fn patch_replay(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
     JsonBody(body): JsonBody<PatchReplay>,
 ) -> Result<Json<Snapshot>, ApiError> {
-    authorize(&state, &headers)?;
     let session = state.manager.get(&id)?;
     check_speed(body.speed)?;
     Ok(Json(

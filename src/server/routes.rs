@@ -3,7 +3,7 @@
 use std::sync::Arc;
 
 use axum::extract::{FromRequest, Path, Request, State};
-use axum::http::{header, HeaderMap, StatusCode};
+use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::de::DeserializeOwned;
@@ -202,23 +202,36 @@ fn resolve_scene(
     }
 }
 
-/// Refuses a mutating request without the configured token.
-pub(crate) fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
-    let Some(token) = &state.config.token else {
-        return Ok(());
+/// Middleware on the API's routes: refuses a mutating request (any method but GET, HEAD and
+/// OPTIONS) that lacks the configured `--token`, before its body is read, so a client without
+/// the token hears that first rather than what is wrong with its JSON. The stream, a GET,
+/// checks its own token, which browsers can only give as `?token=`.
+pub(crate) async fn require_token(
+    State(state): State<AppState>,
+    request: Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let reads = matches!(
+        *request.method(),
+        axum::http::Method::GET | axum::http::Method::HEAD | axum::http::Method::OPTIONS
+    );
+    let Some(token) = state.config.token.as_deref().filter(|_| !reads) else {
+        return next.run(request).await;
     };
-    let given = headers
+    let given = request
+        .headers()
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.strip_prefix("Bearer "));
-    if given == Some(token.as_str()) {
-        Ok(())
+    if given == Some(token) {
+        next.run(request).await
     } else {
-        Err(ApiError::new(
+        ApiError::new(
             StatusCode::UNAUTHORIZED,
             "unauthorized",
             "this server requires Authorization: Bearer <token>",
-        ))
+        )
+        .into_response()
     }
 }
 
@@ -259,10 +272,8 @@ pub(crate) fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), Api
 )]
 pub async fn create(
     State(state): State<AppState>,
-    headers: HeaderMap,
     JsonBody(body): JsonBody<CreateSession>,
 ) -> Result<Response, ApiError> {
-    authorize(&state, &headers)?;
     let (scene, base) = resolve_scene(body.scene.as_ref(), body.particles)?;
     let params = match &body.params {
         Some(overrides) => overrides::apply(&base, overrides)?,
@@ -366,9 +377,7 @@ pub async fn get(
 pub async fn delete(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
 ) -> Result<StatusCode, ApiError> {
-    authorize(&state, &headers)?;
     let session = state.manager.remove(&id)?;
     stop(session).await;
     Ok(StatusCode::NO_CONTENT)
@@ -411,10 +420,8 @@ pub async fn stop(session: Arc<Session>) {
 pub async fn patch_params(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
     JsonBody(overrides): JsonBody<Value>,
 ) -> Result<Json<Snapshot>, ApiError> {
-    authorize(&state, &headers)?;
     let session = state.manager.get(&id)?;
     let current = session.snapshot().params;
     let params = overrides::apply(&current, &overrides)?;
@@ -465,10 +472,8 @@ pub async fn patch_params(
 pub async fn set_options(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
     JsonBody(body): JsonBody<SetOptions>,
 ) -> Result<Json<Snapshot>, ApiError> {
-    authorize(&state, &headers)?;
     let session = state.manager.get(&id)?;
     let current = session.snapshot().options;
     let options = RunOptions {
@@ -503,9 +508,7 @@ pub async fn set_options(
 pub async fn pause(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
 ) -> Result<Json<Snapshot>, ApiError> {
-    authorize(&state, &headers)?;
     let session = state.manager.get(&id)?;
     Ok(Json(session.ask(Command::Pause).await?))
 }
@@ -530,9 +533,7 @@ pub async fn pause(
 pub async fn resume(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
 ) -> Result<Json<Snapshot>, ApiError> {
-    authorize(&state, &headers)?;
     let session = state.manager.get(&id)?;
     Ok(Json(session.ask(Command::Resume).await?))
 }
@@ -566,10 +567,8 @@ pub async fn resume(
 pub async fn step(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
     JsonBody(body): JsonBody<StepSession>,
 ) -> Result<Json<Snapshot>, ApiError> {
-    authorize(&state, &headers)?;
     if !(1..=MAX_STEP_COUNT).contains(&body.count) {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -624,10 +623,8 @@ pub async fn step(
 pub async fn reset(
     State(state): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
     JsonBody(body): JsonBody<ResetSession>,
 ) -> Result<Json<Snapshot>, ApiError> {
-    authorize(&state, &headers)?;
     let session = state.manager.get(&id)?;
     if body.particles.is_some() && body.scene.is_none() {
         return Err(ApiError::new(
