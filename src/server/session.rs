@@ -201,31 +201,23 @@ impl Frames {
         }
     }
 
-    /// Encodes the world once per variant somebody watches, and publishes it.
+    /// Encodes the world once per variant somebody watches, and publishes it. The speeds are
+    /// computed once, and only when a speed variant is watched.
     fn publish(&self, world: &World, speeds: &mut Vec<f32>) {
-        for encoding in [Encoding::F32, Encoding::Q16] {
-            for speed in [false, true] {
-                let cell = &self.cells[Self::index(encoding, speed)];
-                if cell.receiver_count() == 0 {
-                    continue;
-                }
-                let channel = if speed {
-                    speeds.clear();
-                    speeds.extend(world.velocities().iter().map(|v| v.length()));
-                    Some(&speeds[..])
-                } else {
-                    None
-                };
-                let bytes = proto::frame::encode(
-                    world.step_count(),
-                    world.time(),
-                    world.positions(),
-                    channel,
-                    encoding,
-                );
-                cell.send_replace(Bytes::from(bytes));
-            }
+        let speed_watched = [Encoding::F32, Encoding::Q16]
+            .into_iter()
+            .any(|encoding| self.cells[Self::index(encoding, true)].receiver_count() > 0);
+        if speed_watched {
+            speeds.clear();
+            speeds.extend(world.velocities().iter().map(|v| v.length()));
         }
+        self.publish_cloud(
+            &mut [false; 4],
+            world.step_count(),
+            world.time(),
+            world.positions(),
+            speed_watched.then_some(&speeds[..]),
+        );
     }
 }
 
