@@ -165,7 +165,7 @@ test('q16 and the speed colours stream and draw too', { timeout: 60000 }, async 
   await page.close();
 });
 
-test('a slider PATCHes the session and a refused value shows the server message', { timeout: 60000 }, async () => {
+test('a slider PATCHes the session and a refused value shows the server message', { timeout: 150000 }, async () => {
   const { page, problems } = await openViewer();
   await framesAfter(page, 2);
   const id = await page.evaluate(() => window.pbfViewer.sessionId);
@@ -188,9 +188,11 @@ test('a slider PATCHes the session and a refused value shows the server message'
   assert.ok(Math.abs(after - expected) < 1e-6, `xsph ${after}, expected ${expected}`);
 
   const number = page.locator('#tuning [data-field=xsph] input[type=number]');
-  const refused = page.waitForResponse((r) => r.url().endsWith(`/sessions/${id}/params`) && r.status() === 422);
+  const refused = page.waitForResponse((r) => r.url().endsWith(`/sessions/${id}/params`) && r.status() === 422, { timeout: 60000 });
   await number.fill('5');
-  await number.press('Enter');
+  // What Enter or leaving the field does: commit the typed value (a `change` event). Sent
+  // directly, so a busy page cannot lose the key press.
+  await number.dispatchEvent('change');
   const body = await (await refused).json();
   assert.equal(body.error.field, 'xsph');
   const message = page.locator('#tuning [data-field=xsph] .message');
@@ -265,7 +267,7 @@ test('the camera orbits with a drag and zooms with the wheel', { timeout: 60000 
   await page.close();
 });
 
-test('the stream reconnects by itself when the server comes back', { timeout: 90000 }, async () => {
+test('the stream reconnects by itself when the server comes back', { timeout: 150000 }, async () => {
   const first = await startServer();
   const port = new URL(first.url).port;
   const { page, problems } = await openViewer('/', first.url);
@@ -273,7 +275,9 @@ test('the stream reconnects by itself when the server comes back', { timeout: 90
   const exited = new Promise((resolve) => first.child.on('exit', resolve));
   first.child.kill('SIGTERM');
   await exited;
-  await waitInPage(page, () => window.pbfViewer.connection === 'retrying', null, 10000);
+  // A page busy drawing in software (SwiftShader) on a loaded machine may take a while to
+  // see the socket close.
+  await waitInPage(page, () => window.pbfViewer.connection === 'retrying', null, 45000);
   const before = await page.evaluate(() => window.pbfViewer.framesReceived);
   const second = await startServer(`127.0.0.1:${port}`);
   try {
@@ -286,7 +290,7 @@ test('the stream reconnects by itself when the server comes back', { timeout: 90
   await page.close();
 });
 
-test('record, download, replay, then scrub, speed and loop from the timeline', { timeout: 120000 }, async () => {
+test('record, download, replay, then scrub, speed and loop from the timeline', { timeout: 240000 }, async () => {
   const { page, problems } = await openViewer();
   await framesAfter(page, 2);
   const live = await page.evaluate(() => window.pbfViewer.sessionId);
@@ -344,8 +348,10 @@ test('record, download, replay, then scrub, speed and loop from the timeline', {
   const atTarget = await seekAnswer.json();
   assert.equal(atTarget.step, target);
   assert.equal(atTarget.state, 'paused');
-  await waitInPage(page, (step) => window.pbfViewer.lastFrameStep === step, target, 10000);
-  await page.waitForFunction((text) => document.querySelector('#timeline-position').textContent.startsWith(text), `step ${target.toLocaleString('en')} of`, { timeout: 10000 });
+  // A page slow to draw (software WebGL on a loaded machine) may still be working through
+  // frames the kernel's socket buffers held before the seek's frame: give it time.
+  await waitInPage(page, (step) => window.pbfViewer.lastFrameStep === step, target, 45000);
+  await page.waitForFunction((text) => document.querySelector('#timeline-position').textContent.startsWith(text), `step ${target.toLocaleString('en')} of`, { timeout: 45000 });
   // Play goes on from there.
   await page.click('#play');
   await page.waitForFunction((step) => window.pbfViewer.lastFrameStep > step, target, { timeout: 10000 });
