@@ -571,10 +571,12 @@ fn stats_message() -> Message {
         outside: 0,
         steps_per_s: 58.5,
         lag_s: 0.0,
+        viscosity_iterations: 14,
         stage_ms: StageMs {
             prediction: 0.5,
             neighbour_search: 2.0,
             constraint_solve: 6.25,
+            viscosity: 4.5,
             velocity_and_post: 1.5,
         },
     }
@@ -691,6 +693,7 @@ fn non_finite_stats_are_null_and_read_back_as_nan() {
         outside,
         steps_per_s,
         lag_s,
+        viscosity_iterations: 0,
         stage_ms,
     };
     let value = serde_json::to_value(&diverged).unwrap();
@@ -721,8 +724,10 @@ fn a_stats_message_from_step_statistics() {
             prediction: 0.25,
             neighbour_search: 1.0,
             constraint_solve: 3.0,
+            viscosity: 2.0,
             velocity_and_post: 0.75,
         },
+        viscosity_iterations: 7,
         ..StepStats::default()
     };
     let message = Message::stats(&step, 60.0, 0.125);
@@ -732,6 +737,8 @@ fn a_stats_message_from_step_statistics() {
     assert_eq!(value["steps_per_s"], 60.0);
     assert_eq!(value["lag_s"], 0.125);
     assert_eq!(value["stage_ms"]["neighbour_search"], 1.0);
+    assert_eq!(value["stage_ms"]["viscosity"], 2.0);
+    assert_eq!(value["viscosity_iterations"], 7);
 }
 
 #[test]

@@ -77,6 +77,10 @@ pub enum Message {
         /// or runs as fast as it can).
         #[serde(deserialize_with = "f64_or_null")]
         lag_s: f64,
+        /// Conjugate-gradient iterations of the viscosity solve in the step, summed over its
+        /// sub-steps (0 when viscosity is off; absent from older streams).
+        #[serde(default)]
+        viscosity_iterations: u32,
         /// Wall-clock time of the step by stage, milliseconds.
         stage_ms: StageMs,
     },
@@ -129,6 +133,7 @@ impl Message {
             outside: step.outside,
             steps_per_s,
             lag_s,
+            viscosity_iterations: step.viscosity_iterations,
             stage_ms: step.stage_ms.into(),
         }
     }
@@ -143,6 +148,10 @@ pub struct StageMs {
     pub neighbour_search: f64,
     /// The Jacobi passes of the density constraint.
     pub constraint_solve: f64,
+    /// The implicit viscosity solve (0 when viscosity is off). Absent from streams written
+    /// before it existed, hence the default.
+    #[serde(default)]
+    pub viscosity: f64,
     /// Velocity update, wall contact, vorticity confinement, XSPH and the statistics.
     pub velocity_and_post: f64,
 }
@@ -153,6 +162,7 @@ impl From<StageTimes> for StageMs {
             prediction: t.prediction,
             neighbour_search: t.neighbour_search,
             constraint_solve: t.constraint_solve,
+            viscosity: t.viscosity,
             velocity_and_post: t.velocity_and_post,
         }
     }

@@ -62,6 +62,8 @@ pub const STATS_SCHEMA: &str = r#"{
     "max_speed": {"type": ["number", "null"], "description": "m/s"},
     "outside": {"type": "integer"},
     "mean_neighbours": {"type": ["number", "null"]},
+    "viscosity_iterations": {"type": "integer", "description": "CG iterations of the viscosity solve in the step"},
+    "viscosity_residual": {"type": ["number", "null"], "description": "largest final relative residual of the viscosity solve"},
     "stage_ms": {
       "type": "object",
       "description": "wall-clock time of the step by stage, ms",
@@ -69,6 +71,7 @@ pub const STATS_SCHEMA: &str = r#"{
         "prediction": {"type": "number"},
         "neighbour_search": {"type": "number"},
         "constraint_solve": {"type": "number"},
+        "viscosity": {"type": "number"},
         "velocity_and_post": {"type": "number"}
       }
     },

@@ -106,6 +106,7 @@ impl From<SimError> for ApiError {
             SimError::InvalidScene { .. } => "invalid_scene",
             SimError::TooManyParticles { .. } => "limit_reached",
             SimError::UnknownPreset { .. } => "unknown_preset",
+            SimError::UnknownMaterial { .. } => "unknown_material",
         };
         let field = e.field().to_string();
         ApiError::new(status, code, e.to_string()).with_field(field)

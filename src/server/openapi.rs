@@ -251,6 +251,8 @@ pub(crate) mod sim {
         neighbour_search: f64,
         /// The `iterations` Jacobi passes of the density constraint.
         constraint_solve: f64,
+        /// The implicit viscosity solve (0 when `viscosity` is 0).
+        viscosity: f64,
         /// Velocity update, wall contact, vorticity confinement, XSPH and the statistics.
         velocity_and_post: f64,
     }
@@ -295,6 +297,12 @@ pub(crate) mod sim {
         outside: usize,
         /// Mean neighbours per particle in the last sub-step.
         mean_neighbours: f64,
+        /// Conjugate-gradient iterations of the viscosity solve, summed over the step's
+        /// sub-steps (0 when `viscosity` is 0).
+        viscosity_iterations: u32,
+        /// Largest relative residual the viscosity solve ended a sub-step with (0 when
+        /// `viscosity` is 0).
+        viscosity_residual: f64,
         /// Time per stage of this step, ms.
         stage_ms: StageTimes,
         /// Running or diverged.

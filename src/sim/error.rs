@@ -38,6 +38,14 @@ pub enum SimError {
         /// The preset names, comma separated.
         known: String,
     },
+    /// A material was asked for by a name that is not one of [`crate::sim::Material::ALL`].
+    #[error("unknown material {name:?}: known materials are {known}")]
+    UnknownMaterial {
+        /// The name asked for.
+        name: String,
+        /// The material names, comma separated.
+        known: String,
+    },
 }
 
 impl SimError {
@@ -47,6 +55,7 @@ impl SimError {
             SimError::InvalidParam { field, .. } | SimError::InvalidScene { field, .. } => field,
             SimError::TooManyParticles { .. } => "particles",
             SimError::UnknownPreset { .. } => "scene",
+            SimError::UnknownMaterial { .. } => "material",
         }
     }
 }

@@ -7,7 +7,7 @@
 //!
 //! # Layout
 //! - [`params`]: [`SimParams`], Table 1 as defaults, and their validation.
-//! - [`scene`], [`presets`]: scenes as data and the named ones.
+//! - [`scene`], [`presets`]: scenes as data and the named ones; [`materials`]: named fluids.
 //! - [`world`]: [`World`], the step (Algorithm 1) and its statistics.
 //! - `grid`, `neighbours`: counting-sort grid and per-step neighbour lists.
 //! - `constraint`: the density constraint (eq. 1-11); `post`: velocity, vorticity, XSPH.
@@ -21,6 +21,7 @@ pub mod error;
 pub mod grid;
 pub mod kernels;
 mod lanes;
+pub mod materials;
 pub mod neighbours;
 mod parallel;
 pub mod params;
@@ -32,6 +33,7 @@ pub mod walls;
 pub mod world;
 
 pub use error::SimError;
+pub use materials::Material;
 pub use params::SimParams;
 pub use presets::Preset;
 pub use scene::{Container, Emitter, FluidBlock, Scene};

@@ -53,6 +53,18 @@ pub struct SimParams {
     /// Jacobi iterations of the density constraint per sub-step (maxIter of Algorithm 1).
     /// Default 10 (Table 1). Range [1, 100].
     pub iterations: u32,
+    /// Dynamic viscosity mu of the fluid, Pa·s (honey at 20 °C: about 19; water: 0.001).
+    /// 0 switches the viscosity solve off. Solved implicitly every sub-step (Weiler et al.
+    /// 2018), so any value is stable; the conjugate gradient needs more iterations as
+    /// `mu / rest_density * substep / smoothing_radius²` grows. Separate from `xsph`, which only
+    /// smooths. Default 0 (the report has no physical viscosity). Range [0, 100000].
+    pub viscosity: f32,
+    /// Relative residual |b - A v| / |b| at which the viscosity solve stops, dimensionless.
+    /// Default 0.001. Range [1e-6, 0.5].
+    pub viscosity_tolerance: f32,
+    /// Most conjugate-gradient iterations of the viscosity solve per sub-step. Default 100.
+    /// Range [1, 1000].
+    pub viscosity_max_iterations: u32,
     /// Gravity, m/s², as [x, y, z] with y up. Default [0, -9.81, 0]. Each component's
     /// magnitude at most 1000.
     pub gravity: [f32; 3],
@@ -73,10 +85,16 @@ impl Default for SimParams {
             vorticity: 0.25,
             xsph: 0.001,
             iterations: 10,
+            viscosity: 0.0,
+            viscosity_tolerance: 1e-3,
+            viscosity_max_iterations: 100,
             gravity: [0.0, -9.81, 0.0],
         }
     }
 }
+
+/// The largest `viscosity` accepted, Pa·s (pitch-like; honey is 2 to 60).
+pub const MAX_VISCOSITY: f32 = 100_000.0;
 
 /// The largest `smoothing_radius / particle_spacing` accepted.
 pub const MAX_RADIUS_PER_SPACING: f32 = 5.0;
@@ -113,6 +131,14 @@ impl SimParams {
         check_range("vorticity", self.vorticity, 0.0, 100.0)?;
         check_range("xsph", self.xsph, 0.0, 1.0)?;
         check_count("iterations", self.iterations, 1, 100)?;
+        check_range("viscosity", self.viscosity, 0.0, MAX_VISCOSITY)?;
+        check_range("viscosity_tolerance", self.viscosity_tolerance, 1e-6, 0.5)?;
+        check_count(
+            "viscosity_max_iterations",
+            self.viscosity_max_iterations,
+            1,
+            1000,
+        )?;
         for (axis, g) in ["gravity[0]", "gravity[1]", "gravity[2]"]
             .into_iter()
             .zip(self.gravity)

@@ -12,17 +12,20 @@ pub struct StageTimes {
     pub neighbour_search: f64,
     /// The `iterations` Jacobi passes of the density constraint.
     pub constraint_solve: f64,
+    /// The implicit viscosity solve (0 when `viscosity` is 0).
+    pub viscosity: f64,
     /// Velocity update, wall contact, vorticity confinement, XSPH and the statistics.
     pub velocity_and_post: f64,
 }
 
 impl StageTimes {
     /// The stages as (name, ms) pairs, in execution order.
-    pub fn named(&self) -> [(&'static str, f64); 4] {
+    pub fn named(&self) -> [(&'static str, f64); 5] {
         [
             ("prediction", self.prediction),
             ("neighbour_search", self.neighbour_search),
             ("constraint_solve", self.constraint_solve),
+            ("viscosity", self.viscosity),
             ("velocity_and_post", self.velocity_and_post),
         ]
     }
@@ -72,6 +75,13 @@ pub struct StepStats {
     pub outside: usize,
     /// Mean neighbours per particle in the last sub-step.
     pub mean_neighbours: f64,
+    /// Conjugate-gradient iterations of the viscosity solve, summed over the step's sub-steps
+    /// (0 when `viscosity` is 0).
+    pub viscosity_iterations: u32,
+    /// Largest relative residual |b - A v| / |b| the viscosity solve ended a sub-step with
+    /// (0 when `viscosity` is 0). Above `viscosity_tolerance` means it hit
+    /// `viscosity_max_iterations`.
+    pub viscosity_residual: f64,
     /// Time per stage of this step, ms.
     pub stage_ms: StageTimes,
     /// Running or diverged.

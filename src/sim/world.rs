@@ -354,6 +354,8 @@ impl World {
             max_speed: total.max_speed2.sqrt(),
             outside: total.outside.max(total.non_finite),
             mean_neighbours: self.neighbours.total() as f64 / count,
+            viscosity_iterations: 0,
+            viscosity_residual: 0.0,
             stage_ms,
             status,
         };

@@ -42,6 +42,7 @@ const STAGES = [
   ['prediction', 'predict'],
   ['neighbour_search', 'neighbours'],
   ['constraint_solve', 'solve'],
+  ['viscosity', 'viscosity'],
   ['velocity_and_post', 'post'],
 ];
 
