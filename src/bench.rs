@@ -6,7 +6,7 @@
 
 use serde::Serialize;
 
-use crate::sim::{Limits, Preset, SimError, SimParams, World, WorldStatus};
+use crate::sim::{Limits, Preset, SimError, SimParams, StageTimes, World, WorldStatus};
 
 /// Height of the dam-break column, m (the preset's).
 pub const COLUMN_HEIGHT: f64 = 1.0;
@@ -88,7 +88,9 @@ pub fn run_size(
         world.step();
     }
     let mut totals = Vec::with_capacity(substeps);
-    let mut per_stage: Vec<Vec<f64>> = (0..4).map(|_| Vec::with_capacity(substeps)).collect();
+    let mut per_stage: Vec<Vec<f64>> = (0..StageTimes::default().named().len())
+        .map(|_| Vec::with_capacity(substeps))
+        .collect();
     let mut neighbours = 0.0;
     for _ in 0..substeps.max(1) {
         let stats = world.step();

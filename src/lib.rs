@@ -7,6 +7,7 @@
 //! - [`proto`]: the stream's wire types, binary particle frames and JSON messages (no I/O).
 //! - [`record`]: recording to MCAP, reading back, recovery (std threads and files, no async).
 //! - [`server`]: the axum app: REST, WebSocket, sessions on their own threads.
+//! - [`validation`]: published laws (Huppert's viscous spreading) run on the solver and fitted.
 //!
 //! See ARCHITECTURE.md for the layers and the rules between them.
 
@@ -16,3 +17,4 @@ pub mod proto;
 pub mod record;
 pub mod server;
 pub mod sim;
+pub mod validation;

@@ -1,5 +1,6 @@
 //! The `pbf-server` command line: `serve` (the default), `run` (headless), `bench` (the solver
-//! benchmark), `recover` (an unfinished recording into a finished one).
+//! benchmark), `recover` (an unfinished recording into a finished one), `validate` (a
+//! published law, run and fitted).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -14,6 +15,7 @@ use pbf_server::overrides;
 use pbf_server::record::{self, FrameIn, RecordOptions, Recorder, RecorderState, RecordingStart};
 use pbf_server::server::{self, ServerConfig, ServerLimits};
 use pbf_server::sim::{Limits, Preset, Scene, SimError, SimParams, World, WorldStatus};
+use pbf_server::validation::huppert::{self, HuppertConfig, HuppertReport};
 
 #[derive(Parser)]
 #[command(
@@ -42,6 +44,57 @@ enum Command {
     /// Rewrite an unfinished recording (a crash, a kill) into a finished, indexed one: every
     /// frame up to its last flush.
     Recover(RecoverArgs),
+    /// Run a validation against a published law and print the fit: `huppert` (a viscous
+    /// puddle spreading on a no-slip floor, r_N ~ t^(1/8)).
+    Validate(ValidateArgs),
+}
+
+/// The laws `validate` knows.
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum Law {
+    /// Huppert (1982): axisymmetric viscous gravity current, r_N = 0.8939 (g V³/3 nu)^(1/8) t^(1/8).
+    Huppert,
+}
+
+#[derive(clap::Args)]
+struct ValidateArgs {
+    /// The law.
+    law: Law,
+    /// Particles in the released puddle (about: the lattice under the profile).
+    #[arg(long, default_value_t = HuppertConfig::default().particles)]
+    particles: usize,
+    /// Height over radius of the released similarity profile.
+    #[arg(long, default_value_t = HuppertConfig::default().aspect)]
+    aspect: f32,
+    /// Particle spacing, m (h is twice it).
+    #[arg(long, default_value_t = HuppertConfig::default().spacing)]
+    spacing: f32,
+    /// Dynamic viscosity, Pa·s.
+    #[arg(long, default_value_t = HuppertConfig::default().viscosity)]
+    viscosity: f32,
+    /// Simulated seconds to run.
+    #[arg(long, default_value_t = HuppertConfig::default().duration)]
+    duration: f64,
+    /// Fit the samples from this time on, s.
+    #[arg(long, default_value_t = HuppertConfig::default().fit_from)]
+    fit_from: f64,
+    /// Sub-steps per 1/60 s step.
+    #[arg(long, default_value_t = HuppertConfig::default().substeps)]
+    substeps: u32,
+    /// Density-constraint iterations per sub-step.
+    #[arg(long, default_value_t = HuppertConfig::default().iterations)]
+    iterations: u32,
+    /// Solver threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Write every sample (time, radius, front, centre height, max speed, CG iterations) to
+    /// this CSV file, with the fit and the law as comment lines (`scripts/plot_huppert.py`
+    /// draws it).
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// Print the report as one JSON object instead of a summary.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -156,6 +209,7 @@ fn main() -> ExitCode {
         Some(Command::Run(args)) => run(args),
         Some(Command::Bench(args)) => bench_cmd(args),
         Some(Command::Recover(args)) => recover(args),
+        Some(Command::Validate(args)) => validate(args),
         Some(Command::Serve(args)) => serve(args),
         None => serve(cli.serve),
     };
@@ -470,5 +524,113 @@ fn bench_cmd(args: BenchArgs) -> Result<()> {
             println!("          rejected: {line}");
         }
     }
+    Ok(())
+}
+
+fn validate(args: ValidateArgs) -> Result<()> {
+    let Law::Huppert = args.law;
+    let config = HuppertConfig {
+        particles: args.particles,
+        aspect: args.aspect,
+        spacing: args.spacing,
+        viscosity: args.viscosity,
+        duration: args.duration,
+        fit_from: args.fit_from,
+        substeps: args.substeps,
+        iterations: args.iterations,
+        ..HuppertConfig::default()
+    };
+    if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= 3600.0) {
+        bail!("--duration must be in (0, 3600] s");
+    }
+    if !(args.fit_from >= 0.0 && args.fit_from < args.duration) {
+        bail!("--fit-from must be in [0, --duration)");
+    }
+    let pool = thread_pool(args.threads)?;
+    let bar = ProgressBar::new(1000).with_style(
+        ProgressStyle::with_template("{bar:40} {percent:>3}% {elapsed} (eta {eta})")
+            .expect("a valid template"),
+    );
+    let started = Instant::now();
+    let report = pool.install(|| {
+        huppert::run(&config, &mut |done| {
+            bar.set_position((done * 1000.0) as u64)
+        })
+    });
+    bar.finish_and_clear();
+    let report = report?;
+    let wall = started.elapsed().as_secs_f64();
+    if let Some(path) = &args.csv {
+        write_huppert_csv(path, &report)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(());
+    }
+    let c = &report.config;
+    println!(
+        "huppert: {} particles, spacing {} m, {} Pa·s (nu {:.4} m²/s), V {:.3e} m³, {} s in {:.1} s wall",
+        report.particles, c.spacing, c.viscosity, report.kinematic_viscosity, report.volume, c.duration, wall
+    );
+    println!(
+        "  fit from t = {} s: r_N = {:.4} (t - {:.3})^{:.4}; exponent error {:+.1} % (law 1/8)",
+        c.fit_from,
+        report.fit.law.prefactor,
+        report.fit.origin,
+        report.fit.law.exponent,
+        report.exponent_error * 100.0
+    );
+    println!(
+        "  at exponent 1/8: r_N = {:.4} (t - {:.3})^(1/8) against the law's {:.4}: prefactor {:+.1} %",
+        report.fit_one_eighth.law.prefactor,
+        report.fit_one_eighth.origin,
+        report.law_prefactor,
+        report.prefactor_error * 100.0
+    );
+    println!(
+        "  max Reynolds number {:.3}; final centre thickness {:.1} spacings; {:.1} CG iterations per step",
+        report.max_reynolds, report.final_thickness_spacings, report.mean_viscosity_iterations
+    );
+    Ok(())
+}
+
+fn write_huppert_csv(path: &Path, report: &HuppertReport) -> Result<()> {
+    use std::io::Write as _;
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let c = &report.config;
+    writeln!(
+        out,
+        "# huppert: particles {} spacing {} viscosity {} rest_density {} volume {} nu {}",
+        report.particles,
+        c.spacing,
+        c.viscosity,
+        c.rest_density,
+        report.volume,
+        report.kinematic_viscosity
+    )?;
+    writeln!(
+        out,
+        "# law_prefactor {} fit_from {} fit_prefactor {} fit_exponent {} fit_origin {} one_eighth_prefactor {} one_eighth_origin {}",
+        report.law_prefactor,
+        c.fit_from,
+        report.fit.law.prefactor,
+        report.fit.law.exponent,
+        report.fit.origin,
+        report.fit_one_eighth.law.prefactor,
+        report.fit_one_eighth.origin
+    )?;
+    writeln!(
+        out,
+        "time_s,radius_m,front_m,centre_height_m,max_speed_m_s,cg_iterations"
+    )?;
+    for s in &report.samples {
+        writeln!(
+            out,
+            "{},{},{},{},{},{}",
+            s.time, s.radius, s.front, s.centre_height, s.max_speed, s.viscosity_iterations
+        )?;
+    }
+    out.flush()?;
     Ok(())
 }

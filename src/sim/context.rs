@@ -32,8 +32,16 @@ pub(crate) struct Context<'a> {
     pub vorticity: f32,
     /// XSPH fraction.
     pub xsph: f32,
+    /// Kinematic viscosity nu = viscosity / rest_density, m²/s (0: no viscosity solve).
+    pub kinematic_viscosity: f32,
+    /// Relative residual at which the viscosity solve stops.
+    pub viscosity_tolerance: f32,
+    /// Most conjugate-gradient iterations per viscosity solve.
+    pub viscosity_max_iterations: u32,
     /// Sub-step length, s.
     pub dt: f32,
+    /// Particle spacing at rest, m.
+    pub spacing: f32,
 }
 
 /// Largest position correction per Jacobi iteration, as a fraction of the particle spacing.
@@ -66,7 +74,11 @@ impl<'a> Context<'a> {
             max_correction: params.particle_spacing * MAX_CORRECTION_PER_SPACING,
             vorticity: params.vorticity,
             xsph: params.xsph,
+            kinematic_viscosity: params.viscosity / params.rest_density,
+            viscosity_tolerance: params.viscosity_tolerance,
+            viscosity_max_iterations: params.viscosity_max_iterations,
             dt: params.substep_length(),
+            spacing: params.particle_spacing,
         }
     }
 }

@@ -85,6 +85,31 @@ impl LaneKernels {
     }
 }
 
+/// v_i - v_j for the neighbours `group`, by component (0 in padding lanes).
+pub(crate) struct VelocityOffsets {
+    /// x components, m/s.
+    pub x: Vec4,
+    /// y components, m/s.
+    pub y: Vec4,
+    /// z components, m/s.
+    pub z: Vec4,
+}
+
+#[inline(always)]
+pub(crate) fn velocity_offsets(v: Vec3A, velocity: &[Vec3A], group: &[u32]) -> VelocityOffsets {
+    let at = |k: usize| {
+        group
+            .get(k)
+            .map_or(Vec3A::ZERO, |&j| v - velocity[j as usize])
+    };
+    let (a, b, c, d) = (at(0), at(1), at(2), at(3));
+    VelocityOffsets {
+        x: Vec4::new(a.x, b.x, c.x, d.x),
+        y: Vec4::new(a.y, b.y, c.y, d.y),
+        z: Vec4::new(a.z, b.z, c.z, d.z),
+    }
+}
+
 /// Square root per lane (correctly rounded, as `f32::sqrt`).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]

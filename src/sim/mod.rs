@@ -11,6 +11,8 @@
 //! - [`world`]: [`World`], the step (Algorithm 1) and its statistics.
 //! - `grid`, `neighbours`: counting-sort grid and per-step neighbour lists.
 //! - `constraint`: the density constraint (eq. 1-11); `post`: velocity, vorticity, XSPH.
+//! - `viscosity`: the implicit viscosity solve (Weiler et al. 2018); `wall_shear`: the walls'
+//!   share of it.
 //! - [`kernels`]: poly6, spiky and the wall density; `walls`: the container as the solver sees it.
 //! - [`stats`]: per-step statistics and divergence.
 
@@ -29,6 +31,8 @@ mod post;
 pub mod presets;
 pub mod scene;
 pub mod stats;
+mod viscosity;
+mod wall_shear;
 pub mod walls;
 pub mod world;
 

@@ -9,7 +9,7 @@ use glam::{Vec3A, Vec4};
 use rayon::prelude::*;
 
 use super::context::Context;
-use super::lanes::LaneKernels;
+use super::lanes::{velocity_offsets, LaneKernels};
 use super::neighbours::NeighbourLists;
 use super::parallel::map_particles;
 
@@ -129,26 +129,4 @@ pub(crate) fn confine_and_smooth(
         }
         next
     });
-}
-
-/// v_i - v_j for the neighbours `group`, by component (0 in padding lanes).
-struct VelocityOffsets {
-    x: Vec4,
-    y: Vec4,
-    z: Vec4,
-}
-
-#[inline(always)]
-fn velocity_offsets(v: Vec3A, velocity: &[Vec3A], group: &[u32]) -> VelocityOffsets {
-    let at = |k: usize| {
-        group
-            .get(k)
-            .map_or(Vec3A::ZERO, |&j| v - velocity[j as usize])
-    };
-    let (a, b, c, d) = (at(0), at(1), at(2), at(3));
-    VelocityOffsets {
-        x: Vec4::new(a.x, b.x, c.x, d.x),
-        y: Vec4::new(a.y, b.y, c.y, d.y),
-        z: Vec4::new(a.z, b.z, c.z, d.z),
-    }
 }

@@ -6,6 +6,7 @@ use glam::Vec3A;
 
 use super::kernels::Kernels;
 use super::scene::Container;
+use super::wall_shear::wall_shear;
 
 /// One wall: the plane `coordinate[axis] = position`, with the fluid on the side of `inward`.
 #[derive(Clone, Copy, Debug)]
@@ -124,6 +125,28 @@ impl Walls {
             term.gradient[axes[k]] += rest_density * slope[k] * others * signs[k];
         }
         term
+    }
+
+    /// The viscous drag of the walls within h of `p`, per world axis, dimensionless: the sum
+    /// over those walls of [`wall_shear`] (the shear value on the wall's two tangential axes,
+    /// the normal value on its own axis). Divide by h² for the solve's 1/m². Zero in the
+    /// interior. The walls are axis-aligned, so the sum of their blocks is diagonal.
+    #[inline]
+    pub(crate) fn shear(&self, p: Vec3A, h: f32) -> Vec3A {
+        let mut drag = Vec3A::ZERO;
+        if (p.cmpge(self.inner_lower) & p.cmple(self.inner_upper)).all() {
+            return drag;
+        }
+        for plane in &self.planes {
+            let distance = (p[plane.axis] - plane.position) * plane.inward + self.offset;
+            if distance < h {
+                let wall = wall_shear(distance / h);
+                let mut block = Vec3A::splat(wall.along);
+                block[plane.axis] = wall.across;
+                drag += block;
+            }
+        }
+        drag
     }
 
     /// `p` moved inside the container. A clamped coordinate is put a tiny distance inside the

@@ -16,6 +16,7 @@ use super::params::SimParams;
 use super::post;
 use super::scene::Scene;
 use super::stats::{StageTimes, StepStats, WorldStatus};
+use super::viscosity::{SolveReport, ViscositySolver};
 use super::walls::Walls;
 
 /// Limits on what a world may hold, set by whoever embeds the solver.
@@ -48,6 +49,12 @@ pub struct World {
     velocity: Vec<Vec3A>,
     /// Stable particle ids, in the same order as the arrays.
     id: Vec<u32>,
+    /// What the last viscosity solve added to each velocity, m/s: its warm start. Empty while
+    /// `viscosity` is 0.
+    viscous_change: Vec<Vec3A>,
+    viscosity: ViscositySolver,
+    /// The viscosity solves of the current step: iterations summed, largest residual.
+    viscosity_report: SolveReport,
     next_id: u32,
     scratch: Scratch,
     grid: Grid,
@@ -145,6 +152,9 @@ impl World {
             velocity,
             id,
             next_id,
+            viscous_change: Vec::new(),
+            viscosity: ViscositySolver::default(),
+            viscosity_report: SolveReport::default(),
             scratch: Scratch::default(),
             grid: Grid::default(),
             neighbours: NeighbourLists::default(),
@@ -181,6 +191,7 @@ impl World {
             return &self.stats;
         }
         let mut times = StageTimes::default();
+        self.viscosity_report = SolveReport::default();
         let dt = self.params.substep_length();
         for _ in 0..self.params.substeps {
             self.substep(&mut times);
@@ -207,6 +218,10 @@ impl World {
             );
         }
         let n = self.position.len();
+        let viscous = self.params.viscosity > 0.0;
+        // New particles start without a warm start; switching viscosity off forgets it.
+        self.viscous_change
+            .resize(if viscous { n } else { 0 }, Vec3A::ZERO);
         let ctx = Context::new(&self.params, &self.walls);
         let gravity = Vec3A::from(self.params.gravity) * dt;
         let s = &mut self.scratch;
@@ -230,6 +245,9 @@ impl World {
         permute(&mut self.position, &mut s.corrected, order);
         permute(&mut s.predicted, &mut s.corrected, order);
         permute(&mut self.velocity, &mut s.corrected, order);
+        if viscous {
+            permute(&mut self.viscous_change, &mut s.corrected, order);
+        }
         s.permuted_ids.resize(n, 0);
         s.permuted_ids
             .par_iter_mut()
@@ -259,6 +277,38 @@ impl World {
 
         let started = Instant::now();
         post::update_velocities(&ctx, &self.position, &s.predicted, &mut self.velocity);
+        times.velocity_and_post += elapsed_ms(started);
+
+        // Viscosity after the velocity update and before vorticity and XSPH: the velocities
+        // the solve smooths are the constraint's, and vorticity is measured on viscous flow.
+        if viscous {
+            let started = Instant::now();
+            let report = self.viscosity.solve(
+                &ctx,
+                &s.predicted,
+                &self.neighbours,
+                &mut self.velocity,
+                &mut self.viscous_change,
+            );
+            self.viscosity_report.iterations += report.iterations;
+            self.viscosity_report.residual = self.viscosity_report.residual.max(report.residual);
+            // The particles move with the viscous velocity, not as the constraint left them.
+            // The constraint's displacement is the pressure's push over the whole sub-step;
+            // kept, it would let a viscous fluid flow freely for a sub-step every sub-step
+            // (about g dt per sub-step of spurious speed where the surface slopes, which doubles
+            // the spreading exponent of a viscous puddle). Advected with the solved velocity,
+            // the split step's fixed point is the Stokes balance (ARCHITECTURE.md). The next
+            // sub-step's constraint corrects the small density error this leaves.
+            s.predicted
+                .par_iter_mut()
+                .zip(self.position.par_iter().zip(self.velocity.par_iter()))
+                .zip(self.id.par_iter())
+                .with_min_len(1024)
+                .for_each(|((x_star, (&x, &v)), &id)| *x_star = ctx.walls.clamp(x + v * dt, id));
+            times.viscosity += elapsed_ms(started);
+        }
+
+        let started = Instant::now();
         s.density_vorticity.resize(n, (0.0, Vec3A::ZERO));
         post::density_and_vorticity(
             &ctx,
@@ -354,8 +404,8 @@ impl World {
             max_speed: total.max_speed2.sqrt(),
             outside: total.outside.max(total.non_finite),
             mean_neighbours: self.neighbours.total() as f64 / count,
-            viscosity_iterations: 0,
-            viscosity_residual: 0.0,
+            viscosity_iterations: self.viscosity_report.iterations,
+            viscosity_residual: self.viscosity_report.residual,
             stage_ms,
             status,
         };

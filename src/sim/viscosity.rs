@@ -1,0 +1,370 @@
+//! The implicit viscosity solve (Weiler, Koschier, Brand and Bender 2018, "A physically
+//! consistent implicit viscosity solver for SPH fluids"): backward Euler on the viscous term,
+//! a linear system in the 3N velocity components solved by a matrix-free conjugate gradient
+//! with a 3 x 3 block-Jacobi preconditioner and a warm start.
+//!
+//! The velocity Laplacian is their SPH form
+//!
+//! ```text
+//! lap v_i = 2 (d + 2) sum_j V_j (v_ij . x_ij) / (|x_ij|² + 0.01 h²) grad W_ij     (d = 3)
+//! ```
+//!
+//! which conserves linear and angular momentum and, unlike XSPH, converges to nu lap v as the
+//! particles are refined. Backward Euler, `v = v* + dt nu lap v`, becomes `A v = v*` with
+//!
+//! ```text
+//! (A v)_i = v_i + sum_j c_ij (x_ij . (v_i - v_j)) x_ij + w_i * v_i
+//! c_ij    = -10 dt nu V f(r_ij) / (r_ij² + 0.01 h²) >= 0,  grad W_ij = f(r_ij) x_ij (spiky)
+//! ```
+//!
+//! and `w_i` the walls' drag (`wall_shear`: the same sum over the fluid at rest behind each
+//! wall, which makes the walls no-slip). `c_ij = c_ji` and the pair blocks are outer products,
+//! so A is symmetric positive definite whatever dt nu / h²: the solve is stable at any
+//! viscosity, and CG applies. Every particle's volume is the rest volume m / rest_density: PBF
+//! holds the density within a percent or two of rest, and it keeps A exactly symmetric.
+//!
+//! On a lattice at rest spacing with h = 2 spacings the particle sum gives only 65 % of the
+//! continuous integral for a shear flow (v = (y², 0, 0): 1.31 instead of lap v_x = 2); at
+//! 3 spacings 88 %. The pair coefficients are therefore scaled by [`lattice_correction`], the
+//! ratio that makes the sum exact on the rest lattice, so that `viscosity` means the same at
+//! any h / spacing. The walls' term is a continuous integral already and is not scaled.
+//!
+//! Every pass works on the neighbour lists' fixed chunks and every dot product is summed per
+//! chunk, then over chunks in order, so the solve is bit-identical for any thread count.
+
+use glam::{Mat3A, Vec3A, Vec4};
+use rayon::prelude::*;
+
+use super::context::Context;
+use super::lanes::{velocity_offsets, LaneKernels};
+use super::neighbours::{NeighbourLists, CHUNK};
+use super::wall_shear::LAPLACIAN_EPSILON;
+
+/// The Laplacian's factor 2 (d + 2) for d = 3 dimensions.
+const LAPLACIAN_FACTOR: f32 = 10.0;
+
+/// Below this speed (m/s) a velocity field counts as at rest: the relative tolerance is taken
+/// against at least this much per particle, so a fluid at rest does not chase round-off.
+const SPEED_FLOOR: f64 = 1e-4;
+
+/// How one solve ended.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct SolveReport {
+    /// Conjugate-gradient iterations taken (0 when the warm start already met the tolerance).
+    pub iterations: u32,
+    /// Final relative residual |b - A v| / |b|.
+    pub residual: f64,
+}
+
+/// The solve's buffers, reused every sub-step (a warmed-up step allocates nothing).
+#[derive(Default)]
+pub(crate) struct ViscositySolver {
+    /// Per neighbour chunk: c_ij in neighbour-list order, each particle's run padded with zeros
+    /// to a multiple of four (one `Vec4` load per group of neighbours). Dimensionless per m².
+    coefficients: Vec<Vec<f32>>,
+    /// Per particle: the walls' drag w_i by axis, dimensionless.
+    wall: Vec<Vec3A>,
+    /// Per particle: the inverse of its 3 x 3 diagonal block of A.
+    preconditioner: Vec<Mat3A>,
+    /// b: the velocities before the solve, m/s.
+    rhs: Vec<Vec3A>,
+    /// r = b - A v, m/s.
+    residual: Vec<Vec3A>,
+    /// z = P^-1 r, m/s.
+    preconditioned: Vec<Vec3A>,
+    /// p: the search direction, m/s.
+    direction: Vec<Vec3A>,
+    /// A p, m/s.
+    product: Vec<Vec3A>,
+    /// Per chunk: partial dot products.
+    partials: Vec<[f64; 2]>,
+}
+
+impl ViscositySolver {
+    /// Replaces `velocity` (m/s, at `positions`) by the solution of `A v = velocity`.
+    ///
+    /// `change` holds, per particle, what the previous solve added to its velocity (permuted
+    /// with the particles; zeros for new ones): the guess is `velocity + change`, which is
+    /// close in a steady flow and saves most iterations. On return it holds this solve's change.
+    pub fn solve(
+        &mut self,
+        ctx: &Context,
+        positions: &[Vec3A],
+        lists: &NeighbourLists,
+        velocity: &mut [Vec3A],
+        change: &mut [Vec3A],
+    ) -> SolveReport {
+        let n = velocity.len();
+        let chunks = n.div_ceil(CHUNK);
+        for buffer in [
+            &mut self.wall,
+            &mut self.rhs,
+            &mut self.residual,
+            &mut self.preconditioned,
+            &mut self.direction,
+            &mut self.product,
+        ] {
+            buffer.resize(n, Vec3A::ZERO);
+        }
+        self.preconditioner.resize(n, Mat3A::IDENTITY);
+        self.coefficients.resize_with(chunks, Vec::new);
+        self.partials.resize(chunks, [0.0; 2]);
+        self.assemble(ctx, positions, lists);
+
+        self.rhs.copy_from_slice(velocity);
+        velocity
+            .par_iter_mut()
+            .zip(change.par_iter())
+            .with_min_len(4096)
+            .for_each(|(v, &dv)| *v += dv);
+        let b_norm2 = dot_all(&self.rhs, &self.rhs, &mut self.partials);
+        let floor = n as f64 * SPEED_FLOOR * SPEED_FLOOR;
+        let scale = b_norm2.max(floor);
+        let tolerance = f64::from(ctx.viscosity_tolerance);
+        let threshold = tolerance * tolerance * scale;
+
+        // r = b - A x, z = P^-1 r, p = z.
+        self.multiply(ctx, positions, lists, velocity, Operand::Guess);
+        let (mut rz, mut rr) = self.precondition_residual();
+        self.direction.copy_from_slice(&self.preconditioned);
+        let mut iterations = 0;
+        while rr > threshold && iterations < ctx.viscosity_max_iterations {
+            iterations += 1;
+            let direction = std::mem::take(&mut self.direction);
+            let p_ap = self.multiply(ctx, positions, lists, &direction, Operand::Direction);
+            self.direction = direction;
+            if p_ap <= 0.0 || !p_ap.is_finite() {
+                // Only round-off can do this (A is positive definite): stop where we are.
+                break;
+            }
+            let alpha = (rz / p_ap) as f32;
+            let (rz_next, rr_next) = self.step(velocity, alpha);
+            rr = rr_next;
+            if rr <= threshold {
+                break;
+            }
+            let beta = (rz_next / rz) as f32;
+            rz = rz_next;
+            self.direction
+                .par_iter_mut()
+                .zip(self.preconditioned.par_iter())
+                .with_min_len(4096)
+                .for_each(|(p, &z)| *p = z + *p * beta);
+        }
+        change
+            .par_iter_mut()
+            .zip(velocity.par_iter().zip(self.rhs.par_iter()))
+            .with_min_len(4096)
+            .for_each(|(dv, (&v, &b))| *dv = v - b);
+        SolveReport {
+            iterations,
+            residual: (rr / scale).sqrt(),
+        }
+    }
+
+    /// The pair coefficients c_ij, the walls' drag and the block-Jacobi preconditioner.
+    fn assemble(&mut self, ctx: &Context, positions: &[Vec3A], lists: &NeighbourLists) {
+        let lanes = LaneKernels::new(&ctx.kernels);
+        let h = ctx.kernels.h;
+        let nu_dt = ctx.kinematic_viscosity * ctx.dt;
+        let correction = lattice_correction(ctx.spacing, h);
+        let pair_scale = Vec4::splat(-LAPLACIAN_FACTOR * nu_dt * ctx.volume * correction);
+        let wall_scale = LAPLACIAN_FACTOR * nu_dt / (h * h);
+        let epsilon = Vec4::splat(LAPLACIAN_EPSILON * h * h);
+        self.coefficients
+            .par_iter_mut()
+            .zip(lists.chunks().par_iter())
+            .zip(self.wall.par_chunks_mut(CHUNK))
+            .zip(self.preconditioner.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (((coefficients, chunk), walls), blocks))| {
+                coefficients.clear();
+                let first = c * CHUNK;
+                for (k, (wall, block)) in walls.iter_mut().zip(blocks.iter_mut()).enumerate() {
+                    let p = positions[first + k];
+                    *wall = ctx.walls.shear(p, h) * wall_scale;
+                    // The diagonal block: I + diag(w) + sum_j c_ij x_ij x_ij^T.
+                    let (mut xx, mut yy, mut zz) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
+                    let (mut xy, mut xz, mut yz) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
+                    for group in chunk.of(k).chunks(4) {
+                        let r = lanes.offsets(p, positions, group);
+                        // Padding lanes: the factor is 0, so is the coefficient.
+                        let cij = pair_scale * lanes.spiky_grad_factor(r.r2) / (r.r2 + epsilon);
+                        coefficients.extend_from_slice(&cij.to_array());
+                        xx += cij * r.x * r.x;
+                        yy += cij * r.y * r.y;
+                        zz += cij * r.z * r.z;
+                        xy += cij * r.x * r.y;
+                        xz += cij * r.x * r.z;
+                        yz += cij * r.y * r.z;
+                    }
+                    let (xy, xz, yz) = (xy.element_sum(), xz.element_sum(), yz.element_sum());
+                    let diagonal = Mat3A::from_cols(
+                        Vec3A::new(1.0 + wall.x + xx.element_sum(), xy, xz),
+                        Vec3A::new(xy, 1.0 + wall.y + yy.element_sum(), yz),
+                        Vec3A::new(xz, yz, 1.0 + wall.z + zz.element_sum()),
+                    );
+                    *block = diagonal.inverse();
+                }
+            });
+    }
+
+    /// `A x` for `x` the current guess (then `residual = rhs - A x`, and the result is 0) or
+    /// the search direction (then `product = A p`, and the result is `p . A p`).
+    fn multiply(
+        &mut self,
+        ctx: &Context,
+        positions: &[Vec3A],
+        lists: &NeighbourLists,
+        x: &[Vec3A],
+        operand: Operand,
+    ) -> f64 {
+        let lanes = LaneKernels::new(&ctx.kernels);
+        let out = match operand {
+            Operand::Guess => &mut self.residual,
+            Operand::Direction => &mut self.product,
+        };
+        let rhs = &self.rhs;
+        out.par_chunks_mut(CHUNK)
+            .zip(lists.chunks().par_iter())
+            .zip(self.coefficients.par_iter())
+            .zip(self.wall.par_chunks(CHUNK))
+            .zip(self.partials.par_iter_mut())
+            .enumerate()
+            .for_each(|(c, ((((slots, chunk), coefficients), walls), partial))| {
+                let first = c * CHUNK;
+                let mut at = 0usize;
+                let mut dot = 0.0f64;
+                for (k, (slot, &wall)) in slots.iter_mut().zip(walls).enumerate() {
+                    let i = first + k;
+                    let (p, v) = (positions[i], x[i]);
+                    let (mut ax, mut ay, mut az) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
+                    for group in chunk.of(k).chunks(4) {
+                        let r = lanes.offsets(p, positions, group);
+                        let dv = velocity_offsets(v, x, group);
+                        let cij = Vec4::from_slice(&coefficients[at..at + 4]);
+                        at += 4;
+                        let s = cij * (r.x * dv.x + r.y * dv.y + r.z * dv.z);
+                        ax += s * r.x;
+                        ay += s * r.y;
+                        az += s * r.z;
+                    }
+                    let pairs = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());
+                    let product = v * (Vec3A::ONE + wall) + pairs;
+                    *slot = match operand {
+                        Operand::Guess => rhs[i] - product,
+                        Operand::Direction => {
+                            dot += f64::from(v.dot(product));
+                            product
+                        }
+                    };
+                }
+                partial[0] = dot;
+            });
+        self.partials.iter().map(|p| p[0]).sum()
+    }
+
+    /// z = P^-1 r; returns (r . z, r . r).
+    fn precondition_residual(&mut self) -> (f64, f64) {
+        self.preconditioned
+            .par_chunks_mut(CHUNK)
+            .zip(self.residual.par_chunks(CHUNK))
+            .zip(self.preconditioner.par_chunks(CHUNK))
+            .zip(self.partials.par_iter_mut())
+            .for_each(|(((zs, rs), blocks), partial)| {
+                let (mut rz, mut rr) = (0.0f64, 0.0f64);
+                for ((z, &r), block) in zs.iter_mut().zip(rs).zip(blocks) {
+                    *z = *block * r;
+                    rz += f64::from(r.dot(*z));
+                    rr += f64::from(r.dot(r));
+                }
+                *partial = [rz, rr];
+            });
+        sum_pairs(&self.partials)
+    }
+
+    /// x += alpha p, r -= alpha A p, z = P^-1 r; returns (r . z, r . r).
+    fn step(&mut self, velocity: &mut [Vec3A], alpha: f32) -> (f64, f64) {
+        velocity
+            .par_chunks_mut(CHUNK)
+            .zip(self.residual.par_chunks_mut(CHUNK))
+            .zip(self.direction.par_chunks(CHUNK))
+            .zip(self.product.par_chunks(CHUNK))
+            .for_each(|(((vs, rs), ps), aps)| {
+                for (((v, r), &p), &ap) in vs.iter_mut().zip(rs).zip(ps).zip(aps) {
+                    *v += p * alpha;
+                    *r -= ap * alpha;
+                }
+            });
+        self.precondition_residual()
+    }
+}
+
+/// The factor that makes the pair sum of the Laplacian exact for a shear flow on a cubic
+/// lattice at `spacing` (m) with kernels of radius `h` (m): lap v_x of v = (y², 0, 0) is 2, and
+/// the sum over the lattice sites around one site gives 2 / factor. About 1.53 at h = 2
+/// spacings, 1.13 at 3.
+pub(crate) fn lattice_correction(spacing: f32, h: f32) -> f32 {
+    let ratio = f64::from(h / spacing);
+    let reach = ratio.ceil() as i32;
+    let norm = 45.0 / (std::f64::consts::PI * ratio.powi(6));
+    let epsilon = f64::from(LAPLACIAN_EPSILON) * ratio * ratio;
+    let mut sum = 0.0f64;
+    for i in -reach..=reach {
+        for j in -reach..=reach {
+            for k in -reach..=reach {
+                let (x, y, z) = (f64::from(i), f64::from(j), f64::from(k));
+                let r2 = x * x + y * y + z * z;
+                let r = r2.sqrt();
+                if r2 == 0.0 || r >= ratio {
+                    continue;
+                }
+                // Site i at the origin, j at (x, y, z): x_ij = -(x, y, z), v_ij = (-y², 0, 0),
+                // so (v_ij . x_ij) x_ij,x = -x² y².
+                let f = -norm * (ratio - r).powi(2) / r;
+                sum += f64::from(LAPLACIAN_FACTOR) * f / (r2 + epsilon) * (-x * x * y * y);
+            }
+        }
+    }
+    if sum > 0.0 {
+        (2.0 / sum) as f32
+    } else {
+        1.0
+    }
+}
+
+/// Which vector [`ViscositySolver::multiply`] is given.
+#[derive(Clone, Copy)]
+enum Operand {
+    Guess,
+    Direction,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_lattice_correction_matches_the_direct_sums() {
+        // Direct sums of the shear response (see the module docs): 1.309 at 2, 1.767 at 3.
+        assert!((lattice_correction(0.05, 0.1) - 2.0 / 1.309).abs() < 2e-3);
+        assert!((lattice_correction(1.0, 3.0) - 2.0 / 1.767).abs() < 2e-3);
+    }
+}
+
+/// a . b over all particles, summed per chunk and then in order.
+fn dot_all(a: &[Vec3A], b: &[Vec3A], partials: &mut [[f64; 2]]) -> f64 {
+    partials
+        .par_iter_mut()
+        .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
+        .for_each(|(partial, (xs, ys))| {
+            partial[0] = xs.iter().zip(ys).map(|(x, y)| f64::from(x.dot(*y))).sum();
+        });
+    partials.iter().map(|p| p[0]).sum()
+}
+
+fn sum_pairs(partials: &[[f64; 2]]) -> (f64, f64) {
+    partials
+        .iter()
+        .fold((0.0, 0.0), |(a, b), p| (a + p[0], b + p[1]))
+}

@@ -1,0 +1,10 @@
+//! Validation against published laws: scenes whose outcome physics predicts, run on the solver,
+//! measured and fitted. Pure computation over [`crate::sim`] (no I/O); the CLI's `validate`
+//! command and the test suite print or assert the reports.
+//!
+//! - [`huppert`]: a fixed volume of viscous fluid spreading on a no-slip floor against Huppert's
+//!   (1982) similarity law r_N = 0.8939 (g V³ / (3 nu))^(1/8) t^(1/8).
+//! - [`fit`]: least-squares fits of power laws.
+
+pub mod fit;
+pub mod huppert;
