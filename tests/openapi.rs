@@ -167,6 +167,7 @@ fn expected_routes() -> BTreeMap<&'static str, BTreeSet<&'static str>> {
         ("/api/v1/healthz", &["get"]),
         ("/api/v1/openapi.json", &["get"]),
         ("/api/v1/presets", &["get"]),
+        ("/api/v1/materials", &["get"]),
         ("/healthz", &["get"]),
     ]
     .into_iter()
@@ -518,6 +519,23 @@ async fn the_server_answers_what_the_document_says() {
         )
         .await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    let (status, body) = api
+        .call(
+            Method::PATCH,
+            "/api/v1/sessions/{id}/params",
+            &id,
+            json!({"material": "treacle"}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(body["error"]["code"], "unknown_material");
+    let (status, materials) = api
+        .call(Method::GET, "/api/v1/materials", "", Value::Null)
+        .await;
+    assert_eq!(
+        (status, materials.as_array().map(Vec::len)),
+        (StatusCode::OK, Some(4))
+    );
     let response = server
         .http
         .post(format!("{}{sessions}", server.base))
@@ -681,6 +699,36 @@ fn bounds_in_the_document_are_the_code_s() {
         .map(|p| p.name())
         .collect();
     assert_eq!(presets["enum"], json!(names));
+}
+
+#[test]
+fn request_params_are_sim_params_plus_a_material() {
+    // The bodies that take parameters document `material` beside the SimParams fields; the
+    // answers (Snapshot, presets) carry plain SimParams.
+    let doc = pbf_server::server::openapi::document();
+    let schemas = &doc["components"]["schemas"];
+    let document = &schemas["ParamsDocument"];
+    let sim = &schemas["SimParams"];
+    let names: Vec<&str> = pbf_server::sim::Material::ALL
+        .iter()
+        .map(|m| m.name())
+        .collect();
+    assert_eq!(document["properties"]["material"]["type"], "string");
+    assert_eq!(document["properties"]["material"]["enum"], json!(names));
+    let mut without = document["properties"].as_object().unwrap().clone();
+    without.remove("material");
+    assert_eq!(&Value::Object(without), &sim["properties"]);
+    assert_eq!(document["additionalProperties"], false);
+    assert!(sim["properties"].get("material").is_none());
+    let reference = json!({"$ref": "#/components/schemas/ParamsDocument"});
+    assert_eq!(schemas["CreateSession"]["properties"]["params"], reference);
+    assert_eq!(schemas["ResetSession"]["properties"]["params"], reference);
+    let patch = &doc["paths"]["/api/v1/sessions/{id}/params"]["patch"]["requestBody"];
+    assert_eq!(patch["content"]["application/json"]["schema"], reference);
+    let params = json!({"material": "honey_20c", "viscosity": 40});
+    assert_eq!(check(&doc, &reference, &params, ""), Ok(()));
+    let unknown = json!({"material": "treacle"});
+    assert!(check(&doc, &reference, &unknown, "").is_err());
 }
 
 #[test]

@@ -709,6 +709,114 @@ async fn presets_are_listed_with_their_parameters() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn materials_are_listed_and_chosen_by_name_wherever_params_are_given() {
+    let server = TestServer::plain().await;
+    let (status, materials) = server.get("/materials").await;
+    assert_eq!(status, StatusCode::OK, "{materials}");
+    let listed: Vec<(&str, f64, f64)> = materials
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| {
+            assert!(!m["description"].as_str().unwrap().is_empty(), "{m}");
+            (
+                m["name"].as_str().unwrap(),
+                m["rest_density"].as_f64().unwrap(),
+                m["viscosity"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        listed,
+        [
+            ("honey_20c", 1420.0, 19.0),
+            ("honey_30c", 1415.0, 6.5),
+            ("honey_40c", 1410.0, 2.0),
+            ("water", 998.0, 0.001),
+        ]
+    );
+
+    // Created with a material: the session shows the resolved values, the rest the preset's.
+    let id = server
+        .session(json!({"params": {"material": "honey_30c"}}))
+        .await;
+    let (_, session) = server.get(&format!("/sessions/{id}")).await;
+    assert_eq!(session["params"]["rest_density"], 1415.0);
+    assert_eq!(session["params"]["viscosity"], 6.5);
+    assert_eq!(session["params"]["iterations"], 10, "{session}");
+
+    // A field given beside the material overrides it.
+    let id2 = server
+        .session(json!({"params": {"viscosity": 40, "material": "honey_20c"}}))
+        .await;
+    let (_, session) = server.get(&format!("/sessions/{id2}")).await;
+    assert_eq!(session["params"]["rest_density"], 1420.0);
+    assert_eq!(session["params"]["viscosity"], 40.0);
+
+    // PATCH switches material; every viewer hears it.
+    let mut socket = server.connect(&id, "").await;
+    next_text(&mut socket, "hello").await;
+    let (status, patched) = server
+        .patch(
+            &format!("/sessions/{id}/params"),
+            json!({"material": "water"}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::OK, "{patched}");
+    assert_eq!(patched["params"]["rest_density"], 998.0);
+    let message = next_text(&mut socket, "params").await;
+    assert_eq!(message["params"]["rest_density"], 998.0);
+    let (_, session) = server.get(&format!("/sessions/{id}")).await;
+    assert_eq!(session["params"]["rest_density"], 998.0);
+    assert_eq!(session["params"]["viscosity"], 0.001);
+
+    // Reset with a material.
+    let (status, reset) = server
+        .post(
+            &format!("/sessions/{id}/reset"),
+            json!({"params": {"material": "honey_40c"}}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::OK, "{reset}");
+    assert_eq!(reset["params"]["rest_density"], 1410.0);
+    assert_eq!(reset["params"]["viscosity"], 2.0);
+
+    // Unknown names: 422 naming the field and the known materials, and nothing changes.
+    let unknown = json!({"material": "treacle"});
+    for (status, body) in [
+        server
+            .patch(&format!("/sessions/{id}/params"), unknown.clone())
+            .await,
+        server
+            .post(
+                "/sessions",
+                json!({"scene": "report2018", "params": unknown}),
+            )
+            .await,
+        server
+            .post(&format!("/sessions/{id}/reset"), json!({"params": unknown}))
+            .await,
+    ] {
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+        assert_eq!(error_shape(&body), ("unknown_material", Some("material")));
+        let message = body["error"]["message"].as_str().unwrap();
+        for name in ["treacle", "honey_20c", "honey_30c", "honey_40c", "water"] {
+            assert!(message.contains(name), "{name} missing from {message}");
+        }
+    }
+    let (status, body) = server
+        .patch(&format!("/sessions/{id}/params"), json!({"material": 20}))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(error_shape(&body), ("invalid_parameter", Some("material")));
+    let (_, session) = server.get(&format!("/sessions/{id}")).await;
+    assert_eq!(session["params"]["rest_density"], 1410.0);
+    let (_, sessions) = server.get("/sessions").await;
+    assert_eq!(sessions.as_array().unwrap().len(), 2);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn options_change_the_pace_and_the_step_limit_of_a_running_session() {
     let server = TestServer::plain().await;
     let id = server.session(json!({})).await;

@@ -42,8 +42,9 @@ pub struct ErrorBody {
 pub struct ErrorDetail {
     /// Machine-readable code: `malformed_json`, `unauthorized`, `not_found`,
     /// `invalid_transition`, `body_too_large`, `invalid_body`, `invalid_parameter`,
-    /// `unknown_parameter`, `invalid_scene`, `unknown_preset`, `needs_reset`, `limit_reached`,
-    /// `unavailable`, `invalid_name`, `name_taken`, `not_a_recording`, `recording_failed`.
+    /// `unknown_parameter`, `unknown_material`, `invalid_scene`, `unknown_preset`, `needs_reset`,
+    /// `limit_reached`, `unavailable`, `invalid_name`, `name_taken`, `not_a_recording`,
+    /// `recording_failed`.
     pub code: String,
     /// For people: what is wrong and what is allowed.
     pub message: String,

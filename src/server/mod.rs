@@ -5,7 +5,8 @@
 //! # Layout
 //! - `config`: limits and token. `manager`: sessions by id. `session`: the runner thread, its
 //!   commands and its published frames. `routes`: REST. `stream`: the WebSocket. `error`: the
-//!   one JSON error shape. `presets`: the scene presets. `web`: the embedded browser viewer.
+//!   one JSON error shape. `presets`: the scene presets. `materials`: the named fluids. `web`:
+//!   the embedded browser viewer.
 //!   `recordings`: recording, the data directory and replays over REST; `replay`: the replay
 //!   runner thread.
 
@@ -13,6 +14,7 @@ pub mod config;
 pub mod cors;
 pub mod error;
 pub mod manager;
+pub mod materials;
 pub mod metrics;
 pub mod openapi;
 pub mod presets;
@@ -66,6 +68,7 @@ pub fn app(state: AppState) -> Router {
         .route("/sessions/{id}/reset", post(routes::reset))
         .route("/sessions/{id}/stream", get(stream::stream))
         .route("/presets", get(presets::list))
+        .route("/materials", get(materials::list))
         .route(
             "/sessions/{id}/recording",
             post(recordings::start).delete(recordings::stop),

@@ -16,6 +16,11 @@
 //!   as components when the document is built: their `$defs` become components of their own and
 //!   `#/$defs/X` references become `#/components/schemas/X`. Those files are what
 //!   `tests/scene_schema.rs` checks against serde, so the document says what they say.
+//! - A parameter document in a request (`POST /sessions` `params`, reset `params`, the PATCH
+//!   of params) is `SimParams` plus `material` (see `crate::overrides`): the `ParamsDocument`
+//!   component, built here from the embedded `SimParams` with a `material` property whose enum
+//!   is [`Material::ALL`]'s names. `material` is not a `SimParams` field, so it stays out of
+//!   `proto/params.schema.json`.
 //! - `StepStats` (with `StageTimes` and `WorldStatus`) has no JSON Schema; it is mirrored in
 //!   `sim` below, field for field, and `tests/openapi.rs` checks real serialized statistics
 //!   (a running and a diverged world) against the mirror, so a field added to the solver's
@@ -33,9 +38,10 @@ use utoipa::openapi::{Ref, RefOr};
 use utoipa::{Modify, OpenApi};
 
 use super::error::ErrorBody;
-use super::{presets, recordings, routes};
+use super::{materials, presets, recordings, routes};
+use crate::overrides::MATERIAL_KEY;
 use crate::proto::Encoding;
-use crate::sim::Preset;
+use crate::sim::{Material, Preset};
 
 /// The normative parameter schema, embedded as the `SimParams` component.
 const PARAMS_SCHEMA: &str = include_str!("../../proto/params.schema.json");
@@ -67,6 +73,7 @@ const SCENE_SCHEMA: &str = include_str!("../../proto/scene.schema.json");
         routes::step,
         routes::reset,
         presets::list,
+        materials::list,
         recordings::start,
         recordings::stop,
         recordings::list,
@@ -133,6 +140,8 @@ pub fn document() -> Value {
         .expect("the document has component schemas");
     embed(schemas, "SimParams", PARAMS_SCHEMA);
     embed(schemas, "Scene", SCENE_SCHEMA);
+    let document = params_document(&schemas["SimParams"]);
+    insert_new(schemas, PARAMS_DOCUMENT.to_string(), document);
     // Every JSON body is read by `routes::JsonBody`, which takes an empty body for `{}`: none
     // is required (utoipa marks a body required unless its type is an `Option`, and an
     // `Option` would document a JSON `null`, which is refused).
@@ -215,6 +224,48 @@ fn insert_new(schemas: &mut Map<String, Value>, name: String, schema: Value) {
 /// Every field there is optional, so it describes a full set and any subset alike.
 pub(crate) fn sim_params() -> Ref {
     Ref::from_schema_name("SimParams")
+}
+
+/// The component name of a parameter document in a request: `SimParams` plus `material`.
+pub const PARAMS_DOCUMENT: &str = "ParamsDocument";
+
+/// The schema of a parameter document in a request body: a reference to `ParamsDocument`.
+pub(crate) fn params_document_ref() -> Ref {
+    Ref::from_schema_name(PARAMS_DOCUMENT)
+}
+
+/// `ParamsDocument`: the embedded `SimParams` schema (closed, every field optional) with a
+/// `material` property naming one of [`Material::ALL`].
+fn params_document(sim_params: &Value) -> Value {
+    let mut document = sim_params.clone();
+    let names: Vec<&str> = Material::ALL.iter().map(|m| m.name()).collect();
+    let list = Material::ALL
+        .iter()
+        .map(|m| {
+            format!(
+                "{} ({} kg/m³, {} Pa·s)",
+                m.name(),
+                m.rest_density(),
+                m.viscosity()
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    document["title"] = Value::String(PARAMS_DOCUMENT.to_string());
+    document["description"] = Value::String(format!(
+        "Any subset of the parameters (SimParams, proto/params.schema.json), optionally with \
+         `material`: a named fluid whose `rest_density` and `viscosity` are applied first, \
+         over the base; every other field given overrides it, whatever the order of the keys. \
+         Unknown fields are refused. Materials (GET /api/v1/materials): {list}."
+    ));
+    document["properties"][MATERIAL_KEY] = serde_json::json!({
+        "type": "string",
+        "enum": names,
+        "description": "A material: sets `rest_density` (kg/m³) and `viscosity` (Pa·s) \
+                        before the other fields of this document. An unknown name is refused \
+                        with `unknown_material`.",
+    });
+    document
 }
 
 /// The schema of a scene spec in a request: a preset name (from [`Preset::ALL`]) or an inline

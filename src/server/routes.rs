@@ -78,9 +78,10 @@ pub struct CreateSession {
     /// Particle count for a preset.
     #[serde(default)]
     pub particles: Option<usize>,
-    /// Any subset of the parameters, over the preset's (Table 1 for an inline scene).
+    /// Any subset of the parameters, over the preset's (Table 1 for an inline scene),
+    /// optionally with `material` (applied first; the other fields override it).
     #[serde(default)]
-    #[schema(schema_with = super::openapi::sim_params)]
+    #[schema(schema_with = super::openapi::params_document_ref)]
     pub params: Option<Value>,
     /// Realtime (default) or max.
     #[serde(default)]
@@ -108,9 +109,10 @@ pub struct ResetSession {
     /// Particle count for a preset.
     #[serde(default)]
     pub particles: Option<usize>,
-    /// Parameters over the new scene's (or the session's current ones).
+    /// Parameters over the new scene's (or the session's current ones), optionally with
+    /// `material` (applied first; the other fields override it).
     #[serde(default)]
-    #[schema(schema_with = super::openapi::sim_params)]
+    #[schema(schema_with = super::openapi::params_document_ref)]
     pub params: Option<Value>,
 }
 
@@ -259,9 +261,10 @@ pub(crate) async fn require_token(
         (status = 422, description = "A field is wrong (`invalid_body`: not the fields of the \
                                       body, or `particles` with an inline scene), a parameter \
                                       is out of range or unknown (`invalid_parameter`, \
-                                      `unknown_parameter`), the scene is invalid \
-                                      (`invalid_scene`) or no such preset (`unknown_preset`); \
-                                      `field` names it", body = ErrorBody),
+                                      `unknown_parameter`), no such material \
+                                      (`unknown_material`, field `material`), the scene is \
+                                      invalid (`invalid_scene`) or no such preset \
+                                      (`unknown_preset`); `field` names it", body = ErrorBody),
         (status = 429, description = "`--max-sessions` sessions run already, or the scene has \
                                       more particles than a session may or than are left of \
                                       `--max-total-particles` (`limit_reached`)",
@@ -396,10 +399,14 @@ pub async fn stop(session: Arc<Session>) {
     summary = "Change parameters",
     description = "Any subset of the parameters over the session's current ones, validated as \
                    a whole and applied at the next step; every viewer gets a `params` message. \
-                   `particle_spacing` cannot change on a session (reset it instead).",
+                   A `material` (GET /api/v1/materials) sets `rest_density` and `viscosity` \
+                   first; the other fields given override it. `particle_spacing` cannot change \
+                   on a session (reset it instead).",
     params(("id" = String, Path, description = "Session id", example = "s1")),
-    request_body(content = ref("#/components/schemas/SimParams"),
-        description = "Any subset of the parameters; `{}` or an empty body changes nothing"),
+    request_body(content = ref("#/components/schemas/ParamsDocument"),
+        description = "Any subset of the parameters, optionally with `material` (its density \
+                       and viscosity first, the other fields over them); `{}` or an empty \
+                       body changes nothing"),
     security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The session with its new parameters", body = Snapshot),
@@ -412,8 +419,9 @@ pub async fn stop(session: Arc<Session>) {
         (status = 413, description = "The body is larger than `--max-body-bytes` \
                                       (`body_too_large`)", body = ErrorBody),
         (status = 422, description = "A parameter is out of range, of the wrong type or \
-                                      unknown (`invalid_parameter`, `unknown_parameter`), the \
-                                      body is not an object, or `particle_spacing` changed \
+                                      unknown (`invalid_parameter`, `unknown_parameter`), no \
+                                      such material (`unknown_material`, field `material`), \
+                                      the body is not an object, or `particle_spacing` changed \
                                       (`needs_reset`); `field` names it", body = ErrorBody)
     )
 )]
@@ -613,9 +621,10 @@ pub async fn step(
                                       (`body_too_large`)", body = ErrorBody),
         (status = 422, description = "A field is wrong (`invalid_body`), a parameter is out of \
                                       range or unknown (`invalid_parameter`, \
-                                      `unknown_parameter`), the scene is invalid \
-                                      (`invalid_scene`) or no such preset (`unknown_preset`); \
-                                      `field` names it", body = ErrorBody),
+                                      `unknown_parameter`), no such material \
+                                      (`unknown_material`, field `material`), the scene is \
+                                      invalid (`invalid_scene`) or no such preset \
+                                      (`unknown_preset`); `field` names it", body = ErrorBody),
         (status = 429, description = "The new scene has more particles than this session may \
                                       (`limit_reached`)", body = ErrorBody)
     )

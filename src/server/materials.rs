@@ -1,0 +1,49 @@
+//! `GET /api/v1/materials`: the named fluids a parameter document may give as `material`, with
+//! the density and viscosity each sets, so a client (the viewer's dropdowns) can offer them
+//! without hard-coding.
+
+use axum::Json;
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use crate::sim::Material;
+
+/// One material as the API lists it.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct MaterialInfo {
+    /// The name to give as `material` in a parameter document (`honey_20c`).
+    pub name: &'static str,
+    /// One sentence for people.
+    pub description: &'static str,
+    /// The `rest_density` it sets, kg/m³.
+    pub rest_density: f32,
+    /// The `viscosity` (dynamic) it sets, Pa·s.
+    pub viscosity: f32,
+}
+
+/// `GET /api/v1/materials`.
+#[utoipa::path(
+    get,
+    path = "/api/v1/materials",
+    operation_id = "list_materials",
+    tag = "sessions",
+    summary = "List the materials",
+    description = "Every material a parameter document may name as `material` (POST \
+                   /sessions `params`, reset `params`, PATCH params), in the order they are \
+                   offered to users, with the `rest_density` and `viscosity` it sets. Fields \
+                   given beside it override it.",
+    responses((status = 200, description = "The materials", body = [MaterialInfo]))
+)]
+pub async fn list() -> Json<Vec<MaterialInfo>> {
+    Json(
+        Material::ALL
+            .into_iter()
+            .map(|material| MaterialInfo {
+                name: material.name(),
+                description: material.description(),
+                rest_density: material.rest_density(),
+                viscosity: material.viscosity(),
+            })
+            .collect(),
+    )
+}
