@@ -13,7 +13,7 @@ use pbf_server::bench;
 use pbf_server::overrides;
 use pbf_server::record::{self, FrameIn, RecordOptions, Recorder, RecorderState, RecordingStart};
 use pbf_server::server::{self, ServerConfig, ServerLimits};
-use pbf_server::sim::{Limits, Preset, Scene, SimError, SimParams, World, WorldStatus};
+use pbf_server::sim::{Limits, Material, Preset, Scene, SimError, SimParams, World, WorldStatus};
 
 #[derive(Parser)]
 #[command(
@@ -98,9 +98,14 @@ struct RunArgs {
     /// A preset name (report2018, dam_break, honey_drop) or a scene JSON file.
     #[arg(long, default_value = "honey_drop")]
     scene: String,
-    /// A JSON file of parameters; any subset, over the preset's (or Table 1 for a file scene).
+    /// A JSON file of parameters; any subset, over the preset's (or Table 1 for a file scene)
+    /// and over --material; a `material` key in it works too.
     #[arg(long)]
     params: Option<PathBuf>,
+    /// A material (honey_20c, honey_30c, honey_40c, water): its density (kg/m³) and viscosity
+    /// (Pa·s) over the preset's parameters; fields of --params override it.
+    #[arg(long)]
+    material: Option<String>,
     /// Particle count for a preset (it fills to it).
     #[arg(long)]
     particles: Option<usize>,
@@ -249,7 +254,13 @@ fn load_params(base: SimParams, file: Option<&Path>) -> Result<SimParams> {
 
 fn run(args: RunArgs) -> Result<()> {
     let (scene, preset_params) = load_scene(&args.scene, args.particles)?;
-    let params = load_params(preset_params, args.params.as_deref())?;
+    let base = match &args.material {
+        Some(name) => Material::from_name(name)
+            .context("--material")?
+            .apply(&preset_params),
+        None => preset_params,
+    };
+    let params = load_params(base, args.params.as_deref())?;
     let limits = Limits {
         max_particles: args.max_particles,
     };
@@ -339,6 +350,7 @@ fn run(args: RunArgs) -> Result<()> {
         "max_speed": stats.max_speed,
         "escaped": stats.outside,
         "status": stats.status,
+        "params": world.params(),
     });
     if args.json {
         println!("{summary}");

@@ -126,6 +126,42 @@ fn run_report2018_json_prints_one_summary_object() {
 }
 
 #[test]
+fn run_material_sets_density_and_viscosity_and_params_override_it() {
+    let base = ["run", "--scene", "report2018", "--steps", "2", "--json"];
+    let with = |extra: &[&str]| {
+        let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+        one_json_object(&succeeds(&args))["params"].clone()
+    };
+    let params = with(&["--material", "honey_30c"]);
+    assert_eq!(params["rest_density"], 1415.0, "{params}");
+    assert_eq!(params["viscosity"], 6.5, "{params}");
+    assert_eq!(params["iterations"], 10, "the preset's own: {params}");
+    // --params fields override --material.
+    let file = TempFile::new("over-material", r#"{"viscosity": 40}"#);
+    let params = with(&["--material", "honey_20c", "--params", file.path()]);
+    assert_eq!(
+        (&params["rest_density"], &params["viscosity"]),
+        (&1420.0.into(), &40.0.into())
+    );
+    // A `material` key inside the params file, with a field beside it.
+    let file = TempFile::new(
+        "material-key",
+        r#"{"rest_density": 1300, "material": "honey_40c"}"#,
+    );
+    let params = with(&["--params", file.path()]);
+    assert_eq!(
+        (&params["rest_density"], &params["viscosity"]),
+        (&1300.0.into(), &2.0.into())
+    );
+    // Without a material the preset's parameters are untouched.
+    let params = with(&[]);
+    assert_eq!(
+        (&params["rest_density"], &params["viscosity"]),
+        (&1000.0.into(), &0.0.into())
+    );
+}
+
+#[test]
 fn run_dam_break_text_names_the_particle_count() {
     let stdout = succeeds(&[
         "run",
@@ -150,6 +186,41 @@ fn an_unknown_scene_lists_the_presets() {
         &line,
         &["no_such_scene", "report2018", "dam_break", "honey_drop"],
     );
+}
+
+#[test]
+fn an_unknown_material_lists_the_known_ones() {
+    let line = fails(&[
+        "run",
+        "--scene",
+        "report2018",
+        "--material",
+        "treacle",
+        "--steps",
+        "1",
+    ]);
+    assert_mentions(
+        &line,
+        &[
+            "--material",
+            "treacle",
+            "honey_20c",
+            "honey_30c",
+            "honey_40c",
+            "water",
+        ],
+    );
+    let file = TempFile::new("unknown-material", r#"{"material": "treacle"}"#);
+    let line = fails(&[
+        "run",
+        "--scene",
+        "report2018",
+        "--params",
+        file.path(),
+        "--steps",
+        "1",
+    ]);
+    assert_mentions(&line, &["treacle", "honey_20c", "water", file.path()]);
 }
 
 #[test]
