@@ -239,6 +239,111 @@ test('the create form refuses a bad value at its field and creates a session', {
   await page.close();
 });
 
+/** Polls `GET /api/v1/sessions/{id}` until `predicate(params)` holds; the last params. */
+async function paramsUntil(id, predicate, tries = 50) {
+  let params;
+  for (let i = 0; i < tries; i += 1) {
+    params = (await getJson(`/api/v1/sessions/${id}`)).params;
+    if (predicate(params)) break;
+    await new Promise((r) => setTimeout(r, 100));
+  }
+  return params;
+}
+
+async function deleteSession(id) {
+  const response = await fetch(`${base}/api/v1/sessions/${id}`, { method: 'DELETE' });
+  assert.equal(response.status, 204, `DELETE ${id}`);
+}
+
+test('the tuning material dropdown and the viscosity control PATCH the session', { timeout: 150000 }, async () => {
+  // A session of its own, so the demo keeps its parameters for the other tests.
+  const created = await fetch(`${base}/api/v1/sessions`, {
+    method: 'POST',
+    headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify({ scene: 'report2018' }),
+  });
+  assert.equal(created.status, 201);
+  const { id } = await created.json();
+  const { page, problems } = await openViewer(`/#${id}`);
+  try {
+    await waitInPage(page, (wanted) => window.pbfViewer.sessionId === wanted && window.pbfViewer.framesReceived > 0, id);
+    const material = page.locator('#tune-material');
+    const viscosity = page.locator('#tuning [data-field=viscosity] input[type=number]');
+    const viscositySlider = page.locator('#tuning [data-field=viscosity] input[type=range]');
+    const unit = page.locator('#tuning [data-field=viscosity] .unit');
+    assert.equal(await material.inputValue(), '', 'report2018 is no named material');
+    assert.match(await unit.innerText(), /Pa·s/);
+
+    const patched = page.waitForResponse((r) => r.url().endsWith(`/sessions/${id}/params`) && r.request().method() === 'PATCH', { timeout: 60000 });
+    await material.selectOption('honey_30c');
+    const answer = await patched;
+    assert.equal(answer.status(), 200);
+    assert.deepEqual(answer.request().postDataJSON(), { material: 'honey_30c' });
+    const honey = await paramsUntil(id, (p) => p.viscosity === 6.5);
+    assert.equal(honey.viscosity, 6.5);
+    assert.equal(honey.rest_density, 1415);
+    // The control shows what the server answered.
+    await page.waitForFunction(() => document.querySelector('#tuning [data-field=viscosity] input[type=number]').value === '6.5', null, { timeout: 20000 });
+    assert.equal(await material.inputValue(), 'honey_30c');
+
+    // A typed viscosity goes out as a PATCH of that field; the material shows custom.
+    await viscosity.fill('40');
+    await viscosity.dispatchEvent('change');
+    const forty = await paramsUntil(id, (p) => p.viscosity === 40, 150);
+    assert.equal(forty.viscosity, 40);
+    assert.equal(forty.rest_density, 1415);
+    await page.waitForFunction(() => document.querySelector('#tune-material').value === '', null, { timeout: 20000 });
+
+    // 0 switches it off: accepted by the number field, leftmost on the slider.
+    await viscosity.fill('0');
+    await viscosity.dispatchEvent('change');
+    assert.equal((await paramsUntil(id, (p) => p.viscosity === 0, 150)).viscosity, 0);
+    await page.waitForFunction(() => document.querySelector('#tuning [data-field=viscosity] .unit').textContent.includes('off'), null, { timeout: 20000 });
+    assert.equal(await viscositySlider.inputValue(), '0');
+    // One step right of off is the log scale's bottom, 0.001 Pa·s.
+    await viscositySlider.focus();
+    await page.keyboard.press('ArrowRight');
+    assert.equal((await paramsUntil(id, (p) => p.viscosity > 0, 150)).viscosity, 0.001);
+    assert.deepEqual(problems, []);
+  } finally {
+    await page.close();
+    await deleteSession(id);
+  }
+});
+
+test('the create form fills density and viscosity from a material and sends it by name', { timeout: 90000 }, async () => {
+  const { page, problems } = await openViewer();
+  await framesAfter(page, 1);
+  await page.click('#new-session');
+  await page.selectOption('#create-scene', 'report2018');
+  assert.equal(await page.inputValue('#create-material'), '');
+  assert.equal(Number(await page.inputValue('#create-rest_density')), 1000);
+  assert.equal(Number(await page.inputValue('#create-viscosity')), 0);
+  await page.selectOption('#create-material', 'honey_20c');
+  assert.equal(Number(await page.inputValue('#create-rest_density')), 1420);
+  assert.equal(Number(await page.inputValue('#create-viscosity')), 19);
+  // Back to the preset's own, then honey again: the fields follow.
+  await page.selectOption('#create-material', '');
+  assert.equal(Number(await page.inputValue('#create-viscosity')), 0);
+  await page.selectOption('#create-material', 'honey_20c');
+  await page.fill('#create-iterations', '4');
+  const posted = page.waitForRequest((r) => r.url().endsWith('/api/v1/sessions') && r.method() === 'POST');
+  await page.click('#create [type=submit]');
+  const body = (await posted).postDataJSON();
+  // The material by name and only what the user changed.
+  assert.deepEqual(body.params, { material: 'honey_20c', iterations: 4 });
+  await page.waitForFunction(() => !document.querySelector('#create').open, null, { timeout: 15000 });
+  const id = await page.evaluate(() => window.pbfViewer.sessionId);
+  const session = await getJson(`/api/v1/sessions/${id}`);
+  assert.equal(session.scene, 'report2018');
+  assert.equal(session.params.rest_density, 1420);
+  assert.equal(session.params.viscosity, 19);
+  assert.equal(session.params.iterations, 4);
+  assert.deepEqual(problems, []);
+  await page.close();
+  await deleteSession(id);
+});
+
 test('the camera orbits with a drag and zooms with the wheel', { timeout: 60000 }, async () => {
   const { page, problems } = await openViewer();
   await framesAfter(page, 1);

@@ -83,6 +83,7 @@ export class Api {
   seekReplay(id, target) { return this.request('POST', `/replays/${encodeURIComponent(id)}/seek`, target); }
   patchReplay(id, changes) { return this.request('PATCH', `/replays/${encodeURIComponent(id)}`, changes); }
   presets() { return this.request('GET', '/presets'); }
+  materials() { return this.request('GET', '/materials'); }
   openapi() { return this.request('GET', '/openapi.json'); }
 
   /** The WebSocket URL of a session's stream (the token goes in the query: browsers cannot

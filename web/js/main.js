@@ -87,16 +87,16 @@ async function main() {
   camera.attach($('#view'));
   requestAnimationFrame(draw);
 
-  const [openapi, presets] = await Promise.all([api.openapi(), api.presets()]);
+  const [openapi, presets, materials] = await Promise.all([api.openapi(), api.presets(), api.materials()]);
   const schema = openapi.components.schemas.SimParams;
-  tuning = new TuningPanel($('#tuning'), schema, (patch) => api.patchParams(state.sessionId, patch));
+  tuning = new TuningPanel($('#tuning'), schema, (patch) => api.patchParams(state.sessionId, patch), materials);
   bar = new SessionBar($('#sessions'), { select, remove });
   const form = new CreateForm($('#create'), presets, schema, async (body) => {
     const session = await api.createSession(body);
     await refreshSessions();
     select(session.id);
     return session;
-  });
+  }, materials);
   $('#new-session').addEventListener('click', () => form.open());
   recordControl = new RecordControl({ button: $('#record'), status: $('#recording-status'), download: $('#download') }, api, sessionMessage);
   timeline = new Timeline({

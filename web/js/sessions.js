@@ -1,6 +1,6 @@
 // The session bar (every session with its state, particles and steps/s; select, delete) and the
-// create form (a preset and every PBF parameter, defaults filled in from the preset, the
-// server's validation error shown next to its field).
+// create form (a preset, a material and every PBF parameter, defaults filled in from the preset
+// and the material, the server's validation error shown next to its field).
 
 import { rangeText } from './tuning.js';
 
@@ -54,18 +54,29 @@ export class CreateForm {
    * @param {object[]} presets from `GET /api/v1/presets`
    * @param {object} schema the SimParams JSON Schema
    * @param {(body: object) => Promise<object>} create POSTs the body, resolves to the session
+   * @param {object[]} materials from `GET /api/v1/materials`
    */
-  constructor(dialog, presets, schema, create) {
+  constructor(dialog, presets, schema, create, materials = []) {
     this.dialog = dialog;
     this.form = dialog.querySelector('form');
     this.presets = presets;
     this.schema = schema;
     this.create = create;
+    this.materials = materials;
+    /** The values the form was filled with (preset, then material): what is not sent. */
+    this.filled = {};
     this.presetSelect = this.form.elements.scene;
     this.presetSelect.replaceChildren(...presets.map((preset) => new Option(preset.name, preset.name)));
     this.description = dialog.querySelector('#create-description');
+    this.materialSelect = this.form.elements.material;
+    this.materialSelect.replaceChildren(
+      new Option("(preset's own)", ''),
+      ...materials.map((m) => new Option(`${m.name} (${m.rest_density} kg/m³, ${m.viscosity} Pa·s)`, m.name)),
+    );
+    this.materialDescription = dialog.querySelector('#create-material-description');
     this.buildParams(dialog.querySelector('#create-params'));
     this.presetSelect.addEventListener('change', () => this.fillPreset());
+    this.materialSelect.addEventListener('change', () => this.fillMaterial());
     this.form.addEventListener('submit', (event) => {
       event.preventDefault();
       this.submit();
@@ -110,13 +121,35 @@ export class CreateForm {
     }
   }
 
-  /** Fills the parameters and particle count with the chosen preset's. */
+  /** Fills the parameters and particle count with the chosen preset's (and the chosen
+   * material's density and viscosity over them, as the server will apply it). */
   fillPreset() {
     const preset = this.presets.find((p) => p.name === this.presetSelect.value);
     if (!preset) return;
     this.description.textContent = preset.description;
     this.form.elements.particles.value = preset.particles;
-    for (const [name, value] of Object.entries(preset.params)) {
+    this.fill(preset.params);
+    this.fillMaterial();
+  }
+
+  /** Fills `rest_density` and `viscosity` with the chosen material's, or with the preset's
+   * own for "(preset's own)": the form shows what the server will start with. */
+  fillMaterial() {
+    const material = this.materials.find((m) => m.name === this.materialSelect.value);
+    const preset = this.presets.find((p) => p.name === this.presetSelect.value);
+    this.materialDescription.textContent = material?.description ?? "the preset's own density and viscosity";
+    const source = material ?? preset?.params ?? {};
+    const values = {};
+    for (const name of ['rest_density', 'viscosity']) {
+      if (source[name] !== undefined) values[name] = source[name];
+    }
+    this.fill(values);
+    this.clearMessages();
+  }
+
+  /** Puts `params` into their inputs and remembers them as filled in (not the user's). */
+  fill(params) {
+    for (const [name, value] of Object.entries(params)) {
       if (Array.isArray(value)) {
         value.forEach((component, i) => {
           const input = this.form.elements[`${name}[${i}]`];
@@ -125,8 +158,8 @@ export class CreateForm {
       } else if (this.form.elements[name]) {
         this.form.elements[name].value = value;
       }
+      this.filled[name] = value;
     }
-    this.clearMessages();
   }
 
   open() {
@@ -139,17 +172,25 @@ export class CreateForm {
     for (const row of this.form.querySelectorAll('.refused')) row.classList.remove('refused');
   }
 
-  /** The body of `POST /api/v1/sessions` from the form. */
+  /** The body of `POST /api/v1/sessions` from the form: the material by name and only the
+   * parameters the user changed from what was filled in, so the server resolves the rest. */
   body() {
     const elements = this.form.elements;
     const params = {};
+    if (elements.material.value) params.material = elements.material.value;
     for (const [name, property] of Object.entries(this.schema.properties ?? {})) {
+      let value;
       if (property.type === 'array') {
         const components = property.minItems ?? 3;
-        params[name] = Array.from({ length: components }, (_, i) => Number(elements[`${name}[${i}]`].value));
+        value = Array.from({ length: components }, (_, i) => Number(elements[`${name}[${i}]`].value));
       } else {
-        params[name] = Number(elements[name].value);
+        value = Number(elements[name].value);
       }
+      const filled = this.filled[name];
+      const same = Array.isArray(value)
+        ? Array.isArray(filled) && value.every((v, i) => v === filled[i])
+        : value === filled;
+      if (!same) params[name] = value;
     }
     const body = {
       scene: elements.scene.value,

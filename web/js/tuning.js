@@ -12,7 +12,8 @@ export const DEBOUNCE_MS = 150;
 /**
  * The tunable parameters, in display order. `scale` is how the slider maps: 'linear' or 'log'
  * (for parameters spanning decades); `slider` the slider's range; `axis` picks one component
- * of a vector parameter (gravity's y).
+ * of a vector parameter (gravity's y); `off: true` on a log slider makes its leftmost position
+ * 0 (the parameter switched off), which a log scale cannot reach otherwise.
  */
 export const CONTROLS = [
   { field: 'iterations', label: 'iterations', unit: '', scale: 'linear', slider: [1, 30], step: 1, integer: true },
@@ -23,7 +24,7 @@ export const CONTROLS = [
   { field: 's_corr_delta_q', label: 's_corr Δq', unit: '× h', scale: 'linear', slider: [0.05, 0.95], step: 0.01 },
   { field: 'vorticity', label: 'vorticity ε', unit: '', scale: 'linear', slider: [0, 2], step: 0.005 },
   { field: 'xsph', label: 'XSPH c', unit: '', scale: 'linear', slider: [0, 1], step: 0.001 },
-  { field: 'viscosity', label: 'viscosity', unit: 'Pa·s', scale: 'log', slider: [0.001, 1000] },
+  { field: 'viscosity', label: 'viscosity μ', unit: 'Pa·s', scale: 'log', slider: [0.001, 1000], off: true },
   { field: 'gravity', axis: 1, label: 'gravity y', unit: 'm/s²', scale: 'linear', slider: [-30, 5], step: 0.01 },
 ];
 
@@ -37,6 +38,15 @@ export function rangeText(property) {
   return `${low}, ${high}`;
 }
 
+/**
+ * The material whose density and viscosity `params` has (within f32 rounding), or null.
+ * @param {object[]} materials from `GET /api/v1/materials`
+ */
+export function materialOf(params, materials) {
+  const same = (a, b) => Math.abs(a - b) <= 1e-6 * Math.max(Math.abs(a), Math.abs(b));
+  return materials.find((m) => same(m.rest_density, params?.rest_density) && same(m.viscosity, params?.viscosity)) ?? null;
+}
+
 /** The tuning panel of the current session. */
 export class TuningPanel {
   /**
@@ -44,18 +54,82 @@ export class TuningPanel {
    * @param {object} schema the SimParams JSON Schema (properties with ranges and descriptions)
    * @param {(patch: object) => Promise<object>} send PATCHes the session's params, resolving
    *   to the session snapshot or rejecting with an ApiError
+   * @param {object[]} materials from `GET /api/v1/materials` (name, description,
+   *   rest_density, viscosity): a dropdown that PATCHes `{material: name}`
    */
-  constructor(element, schema, send) {
+  constructor(element, schema, send, materials = []) {
     this.element = element;
     this.send = send;
     this.params = null;
+    this.materials = materials;
     this.controls = new Map();
     element.replaceChildren();
+    this.material = materials.length ? this.buildMaterial() : null;
     for (const spec of CONTROLS) {
       const property = schema?.properties?.[spec.field];
-      if (!property) continue; // Not a parameter of this server (viscosity before issue 6).
+      if (!property) continue; // Not a parameter of this server (an older one).
       this.controls.set(this.key(spec), this.build(spec, property));
     }
+  }
+
+  /** The material dropdown: choosing one sends `{material: name}`; it shows the material the
+   * parameters in force match, or "custom". */
+  buildMaterial() {
+    const row = document.createElement('div');
+    row.className = 'control material';
+    row.dataset.field = 'material';
+    const label = document.createElement('label');
+    label.htmlFor = 'tune-material';
+    label.textContent = 'material';
+    label.title = 'Sets rest_density and viscosity from a named fluid (GET /api/v1/materials)';
+    const select = document.createElement('select');
+    select.id = 'tune-material';
+    select.name = 'material';
+    select.append(new Option('custom', ''));
+    for (const material of this.materials) {
+      const option = new Option(`${material.name} (${material.rest_density} kg/m³, ${material.viscosity} Pa·s)`, material.name);
+      option.title = material.description;
+      select.append(option);
+    }
+    const hint = document.createElement('small');
+    hint.className = 'hint';
+    const message = document.createElement('small');
+    message.className = 'message';
+    message.setAttribute('role', 'alert');
+    row.append(label, select, hint, message);
+    this.element.append(row);
+    const control = { row, select, hint, message, sequence: 0 };
+    select.addEventListener('change', () => {
+      if (select.value) this.commitMaterial(control, select.value);
+    });
+    return control;
+  }
+
+  async commitMaterial(control, name) {
+    control.sequence += 1;
+    const sequence = control.sequence;
+    control.message.textContent = '';
+    control.row.classList.remove('refused');
+    control.row.classList.add('sending');
+    try {
+      const snapshot = await this.send({ material: name });
+      if (sequence !== control.sequence) return;
+      this.setParams(snapshot.params);
+    } catch (error) {
+      if (sequence !== control.sequence) return;
+      control.row.classList.add('refused');
+      control.message.textContent = error.message;
+      if (this.params) this.showMaterial(this.params);
+    } finally {
+      if (sequence === control.sequence) control.row.classList.remove('sending');
+    }
+  }
+
+  showMaterial(params) {
+    if (!this.material) return;
+    const material = materialOf(params, this.materials);
+    this.material.select.value = material?.name ?? '';
+    this.material.hint.textContent = material?.description ?? 'density and viscosity of no named material';
   }
 
   key(spec) {
@@ -93,17 +167,18 @@ export class TuningPanel {
     unit.textContent = spec.unit;
     const hint = document.createElement('small');
     hint.className = 'hint';
-    hint.textContent = `allowed ${rangeText(property)}`;
+    hint.textContent = `allowed ${rangeText(property)}${spec.off ? '; 0 (leftmost) is off' : ''}`;
     const message = document.createElement('small');
     message.className = 'message';
     message.setAttribute('role', 'alert');
     row.append(label, slider, number, unit, hint, message);
     this.element.append(row);
 
-    const control = { spec, row, slider, number, message, timer: null, sequence: 0, editing: false };
+    const control = { spec, row, slider, number, unit, message, timer: null, sequence: 0, editing: false };
     slider.addEventListener('input', () => {
       const value = this.fromSlider(spec, Number(slider.value));
       number.value = format(value, spec);
+      this.showOff(control, value);
       this.schedule(control, value);
     });
     number.addEventListener('change', () => {
@@ -117,8 +192,11 @@ export class TuningPanel {
 
   fromSlider(spec, position) {
     if (spec.scale !== 'log') return position;
+    // With `off`, position 0 is 0 and positions 1..LOG_STEPS span the log range.
+    const first = spec.off ? 1 : 0;
+    if (position < first) return 0;
     const [low, high] = spec.slider.map(Math.log10);
-    const value = 10 ** (low + ((high - low) * position) / LOG_STEPS);
+    const value = 10 ** (low + ((high - low) * (position - first)) / (LOG_STEPS - first));
     // Three significant figures: what a person can tell apart on a log slider.
     return Number(value.toPrecision(3));
   }
@@ -126,12 +204,20 @@ export class TuningPanel {
   placeSlider(control, value) {
     const { spec, slider } = control;
     if (spec.scale === 'log') {
+      const first = spec.off ? 1 : 0;
       const [low, high] = spec.slider.map(Math.log10);
-      const position = value > 0 ? ((Math.log10(value) - low) / (high - low)) * LOG_STEPS : 0;
-      slider.value = String(Math.min(LOG_STEPS, Math.max(0, Math.round(position))));
+      const position = value > 0 ? first + ((Math.log10(value) - low) / (high - low)) * (LOG_STEPS - first) : 0;
+      slider.value = String(Math.min(LOG_STEPS, Math.max(value > 0 ? first : 0, Math.round(position))));
     } else {
       slider.value = String(value);
     }
+    this.showOff(control, value);
+  }
+
+  /** The unit, with "(off)" beside it when a parameter that 0 switches off is 0. */
+  showOff(control, value) {
+    const { spec, unit } = control;
+    if (spec.off) unit.textContent = value === 0 ? `${spec.unit} (off)` : spec.unit;
   }
 
   schedule(control, value) {
@@ -176,6 +262,7 @@ export class TuningPanel {
    * control the user is moving right now keeps what the user set. */
   setParams(params) {
     this.params = params;
+    this.showMaterial(params);
     for (const control of this.controls.values()) {
       if (!control.editing) this.show(control, params);
     }
