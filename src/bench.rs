@@ -214,3 +214,77 @@ pub fn median(values: &mut [f64]) -> f64 {
         0.5 * (values[mid - 1] + values[mid])
     }
 }
+
+/// What the viscosity solve costs on the dam break at one size.
+#[derive(Clone, Debug, Serialize)]
+pub struct ViscosityCost {
+    /// Particles.
+    pub particles: usize,
+    /// Dynamic viscosity, Pa·s.
+    pub viscosity: f32,
+    /// Solver threads.
+    pub threads: usize,
+    /// Median wall time of the viscosity solve per 1/60 s step (two sub-steps), ms.
+    pub viscosity_ms_per_step: f64,
+    /// Median wall time of the whole step with viscosity, ms.
+    pub ms_per_step: f64,
+    /// Median wall time of the same steps with viscosity 0, ms.
+    pub ms_per_step_without: f64,
+    /// Median conjugate-gradient iterations per step (both sub-steps together).
+    pub cg_iterations_per_step: f64,
+    /// Largest final relative residual seen.
+    pub max_residual: f64,
+}
+
+/// Times `steps` steps of the dam break at `particles` with `viscosity` (Pa·s) and honey's
+/// density, against the same steps without viscosity. Both start from the same state after
+/// three steps of warm-up, so the flow (hence the work) is comparable.
+pub fn viscosity_cost(
+    particles: usize,
+    viscosity: f32,
+    steps: usize,
+    progress: &mut dyn FnMut(&str),
+) -> Result<ViscosityCost, SimError> {
+    let (scene, params) = Preset::DamBreak.build(Some(particles))?;
+    let limits = Limits {
+        max_particles: particles.max(1),
+    };
+    let honey = SimParams {
+        rest_density: 1420.0,
+        viscosity,
+        ..params
+    };
+    let mut measure = |viscosity: f32| -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, f64), SimError> {
+        progress(if viscosity > 0.0 { "with viscosity" } else { "without viscosity" });
+        let params = SimParams {
+            viscosity,
+            ..honey.clone()
+        };
+        let mut world = World::new(scene.clone(), params, &limits)?;
+        for _ in 0..3 {
+            world.step();
+        }
+        let (mut total, mut solve, mut iterations, mut residual) =
+            (Vec::new(), Vec::new(), Vec::new(), 0.0f64);
+        for _ in 0..steps.max(1) {
+            let stats = world.step();
+            total.push(stats.stage_ms.total());
+            solve.push(stats.stage_ms.viscosity);
+            iterations.push(f64::from(stats.viscosity_iterations));
+            residual = residual.max(stats.viscosity_residual);
+        }
+        Ok((total, solve, iterations, residual))
+    };
+    let (mut total, mut solve, mut iterations, max_residual) = measure(viscosity)?;
+    let (mut without, _, _, _) = measure(0.0)?;
+    Ok(ViscosityCost {
+        particles,
+        viscosity,
+        threads: rayon::current_num_threads(),
+        viscosity_ms_per_step: median(&mut solve),
+        ms_per_step: median(&mut total),
+        ms_per_step_without: median(&mut without),
+        cg_iterations_per_step: median(&mut iterations),
+        max_residual,
+    })
+}

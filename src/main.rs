@@ -196,6 +196,10 @@ struct BenchArgs {
     /// One JSON object per line and size instead of a table.
     #[arg(long)]
     json: bool,
+    /// Also time the viscosity solve at this dynamic viscosity (Pa·s; honey at 20 °C is 19)
+    /// on the same dam break with honey's density, against the same steps without it.
+    #[arg(long, value_name = "PA_S")]
+    viscosity: Option<f32>,
 }
 
 fn main() -> ExitCode {
@@ -488,6 +492,14 @@ fn bench_cmd(args: BenchArgs) -> Result<()> {
             bench::SANE_MEAN_COMPRESSION * 100.0
         );
     }
+    if let Some(viscosity) = args.viscosity {
+        if !(viscosity > 0.0 && viscosity <= pbf_server::sim::params::MAX_VISCOSITY) {
+            bail!(
+                "--viscosity must be in (0, {}] Pa·s",
+                pbf_server::sim::params::MAX_VISCOSITY
+            );
+        }
+    }
     for &particles in &args.particles {
         let spinner = ProgressBar::new_spinner();
         let report = pool.install(|| {
@@ -535,6 +547,35 @@ fn bench_cmd(args: BenchArgs) -> Result<()> {
         for line in &report.rejected {
             println!("          rejected: {line}");
         }
+    }
+    let Some(viscosity) = args.viscosity else {
+        return Ok(());
+    };
+    for &particles in &args.particles {
+        let spinner = ProgressBar::new_spinner();
+        let cost = pool.install(|| {
+            bench::viscosity_cost(particles, viscosity, args.steps, &mut |what| {
+                spinner.set_message(format!("{particles} particles: {what}"));
+                spinner.tick();
+            })
+        })?;
+        spinner.finish_and_clear();
+        if args.json {
+            println!("{}", serde_json::to_string(&cost)?);
+            continue;
+        }
+        println!(
+            "{:>7} particles, {} threads, viscosity {} Pa·s: solve {:.2} ms/step, {} CG iterations/step (medians), step {:.2} ms against {:.2} ms without (+{:.0} %), largest residual {:.1e}",
+            cost.particles,
+            cost.threads,
+            cost.viscosity,
+            cost.viscosity_ms_per_step,
+            cost.cg_iterations_per_step,
+            cost.ms_per_step,
+            cost.ms_per_step_without,
+            (cost.ms_per_step / cost.ms_per_step_without - 1.0) * 100.0,
+            cost.max_residual
+        );
     }
     Ok(())
 }
