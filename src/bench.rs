@@ -255,7 +255,11 @@ pub fn viscosity_cost(
         ..params
     };
     let mut measure = |viscosity: f32| -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, f64), SimError> {
-        progress(if viscosity > 0.0 { "with viscosity" } else { "without viscosity" });
+        progress(if viscosity > 0.0 {
+            "with viscosity"
+        } else {
+            "without viscosity"
+        });
         let params = SimParams {
             viscosity,
             ..honey.clone()

@@ -22,9 +22,9 @@ fn run(world: &mut World, steps: usize) -> StepStats {
 
 /// About 8,000 particles released in Huppert's similarity profile, 4 s of simulated time.
 ///
-/// Measured on the 2-core dev machine: prefactor (exponent held at 1/8, origin fitted) within
-/// 1 to 3 % of the law, free-fit exponent 0.16 to 0.17. The issue asks for the exponent within
-/// 10 % of 1/8; at this resolution (a puddle 4 to 7 particles thick) it is 30 % high, and at
+/// Measured: prefactor (exponent held at 1/8, origin fitted) -1.9 % from the law, free-fit
+/// exponent 0.178. The issue asks for the exponent within 10 % of 1/8; at this resolution (a
+/// puddle 5 to 7 particles thick) it is 42 % high, and at
 /// 32,000 particles the late-time local slope is 0.138 (+10 %): see README "Validation". The
 /// exponent bound below is what the solver meets today, not the issue's target.
 #[test]
@@ -164,7 +164,11 @@ fn honey_viscosities_are_stable_at_a_sixtieth_of_a_second() {
         let mut most_iterations = 0;
         for _ in 0..120 {
             let stats = world.step();
-            assert_eq!(stats.status, WorldStatus::Running, "{viscosity} Pa·s: {stats:?}");
+            assert_eq!(
+                stats.status,
+                WorldStatus::Running,
+                "{viscosity} Pa·s: {stats:?}"
+            );
             assert_eq!(stats.outside, 0);
             assert!(
                 stats.viscosity_residual <= f64::from(params.viscosity_tolerance),
