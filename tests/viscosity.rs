@@ -20,19 +20,15 @@ fn run(world: &mut World, steps: usize) -> StepStats {
     world.stats().clone()
 }
 
-/// About 8,000 particles released in Huppert's similarity profile, 4 s of simulated time.
+/// About 8,000 particles released in Huppert's similarity profile, 8 s of simulated time,
+/// fitted over its second half (the defaults of `pbf-server validate huppert`).
 ///
-/// Measured: prefactor (exponent held at 1/8, origin fitted) -1.9 % from the law, free-fit
-/// exponent 0.178. The issue asks for the exponent within 10 % of 1/8; at this resolution (a
-/// puddle 5 to 7 particles thick) it is 42 % high, and at
-/// 32,000 particles the late-time local slope is 0.138 (+10 %): see README "Validation". The
-/// exponent bound below is what the solver meets today, not the issue's target.
+/// Measured: exponent 0.134 (+7.2 %), prefactor at exponent 1/8 -1.0 % from the law. The
+/// exponent of a three-parameter fit over so short a stretch of log time depends on the
+/// window: from 3 s it is +25 %, from 5 s -7 % (README "Validation").
 #[test]
 fn a_viscous_puddle_spreads_as_huppert_says() {
-    let config = HuppertConfig {
-        duration: 4.0,
-        ..HuppertConfig::default()
-    };
+    let config = HuppertConfig::default();
     let report = huppert::run(&config, &mut |_| {}).unwrap();
     let summary = format!(
         "exponent {:.4} ({:+.1} %), prefactor {:.4} against {:.4} ({:+.1} %), Re {:.4}, \
@@ -46,10 +42,7 @@ fn a_viscous_puddle_spreads_as_huppert_says() {
         report.final_thickness_spacings
     );
     assert!(report.prefactor_error.abs() < 0.15, "{summary}");
-    assert!(
-        report.exponent_error > -0.1 && report.exponent_error < 0.5,
-        "{summary}"
-    );
+    assert!(report.exponent_error.abs() < 0.1, "{summary}");
     // The law's own conditions: creeping flow, a puddle several particles thick.
     assert!(report.max_reynolds < 0.1, "{summary}");
     assert!(report.final_thickness_spacings >= 4.0, "{summary}");
@@ -66,6 +59,7 @@ fn the_spreading_follows_the_viscosity_dependence_of_the_law() {
         let config = HuppertConfig {
             viscosity,
             duration: 1.5,
+            fit_from: 0.5,
             ..HuppertConfig::default()
         };
         let report = huppert::run(&config, &mut |_| {}).unwrap();

@@ -86,9 +86,125 @@ fn integrate() -> Table {
     table
 }
 
+/// How far behind the wall plane the walls' virtual fluid must start, m, so that the viscosity
+/// solve's no-slip plane is the wall plane itself.
+///
+/// A steady shear flow u = (y - y_0) along a wall, on a cubic lattice at rest spacing whose
+/// first layer is half a spacing from the wall, is found from the discrete equations of the
+/// solve (pair sums by layer, the walls' [`wall_shear`] term); its straight part far from the
+/// wall extrapolates to zero at y_0. With the virtual fluid starting at the plane, y_0 is a
+/// third of a spacing behind it at h = 2 spacings: a slip of that length, which lets a film a
+/// few particles thick flow measurably faster than a no-slip one. The offset is found by
+/// bisection so that y_0 = 0, in the way `walls::lattice_offset` is found for the density.
+pub(crate) fn no_slip_offset(spacing: f32, h: f32, lattice_correction: f32) -> f32 {
+    let ratio = f64::from(h / spacing);
+    let reach = ratio.ceil() as i32;
+    let epsilon = f64::from(LAPLACIAN_EPSILON) * ratio * ratio;
+    let norm = 45.0 / (std::f64::consts::PI * ratio.powi(6));
+    // Coupling of a layer with the layer `dm` above it: the pair coefficients' x x-part summed
+    // over the sites of that layer (units: spacing 1, dt nu 1).
+    let coupling: Vec<f64> = (-reach..=reach)
+        .map(|dm| {
+            let mut total = 0.0;
+            for i in -reach..=reach {
+                for l in -reach..=reach {
+                    let r2 = f64::from(i * i + dm * dm + l * l);
+                    let r = r2.sqrt();
+                    if r2 == 0.0 || r >= ratio {
+                        continue;
+                    }
+                    let g = norm * (ratio - r).powi(2) / r / (r2 + epsilon);
+                    total += f64::from(lattice_correction) * 10.0 * g * f64::from(i * i);
+                }
+            }
+            total
+        })
+        .collect();
+    let plane_of = |offset: f64| -> f64 {
+        let layers = (6 * reach + 8) as usize;
+        let fixed = reach as usize;
+        let n = layers - fixed;
+        let height = |k: usize| k as f64 + 0.5;
+        let mut a = vec![vec![0.0f64; n]; n];
+        let mut b = vec![0.0f64; n];
+        for k in 0..n {
+            let wall = wall_shear(((height(k) + offset) / ratio) as f32).along;
+            a[k][k] += 10.0 * f64::from(wall) / (ratio * ratio);
+            for (index, &c) in coupling.iter().enumerate() {
+                let m = k as i64 + index as i64 - i64::from(reach);
+                if m < 0 || m as usize == k {
+                    continue;
+                }
+                a[k][k] += c;
+                let m = m as usize;
+                if m < n {
+                    a[k][m] -= c;
+                } else {
+                    // The layers on top are held on the line u = y.
+                    b[k] += c * height(m);
+                }
+            }
+        }
+        let u = solve_dense(a, b);
+        // The straight part: two layers past the wall's reach, below the held ones.
+        let (lower, upper) = (fixed + 2, n - fixed - 1);
+        let slope = (u[upper] - u[lower]) / (height(upper) - height(lower));
+        height(lower) - u[lower] / slope
+    };
+    // The no-slip plane moves toward the fluid as the virtual fluid comes closer; the first
+    // layer must stay in front of it (offset > -0.5).
+    let (mut lo, mut hi) = (-0.49f64, ratio);
+    if plane_of(lo) <= 0.0 {
+        return (lo * f64::from(spacing)) as f32;
+    }
+    if plane_of(hi) >= 0.0 {
+        return (hi * f64::from(spacing)) as f32;
+    }
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if plane_of(mid) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (0.5 * (lo + hi) * f64::from(spacing)) as f32
+}
+
+/// Gaussian elimination without pivoting (the matrix is diagonally dominant).
+fn solve_dense(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+    let n = b.len();
+    for col in 0..n {
+        for row in col + 1..n {
+            let factor = a[row][col] / a[col][col];
+            if factor == 0.0 {
+                continue;
+            }
+            for k in col..n {
+                a[row][k] -= factor * a[col][k];
+            }
+            b[row] -= factor * b[col];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for row in (0..n).rev() {
+        let tail: f64 = (row + 1..n).map(|k| a[row][k] * x[k]).sum();
+        x[row] = (b[row] - tail) / a[row][row];
+    }
+    x
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_no_slip_offset_puts_the_virtual_fluid_in_front_of_the_plane_at_two_spacings() {
+        // Without an offset the plane of zero velocity is a third of a spacing behind the
+        // wall; the offset found brings the virtual fluid forward, less than half a spacing.
+        let offset = no_slip_offset(0.05, 0.1, 1.528) / 0.05;
+        assert!(offset < -0.05 && offset > -0.49, "{offset} spacings");
+    }
 
     /// The same integral over the whole kernel ball, isotropic: one third of the trace.
     fn full_space_component() -> f64 {

@@ -6,7 +6,8 @@ use glam::Vec3A;
 
 use super::kernels::Kernels;
 use super::scene::Container;
-use super::wall_shear::wall_shear;
+use super::viscosity::lattice_correction;
+use super::wall_shear::{no_slip_offset, wall_shear};
 
 /// One wall: the plane `coordinate[axis] = position`, with the fluid on the side of `inward`.
 #[derive(Clone, Copy, Debug)]
@@ -30,6 +31,9 @@ pub struct Walls {
     clamp_margin: f32,
     /// How far behind each wall plane its virtual fluid starts, metres (see [`lattice_offset`]).
     offset: f32,
+    /// The same for the viscosity solve, metres: where its no-slip plane is the wall plane
+    /// (`wall_shear::no_slip_offset`).
+    shear_offset: f32,
     /// Distance within which a particle touches a wall (friction, restitution), metres.
     contact_distance: f32,
     /// Tangential velocity fraction removed per sub-step in contact.
@@ -79,6 +83,7 @@ impl Walls {
             inner_lower: lower + h,
             inner_upper: upper - h,
             offset: lattice_offset(spacing, h),
+            shear_offset: no_slip_offset(spacing, h, lattice_correction(spacing, h)),
             clamp_margin: spacing * 1e-3,
             contact_distance: spacing * 0.6,
             friction: container.friction,
@@ -138,7 +143,7 @@ impl Walls {
             return drag;
         }
         for plane in &self.planes {
-            let distance = (p[plane.axis] - plane.position) * plane.inward + self.offset;
+            let distance = (p[plane.axis] - plane.position) * plane.inward + self.shear_offset;
             if distance < h {
                 let wall = wall_shear(distance / h);
                 let mut block = Vec3A::splat(wall.along);

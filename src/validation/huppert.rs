@@ -43,10 +43,11 @@ pub struct HuppertConfig {
     pub viscosity: f32,
     /// Rest density, kg/m³. Default 1420 (honey).
     pub rest_density: f32,
-    /// Simulated time to run, s. Default 2.
+    /// Simulated time to run, s. Default 8.
     pub duration: f64,
-    /// Samples at and after this time, s, are fitted. Default 0.25: the first steps settle the
-    /// lattice and start the flow.
+    /// Samples at and after this time, s, are fitted. Default 4, the second half of the run:
+    /// during the first seconds the released lattice compresses under its own weight and the
+    /// flow starts, and the spreading is slower than the law's (local exponent 0.09 to 0.12).
     pub fit_from: f64,
     /// Sub-steps per 1/60 s step. Default 1.
     pub substeps: u32,
@@ -62,8 +63,8 @@ impl Default for HuppertConfig {
             spacing: 0.01,
             viscosity: 142.0,
             rest_density: 1420.0,
-            duration: 2.0,
-            fit_from: 0.25,
+            duration: 8.0,
+            fit_from: 4.0,
             substeps: 1,
             iterations: 6,
         }
