@@ -37,7 +37,10 @@ impl EmitterState {
 
     /// Appends the discs due before `time + dt` to the particle arrays. Each disc starts where
     /// it would be at the start of the sub-step had it left the nozzle on time, so the stream's
-    /// spacing does not depend on the sub-step length.
+    /// spacing does not depend on the sub-step length. A disc due later in the sub-step starts
+    /// behind the opening (by at most `speed x dt`) and reaches it on time: when several discs
+    /// are due in one sub-step (a fast, fine stream) they keep their spacing instead of all
+    /// starting at the opening, where coincident particles would burst apart.
     #[allow(clippy::too_many_arguments)]
     pub fn emit(
         &mut self,
@@ -50,7 +53,8 @@ impl EmitterState {
     ) {
         let velocity = self.direction * self.speed;
         while self.remaining > 0 && self.next_due < time + dt {
-            let travelled = (time - self.next_due).max(0.0) * self.speed;
+            // Negative for a disc due after `time`: it starts upstream of the opening.
+            let travelled = (time - self.next_due) * self.speed;
             let centre = self.origin + self.direction * travelled;
             for &offset in self.disc.iter().take(self.remaining) {
                 positions.push(centre + offset);
