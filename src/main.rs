@@ -95,7 +95,7 @@ struct ServeArgs {
 
 #[derive(clap::Args)]
 struct RunArgs {
-    /// A preset name (report2018, dam_break, honey_drop) or a scene JSON file.
+    /// A preset name (report2018, dam_break, honey_drop, honey_pour) or a scene JSON file.
     #[arg(long, default_value = "honey_drop")]
     scene: String,
     /// A JSON file of parameters; any subset, over the preset's (or Table 1 for a file scene).

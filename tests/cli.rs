@@ -148,7 +148,13 @@ fn an_unknown_scene_lists_the_presets() {
     let line = fails(&["run", "--scene", "no_such_scene", "--steps", "1"]);
     assert_mentions(
         &line,
-        &["no_such_scene", "report2018", "dam_break", "honey_drop"],
+        &[
+            "no_such_scene",
+            "report2018",
+            "dam_break",
+            "honey_drop",
+            "honey_pour",
+        ],
     );
 }
 

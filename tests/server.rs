@@ -696,7 +696,10 @@ async fn presets_are_listed_with_their_parameters() {
         .iter()
         .map(|p| p["name"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["report2018", "dam_break", "honey_drop"]);
+    assert_eq!(
+        names,
+        ["report2018", "dam_break", "honey_drop", "honey_pour"]
+    );
     let report = &presets[0];
     assert_eq!(report["particles"], 512);
     assert_eq!(report["params"]["iterations"], 10);

@@ -678,13 +678,20 @@ fn preset_with_zero_particles() {
     }
 }
 
+/// Particles the world holds now plus those its emitters may still pour: a block preset holds
+/// its count from the start, an emitter preset (honey_pour) pours it.
+fn held_and_to_pour(world: &World) -> usize {
+    let poured: usize = world.scene().emitters.iter().map(|e| e.max_particles).sum();
+    world.particle_count() + poured
+}
+
 #[test]
 fn preset_builds_the_count_asked_for() {
     for preset in Preset::ALL {
         for count in [1000, 4321] {
             let (scene, params) = preset.build(Some(count)).unwrap();
             let world = World::new(scene, params, &Limits::default()).unwrap();
-            assert_eq!(world.particle_count(), count, "{}", preset.name());
+            assert_eq!(held_and_to_pour(&world), count, "{}", preset.name());
         }
     }
 }
@@ -698,7 +705,7 @@ fn preset_builds_small_counts() {
             let (scene, params) = preset.build(Some(count)).unwrap();
             let world = World::new(scene, params, &Limits::default())
                 .unwrap_or_else(|e| panic!("{} with {count}: {e}", preset.name()));
-            assert_eq!(world.particle_count(), count, "{}", preset.name());
+            assert_eq!(held_and_to_pour(&world), count, "{}", preset.name());
         }
     }
 }

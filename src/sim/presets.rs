@@ -2,8 +2,9 @@
 //! count: it keeps its spacing and grows the fluid (and its container) to hold exactly that many.
 
 use super::error::SimError;
+use super::materials::Material;
 use super::params::SimParams;
-use super::scene::{Container, FluidBlock, Scene};
+use super::scene::{Container, Emitter, FluidBlock, Scene};
 
 /// The scene presets, by name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -16,11 +17,21 @@ pub enum Preset {
     DamBreak,
     /// A block of honey falling into a glass box: the viewer's demo.
     HoneyDrop,
+    /// A thin stream of honey (Material::Honey20C) poured from a nozzle onto the floor of an
+    /// open-top box: with honey it piles up and buckles, with water it splashes and spreads.
+    /// The particle count is the nozzle's cap (the fluid poured in all); the viewer's second
+    /// demo. See [`honey_pour`] for the geometry.
+    HoneyPour,
 }
 
 impl Preset {
     /// Every preset, in the order they are listed to users.
-    pub const ALL: [Preset; 3] = [Preset::Report2018, Preset::DamBreak, Preset::HoneyDrop];
+    pub const ALL: [Preset; 4] = [
+        Preset::Report2018,
+        Preset::DamBreak,
+        Preset::HoneyDrop,
+        Preset::HoneyPour,
+    ];
 
     /// The preset's name as used in JSON, the CLI and the API.
     pub fn name(self) -> &'static str {
@@ -28,6 +39,7 @@ impl Preset {
             Preset::Report2018 => "report2018",
             Preset::DamBreak => "dam_break",
             Preset::HoneyDrop => "honey_drop",
+            Preset::HoneyPour => "honey_pour",
         }
     }
 
@@ -56,6 +68,10 @@ impl Preset {
             Preset::HoneyDrop => {
                 "A block of honey falling into a glass box (heavy XSPH smoothing): the demo."
             }
+            Preset::HoneyPour => {
+                "A thin stream of honey (19 Pa·s) poured from a nozzle 18 cm above the floor of \
+                 a box: it piles up and buckles (spacing 2 mm; the count is the honey poured)."
+            }
         }
     }
 
@@ -65,6 +81,7 @@ impl Preset {
             Preset::Report2018 => 512,
             Preset::DamBreak => 8000,
             Preset::HoneyDrop => 8000,
+            Preset::HoneyPour => honey_pour::DEFAULT_PARTICLES,
         }
     }
 
@@ -78,6 +95,7 @@ impl Preset {
                 vorticity: 0.0,
                 ..dam_break_params()
             },
+            Preset::HoneyPour => honey_pour::params(),
         }
     }
 
@@ -138,8 +156,86 @@ impl Preset {
                     emitters: vec![],
                 }
             }
+            Preset::HoneyPour => honey_pour::scene(count),
         };
         Ok((scene, params))
+    }
+}
+
+/// The honey pour's geometry and parameters. Public so that tests and tools can find the
+/// nozzle, the floor and the thread without restating the numbers.
+pub mod honey_pour {
+    use super::*;
+
+    /// Particles poured when no count is asked for: about 0.13 litre, a heap some 5 cm across,
+    /// and few enough that the viewer keeps up on two cores.
+    pub const DEFAULT_PARTICLES: usize = 16_000;
+
+    /// Particle spacing, m: 2 mm, so the nozzle's diameter holds 5 particles (RESEARCH.md: a
+    /// coiling thread needs at least 4 to 6 across).
+    pub const SPACING: f32 = 0.002;
+
+    /// Side of the square floor, m. Water spreads to the walls; honey stays in the middle.
+    pub const FLOOR_SIDE: f32 = 0.24;
+
+    /// Height of the glass walls, m (the top is open: nothing leaves over it).
+    pub const WALL_HEIGHT: f32 = 0.24;
+
+    /// Height of the nozzle's opening above the floor, m.
+    pub const NOZZLE_HEIGHT: f32 = 0.18;
+
+    /// Radius of the nozzle, m: a disc of 21 particles, 5 across.
+    pub const NOZZLE_RADIUS: f32 = 0.005;
+
+    /// Speed of the honey leaving the nozzle, m/s.
+    pub const NOZZLE_SPEED: f32 = 0.8;
+
+    /// Fraction of the tangential velocity the floor and walls take per sub-step of contact.
+    pub const FRICTION: f32 = 0.2;
+
+    /// The nozzle's position [x, y, z], m: above the centre of the floor.
+    pub fn nozzle() -> [f32; 3] {
+        [FLOOR_SIDE * 0.5, NOZZLE_HEIGHT, FLOOR_SIDE * 0.5]
+    }
+
+    /// Honey at 20 °C (1420 kg/m³, 19 Pa·s) at 2 mm spacing, h = 2 spacings, 1/60 s steps.
+    pub fn params() -> SimParams {
+        let base = SimParams {
+            time_step: 1.0 / 60.0,
+            // The stream lands at about 2 m/s: 4 sub-steps keep its advance per sub-step near
+            // 4 spacings, which the density solve still resolves (compression below 0.1 %).
+            substeps: 4,
+            particle_spacing: SPACING,
+            smoothing_radius: 2.0 * SPACING,
+            iterations: 4,
+            // The dam break's 10 1/m² and 1e-5 m² at 0.05 m, scaled to 2 mm: the sum of squared
+            // gradients grows as 1/spacing², lambda (the unit of s_corr k) as spacing².
+            relaxation: 10.0 * (0.05 / SPACING) * (0.05 / SPACING),
+            s_corr_k: 1e-5 * (SPACING / 0.05) * (SPACING / 0.05),
+            vorticity: 0.0,
+            xsph: 0.01,
+            ..SimParams::default()
+        };
+        Material::Honey20C.apply(&base)
+    }
+
+    /// The scene: a closed floor, open top, the nozzle pointing down and pouring `count`
+    /// particles in all.
+    pub fn scene(count: usize) -> Scene {
+        Scene {
+            name: Preset::HoneyPour.name().into(),
+            container: open_box([FLOOR_SIDE, WALL_HEIGHT, FLOOR_SIDE], FRICTION),
+            blocks: vec![],
+            emitters: vec![Emitter {
+                position: nozzle(),
+                direction: [0.0, -1.0, 0.0],
+                radius: NOZZLE_RADIUS,
+                speed: NOZZLE_SPEED,
+                rate: None,
+                max_particles: count,
+                start_time: 0.0,
+            }],
+        }
     }
 }
 
