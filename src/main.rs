@@ -32,7 +32,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Serve the API (and the demo honey session) until SIGINT or SIGTERM. The default.
+    /// Serve the API (and the demo honey sessions) until SIGINT or SIGTERM. The default.
     Serve(ServeArgs),
     /// Run a scene headless with a progress bar and print a summary.
     Run(RunArgs),
@@ -60,7 +60,7 @@ struct ServeArgs {
     /// Require this bearer token on mutating routes and the stream.
     #[arg(long, env = "PBF_TOKEN")]
     token: Option<String>,
-    /// Do not start the demo honey session.
+    /// Do not start the demo honey sessions.
     #[arg(long, env = "PBF_NO_DEMO")]
     no_demo: bool,
     /// Sessions at once.

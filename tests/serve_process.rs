@@ -1,7 +1,8 @@
-//! The real binary: `pbf-server --bind 127.0.0.1:0` starts with its demo session, prints the
-//! URL, and on SIGTERM closes its viewers and exits 0 within 5 s.
+//! The real binary: `pbf-server --bind 127.0.0.1:0` starts with its two demo sessions
+//! (honey_drop running, honey_pour paused at step 0), prints the URL, and on SIGTERM closes its
+//! viewers and exits 0 within 5 s.
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Read};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -34,7 +35,13 @@ async fn the_binary_serves_the_demo_and_exits_zero_on_sigterm() {
         .json()
         .await
         .unwrap();
+    assert_eq!(sessions.as_array().map(Vec::len), Some(2), "{sessions}");
     assert_eq!(sessions[0]["scene"], "honey_drop", "{sessions}");
+    assert_eq!(sessions[0]["state"], "running", "{sessions}");
+    // The second demo waits for Play, so the two do not share the cores.
+    assert_eq!(sessions[1]["scene"], "honey_pour", "{sessions}");
+    assert_eq!(sessions[1]["state"], "paused", "{sessions}");
+    assert_eq!(sessions[1]["step"], 0, "{sessions}");
     let id = sessions[0]["id"].as_str().unwrap();
 
     let mut request = format!("{}api/v1/sessions/{id}/stream", url.replace("http", "ws"))
@@ -80,7 +87,15 @@ async fn the_binary_serves_the_demo_and_exits_zero_on_sigterm() {
         std::thread::sleep(Duration::from_millis(20));
     };
     assert!(exit.success(), "exit status {exit}");
+    // After the URL: the log (one line per demo session), then "stopped" last.
     let mut rest = String::new();
-    stdout.read_line(&mut rest).unwrap();
-    assert!(rest.contains("stopped"), "{rest:?}");
+    stdout.read_to_string(&mut rest).unwrap();
+    assert!(
+        rest.contains("demo session s2 (honey_pour): paused"),
+        "{rest:?}"
+    );
+    assert!(
+        rest.lines().last().is_some_and(|l| l.contains("stopped")),
+        "{rest:?}"
+    );
 }

@@ -47,7 +47,8 @@ pub struct ServerConfig {
     /// When set, mutating routes and the stream require `Authorization: Bearer <token>` (or
     /// `?token=` on the stream).
     pub token: Option<String>,
-    /// Start a demo honey session at boot.
+    /// Start the demo sessions at boot: `honey_drop` running and `honey_pour` paused at
+    /// step 0.
     pub demo: bool,
     /// Origins allowed to call the API from another site's page (CORS). None by default: the
     /// viewer is served from the same origin and needs none.

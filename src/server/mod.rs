@@ -124,19 +124,7 @@ pub async fn serve(
         }
     }
     if config.demo {
-        let (scene, params) = Preset::HoneyDrop
-            .build(None)
-            .expect("the demo preset is valid");
-        let demo = RunOptions {
-            pace: Pace::Realtime,
-            publish_every: 1,
-            max_steps: None,
-        };
-        let manager = manager.clone();
-        tokio::task::spawn_blocking(move || manager.create(scene, params, demo))
-            .await
-            .map_err(std::io::Error::other)?
-            .map_err(|e| std::io::Error::other(e.message))?;
+        start_demos(&manager).await?;
     }
     let state = AppState {
         metrics: manager.metrics.clone(),
@@ -154,6 +142,33 @@ pub async fn serve(
         .await?;
     for session in manager.drain() {
         routes::stop(session).await;
+    }
+    Ok(())
+}
+
+/// The demo sessions: `honey_drop` running, and `honey_pour` paused at step 0 (two demos
+/// stepping at once would share the cores and both lag; the viewer's Play starts the second).
+async fn start_demos(manager: &Arc<SessionManager>) -> std::io::Result<()> {
+    let demo = RunOptions {
+        pace: Pace::Realtime,
+        publish_every: 1,
+        max_steps: None,
+    };
+    for (preset, paused) in [(Preset::HoneyDrop, false), (Preset::HoneyPour, true)] {
+        let (scene, params) = preset.build(None).expect("the demo presets are valid");
+        let (manager, options) = (manager.clone(), demo);
+        let session = tokio::task::spawn_blocking(move || {
+            manager.create_with(scene, params, options, paused)
+        })
+        .await
+        .map_err(std::io::Error::other)?
+        .map_err(|e| std::io::Error::other(e.message))?;
+        let state = if paused {
+            "paused at step 0 (Play starts it)"
+        } else {
+            "running"
+        };
+        info!("demo session {} ({}): {state}", session.id, preset.name());
     }
     Ok(())
 }
