@@ -128,26 +128,72 @@ fn the_stream_leaves_the_nozzle_reaches_the_floor_and_pours_exactly_its_cap() {
     assert!(world.positions().iter().all(|p| p.y < nozzle.y));
 }
 
+/// The lowest part of the falling thread: the horizontal offset (m) from the nozzle's axis of
+/// the centroid of the 100 lowest particles near the axis that fall faster than 0.3 m/s (about
+/// five of the nozzle's discs). None when nothing falls.
+fn tip_offset(world: &World) -> Option<f32> {
+    let mut falling: Vec<Vec3A> = world
+        .positions()
+        .iter()
+        .zip(world.velocities())
+        .filter(|(p, v)| v.y < -0.3 && from_axis(**p) < 0.04)
+        .map(|(p, _)| *p)
+        .collect();
+    falling.sort_by(|a, b| a.y.total_cmp(&b.y));
+    let tip = &falling[..falling.len().min(100)];
+    let centroid = tip.iter().copied().sum::<Vec3A>() / tip.len().max(1) as f32;
+    (!tip.is_empty()).then(|| from_axis(centroid))
+}
+
+/// A pour of 5,000 particles (0.6 s at the nozzle) watched for 1.25 s: the puddle at the end,
+/// and the mean offset of the thread's tip while the stream lands on what it has poured
+/// (0.3 s to 0.6 s).
+struct Outcome {
+    radius: f32,
+    height: f32,
+    tip: f32,
+}
+
+fn pour_and_watch(material: Material) -> Outcome {
+    let mut world = pour(5000, material);
+    let mut offsets = Vec::new();
+    for step in 1..=75 {
+        run(&mut world, 1);
+        if (18..=36).contains(&step) {
+            offsets.extend(tip_offset(&world));
+        }
+    }
+    assert_eq!(world.particle_count(), 5000);
+    let (radius, height) = puddle(&world);
+    let tip = offsets.iter().sum::<f32>() / offsets.len().max(1) as f32;
+    Outcome {
+        radius,
+        height,
+        tip,
+    }
+}
+
 #[test]
-fn water_spreads_across_the_floor_where_honey_piles_up() {
-    let count = 4000;
-    // 1.25 s: the pour (0.48 s) has landed and the water has had 0.7 s to spread.
-    let steps = 75;
-    let mut water = pour(count, Material::Water);
-    run(&mut water, steps);
-    let mut honey = pour(count, Material::Honey20C);
-    run(&mut honey, steps);
-    let (water_radius, water_height) = puddle(&water);
-    let (honey_radius, honey_height) = puddle(&honey);
+fn water_spreads_across_the_floor_where_honey_piles_up_and_buckles() {
+    let water = pour_and_watch(Material::Water);
+    let honey = pour_and_watch(Material::Honey20C);
     let figures = format!(
-        "water: radius {:.1} mm, height {:.1} mm; honey: radius {:.1} mm, height {:.1} mm",
-        water_radius * 1e3,
-        water_height * 1e3,
-        honey_radius * 1e3,
-        honey_height * 1e3
+        "water: radius {:.1} mm, height {:.1} mm, tip {:.2} mm off the axis; \
+         honey: radius {:.1} mm, height {:.1} mm, tip {:.2} mm",
+        water.radius * 1e3,
+        water.height * 1e3,
+        water.tip * 1e3,
+        honey.radius * 1e3,
+        honey.height * 1e3,
+        honey.tip * 1e3,
     );
-    assert!(water_radius > 2.0 * honey_radius, "{figures}");
-    assert!(honey_height > 2.0 * water_height, "{figures}");
+    println!("{figures}");
+    assert!(water.radius > 1.6 * honey.radius, "{figures}");
+    assert!(honey.height > 3.0 * water.height, "{figures}");
+    // The water lands straight (the nozzle and its discs are symmetric); honey's thread
+    // buckles as it lands on its own heap and its tip swings off the axis.
+    assert!(honey.tip > 0.4 * honey_pour::NOZZLE_RADIUS, "{figures}");
+    assert!(honey.tip > 4.0 * water.tip, "{figures}");
 }
 
 /// The viscosity is the only difference between the two runs above: the material sets

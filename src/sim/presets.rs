@@ -202,9 +202,11 @@ pub mod honey_pour {
     pub fn params() -> SimParams {
         let base = SimParams {
             time_step: 1.0 / 60.0,
-            // The stream lands at about 2 m/s: 4 sub-steps keep its advance per sub-step near
-            // 4 spacings, which the density solve still resolves (compression below 0.1 %).
-            substeps: 4,
+            // Set by the honey, not the stream (water holds below 0.1 % at 4): the viscosity
+            // solve advects with its own velocities, which undoes part of each sub-step's
+            // density correction, so a settled heap holds about 3 % compression at 4 sub-steps,
+            // 2 % at 6, 1 % at 8 and 0.7 % at 10 (measured, 6,000 particles).
+            substeps: 8,
             particle_spacing: SPACING,
             smoothing_radius: 2.0 * SPACING,
             iterations: 4,
