@@ -70,7 +70,12 @@ async fn the_binary_serves_the_demo_and_exits_zero_on_sigterm() {
     while let Ok(Some(message)) = tokio::time::timeout(Duration::from_secs(5), socket.next()).await
     {
         if let Ok(Message::Close(frame)) = message {
-            assert!(frame.is_some_and(|f| f.reason.contains("shutting down")));
+            assert!(
+                frame
+                    .as_ref()
+                    .is_some_and(|f| f.reason.contains("shutting down")),
+                "{frame:?}"
+            );
             closed = true;
             break;
         }

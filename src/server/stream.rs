@@ -137,6 +137,19 @@ async fn serve_viewer(
     };
     loop {
         tokio::select! {
+            // In this order: at shutdown the runners stop right after the signal, so a stream
+            // that was busy sending can find the signal, the deletion and its closed frame
+            // cell all ready at once; an unbiased pick then told some viewers "session
+            // deleted" instead of "server shutting down" (seen under load).
+            biased;
+            _ = shutdown.changed() => {
+                let _ = sink.send(close("server shutting down")).await;
+                return;
+            }
+            _ = deleted.changed() => {
+                let _ = sink.send(close("session deleted")).await;
+                return;
+            }
             changed = frames.changed() => {
                 if changed.is_err() {
                     let _ = sink.send(close("session deleted")).await;
@@ -212,14 +225,6 @@ async fn serve_viewer(
                     }
                     Some(Ok(_)) => {} // ping and pong are answered by the library
                 }
-            }
-            _ = deleted.changed() => {
-                let _ = sink.send(close("session deleted")).await;
-                return;
-            }
-            _ = shutdown.changed() => {
-                let _ = sink.send(close("server shutting down")).await;
-                return;
             }
         }
     }
