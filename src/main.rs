@@ -34,7 +34,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Serve the API (and the demo honey session) until SIGINT or SIGTERM. The default.
+    /// Serve the API (and the demo honey sessions) until SIGINT or SIGTERM. The default.
     Serve(ServeArgs),
     /// Run a scene headless with a progress bar and print a summary.
     Run(RunArgs),
@@ -113,7 +113,7 @@ struct ServeArgs {
     /// Require this bearer token on mutating routes and the stream.
     #[arg(long, env = "PBF_TOKEN")]
     token: Option<String>,
-    /// Do not start the demo honey session.
+    /// Do not start the demo honey sessions.
     #[arg(long, env = "PBF_NO_DEMO")]
     no_demo: bool,
     /// Sessions at once.
@@ -148,7 +148,7 @@ struct ServeArgs {
 
 #[derive(clap::Args)]
 struct RunArgs {
-    /// A preset name (report2018, dam_break, honey_drop) or a scene JSON file.
+    /// A preset name (report2018, dam_break, honey_drop, honey_pour) or a scene JSON file.
     #[arg(long, default_value = "honey_drop")]
     scene: String,
     /// A JSON file of parameters; any subset, over the preset's (or Table 1 for a file scene)
