@@ -254,7 +254,9 @@ pub fn viscosity_cost(
         viscosity,
         ..params
     };
-    let mut measure = |viscosity: f32| -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, f64), SimError> {
+    // Per step: total ms, solve ms, CG iterations; and the largest residual.
+    type Series = (Vec<f64>, Vec<f64>, Vec<f64>, f64);
+    let mut measure = |viscosity: f32| -> Result<Series, SimError> {
         progress(if viscosity > 0.0 {
             "with viscosity"
         } else {

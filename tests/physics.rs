@@ -477,14 +477,28 @@ fn non_finite_particles_are_refused_when_the_world_is_built() {
 #[test]
 fn stats_report_stage_times_and_counts() {
     let (scene, params) = Preset::DamBreak.build(Some(2000)).unwrap();
-    let mut world = World::new(scene, params, &LIMITS).unwrap();
+    let mut world = World::new(scene.clone(), params.clone(), &LIMITS).unwrap();
     let stats = run(&mut world, 3);
     assert_eq!(stats.step, 3);
     assert_eq!(stats.particles, 2000);
     assert!((stats.time - 3.0 / 60.0).abs() < 1e-6);
     for (name, ms) in stats.stage_ms.named() {
-        assert!(ms > 0.0, "{name} took no time");
+        // No viscosity, no viscosity solve.
+        if name == "viscosity" {
+            assert_eq!(ms, 0.0);
+            assert_eq!(stats.viscosity_iterations, 0);
+        } else {
+            assert!(ms > 0.0, "{name} took no time");
+        }
     }
+    let honey = SimParams {
+        viscosity: 19.0,
+        ..params
+    };
+    let mut world = World::new(scene, honey, &LIMITS).unwrap();
+    let viscous = run(&mut world, 3);
+    assert!(viscous.stage_ms.viscosity > 0.0, "{viscous:?}");
+    assert!(viscous.viscosity_iterations > 0, "{viscous:?}");
     assert!(stats.mean_neighbours > 10.0, "{}", stats.mean_neighbours);
     assert!(stats.kinetic_energy > 0.0);
 }

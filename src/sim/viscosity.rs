@@ -340,18 +340,6 @@ enum Operand {
     Direction,
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_lattice_correction_matches_the_direct_sums() {
-        // Direct sums of the shear response (see the module docs): 1.309 at 2, 1.767 at 3.
-        assert!((lattice_correction(0.05, 0.1) - 2.0 / 1.309).abs() < 2e-3);
-        assert!((lattice_correction(1.0, 3.0) - 2.0 / 1.767).abs() < 2e-3);
-    }
-}
-
 /// a . b over all particles, summed per chunk and then in order.
 fn dot_all(a: &[Vec3A], b: &[Vec3A], partials: &mut [[f64; 2]]) -> f64 {
     partials
@@ -367,4 +355,16 @@ fn sum_pairs(partials: &[[f64; 2]]) -> (f64, f64) {
     partials
         .iter()
         .fold((0.0, 0.0), |(a, b), p| (a + p[0], b + p[1]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_lattice_correction_matches_the_direct_sums() {
+        // Direct sums of the shear response (see the module docs): 1.309 at 2, 1.767 at 3.
+        assert!((lattice_correction(0.05, 0.1) - 2.0 / 1.309).abs() < 2e-3);
+        assert!((lattice_correction(1.0, 3.0) - 2.0 / 1.767).abs() < 2e-3);
+    }
 }
