@@ -48,6 +48,9 @@ def main():
               label=f"Huppert: {meta['law_prefactor']:.4f} $(t - t_v)^{{1/8}}$")
     ax.loglog(t, fit, "--", color="#2a8c3a",
               label=f"free fit: exponent {meta['fit_exponent']:.3f}")
+    ax.axvline(meta["fit_from"] - origin, color="#999999", lw=0.8, ls=":")
+    ax.text(meta["fit_from"] - origin, min(radius), " fitted from here", fontsize=8,
+            color="#666666", va="bottom")
     ax.set_xlabel(f"$t - t_v$ (s), $t_v$ = {origin:.3f} s fitted at exponent 1/8")
     ax.set_ylabel("$r_N$ (m)")
     ax.set_title(f"Viscous spreading: {int(meta['particles'])} particles, "

@@ -143,6 +143,12 @@ fn a_warmed_up_step_allocates_nothing() {
     let (scene, params) = Preset::DamBreak
         .build(Some(PARTICLES))
         .expect("the preset builds");
+    // With the viscosity solve on, so its buffers (pair coefficients, CG vectors, warm start)
+    // are covered too; without it the step runs a subset of the same code.
+    let params = pbf_server::sim::SimParams {
+        viscosity: 19.0,
+        ..params
+    };
     let mut world = World::new(scene, params, &Limits::default()).expect("the world builds");
     // The pool exists (its threads started and tracked) before anything is counted.
     let pool = rayon::ThreadPoolBuilder::new()

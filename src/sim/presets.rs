@@ -202,11 +202,10 @@ pub mod honey_pour {
     pub fn params() -> SimParams {
         let base = SimParams {
             time_step: 1.0 / 60.0,
-            // Set by the honey, not the stream (water holds below 0.1 % at 4): the viscosity
-            // solve advects with its own velocities, which undoes part of each sub-step's
-            // density correction, so a settled heap holds about 3 % compression at 4 sub-steps,
-            // 2 % at 6, 1 % at 8 and 0.7 % at 10 (measured, 6,000 particles).
-            substeps: 8,
+            // Set by the honey, not the stream (water holds below 0.1 % at 4): 90 steps of a
+            // 6,000-particle pour end at 0.57 % mean compression (5.5 % max) with 4 sub-steps,
+            // 0.20 % with 8 (`run --scene honey_pour --particles 6000 --steps 90 --json`).
+            substeps: 4,
             particle_spacing: SPACING,
             smoothing_radius: 2.0 * SPACING,
             iterations: 4,
