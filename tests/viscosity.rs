@@ -23,9 +23,9 @@ fn run(world: &mut World, steps: usize) -> StepStats {
 /// About 8,000 particles released in Huppert's similarity profile, 8 s of simulated time,
 /// fitted over its second half (the defaults of `pbf-server validate huppert`).
 ///
-/// Measured: exponent 0.134 (+7.2 %), prefactor at exponent 1/8 -1.0 % from the law. The
-/// exponent of a three-parameter fit over so short a stretch of log time depends on the
-/// window: from 3 s it is +25 %, from 5 s -7 % (README "Validation").
+/// Measured: exponent 0.128 (+2.5 %), prefactor at exponent 1/8 -1.7 % from the law. The
+/// exponent of a three-parameter fit over so short a stretch of log time moves with the window
+/// (README "Validation"); the second half of the run is the rule, not a chosen window.
 #[test]
 fn a_viscous_puddle_spreads_as_huppert_says() {
     let config = HuppertConfig::default();

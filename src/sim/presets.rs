@@ -15,7 +15,8 @@ pub enum Preset {
     /// A 1 m water column at one end of a tank (spacing 0.05 m, h 0.1 m, 4 iterations per
     /// sub-step): the benchmark scene. Extra particles deepen the tank (the flow stays the same).
     DamBreak,
-    /// A block of honey falling into a glass box: the viewer's demo.
+    /// A half-metre block of honey at 20 °C (Material::Honey20C: 1420 kg/m³, 19 Pa·s) falling
+    /// into a glass box, at the dam break's resolution: the viewer's demo.
     HoneyDrop,
     /// A thin stream of honey (Material::Honey20C) poured from a nozzle onto the floor of an
     /// open-top box: with honey it piles up and buckles, with water it splashes and spreads.
@@ -66,7 +67,7 @@ impl Preset {
                  0.05 m, 4 iterations)."
             }
             Preset::HoneyDrop => {
-                "A block of honey falling into a glass box (heavy XSPH smoothing): the demo."
+                "A block of honey at 20 °C (19 Pa·s) falling into a glass box: the demo."
             }
             Preset::HoneyPour => {
                 "A thin stream of honey (19 Pa·s) poured from a nozzle 18 cm above the floor of \
@@ -90,11 +91,13 @@ impl Preset {
         match self {
             Preset::Report2018 => SimParams::default(),
             Preset::DamBreak => dam_break_params(),
-            Preset::HoneyDrop => SimParams {
-                xsph: 0.2,
+            // Honey's own density and viscosity; XSPH keeps a little of the report's smoothing
+            // (it was 0.2, doing the viscosity's work, before viscosity was physical).
+            Preset::HoneyDrop => Material::Honey20C.apply(&SimParams {
+                xsph: 0.05,
                 vorticity: 0.0,
                 ..dam_break_params()
-            },
+            }),
             Preset::HoneyPour => honey_pour::params(),
         }
     }
