@@ -77,6 +77,23 @@ struct Scratch {
     partials: Vec<Partial>,
 }
 
+impl Scratch {
+    /// One Jacobi iteration of the density constraint on `predicted`: the lambda pass, the
+    /// correction pass into `corrected`, and the swap.
+    fn project(&mut self, ctx: &Context, ids: &[u32], lists: &NeighbourLists) {
+        constraint::lambdas(ctx, &self.predicted, lists, &mut self.lambda);
+        constraint::corrected_positions(
+            ctx,
+            &self.predicted,
+            &self.lambda,
+            ids,
+            lists,
+            &mut self.corrected,
+        );
+        std::mem::swap(&mut self.predicted, &mut self.corrected);
+    }
+}
+
 impl World {
     /// Builds the world: validates the parameters and the scene, checks the particle count
     /// against `limits`, and fills the blocks.
@@ -262,16 +279,7 @@ impl World {
         s.lambda.resize(n, 0.0);
         s.corrected.resize(n, Vec3A::ZERO);
         for _ in 0..self.params.iterations {
-            constraint::lambdas(&ctx, &s.predicted, &self.neighbours, &mut s.lambda);
-            constraint::corrected_positions(
-                &ctx,
-                &s.predicted,
-                &s.lambda,
-                &self.id,
-                &self.neighbours,
-                &mut s.corrected,
-            );
-            std::mem::swap(&mut s.predicted, &mut s.corrected);
+            s.project(&ctx, &self.id, &self.neighbours);
         }
         times.constraint_solve += elapsed_ms(started);
 
@@ -297,8 +305,7 @@ impl World {
             // kept, it would let a viscous fluid flow freely for a sub-step every sub-step
             // (about g dt per sub-step of spurious speed where the surface slopes, which doubles
             // the spreading exponent of a viscous puddle). Advected with the solved velocity,
-            // the split step's fixed point is the Stokes balance (ARCHITECTURE.md). The next
-            // sub-step's constraint corrects the small density error this leaves.
+            // the split step's fixed point is the Stokes balance (ARCHITECTURE.md).
             s.predicted
                 .par_iter_mut()
                 .zip(self.position.par_iter().zip(self.velocity.par_iter()))
@@ -309,18 +316,7 @@ impl World {
             // settled honey heap held 3.6 % mean compression at 4 sub-steps). One more
             // constraint pass puts the density back; it moves positions only, so no pressure
             // push enters the velocity (0.6 %; the Huppert exponent error fell from 7 to 2 %).
-            {
-                constraint::lambdas(&ctx, &s.predicted, &self.neighbours, &mut s.lambda);
-                constraint::corrected_positions(
-                    &ctx,
-                    &s.predicted,
-                    &s.lambda,
-                    &self.id,
-                    &self.neighbours,
-                    &mut s.corrected,
-                );
-                std::mem::swap(&mut s.predicted, &mut s.corrected);
-            }
+            s.project(&ctx, &self.id, &self.neighbours);
             times.viscosity += elapsed_ms(started);
         }
 
