@@ -205,10 +205,12 @@ pub mod honey_pour {
     pub fn params() -> SimParams {
         let base = SimParams {
             time_step: 1.0 / 60.0,
-            // Set by the honey, not the stream (water holds below 0.1 % at 4): 90 steps of a
-            // 6,000-particle pour end at 0.57 % mean compression (5.5 % max) with 4 sub-steps,
-            // 0.20 % with 8 (`run --scene honey_pour --particles 6000 --steps 90 --json`).
-            substeps: 4,
+            // Set by the honey's heap, not the stream (water holds below 0.1 % at 4): after
+            // 120 steps of the full pour, 2.2 % mean compression (24 % max) with 4 sub-steps,
+            // 0.66 % (6.7 % max) with 8, at about the same speed, since the viscosity solve
+            // needs fewer CG iterations per shorter sub-step (`run --scene honey_pour --steps
+            // 120 --json`, 5.4 and 5.0 steps/s on 2 cores).
+            substeps: 8,
             particle_spacing: SPACING,
             smoothing_radius: 2.0 * SPACING,
             iterations: 4,

@@ -313,7 +313,7 @@ impl World {
                 .with_min_len(1024)
                 .for_each(|((x_star, (&x, &v)), &id)| *x_star = ctx.walls.clamp(x + v * dt, id));
             // Advecting with the smoothed velocity undoes part of the constraint's work (a
-            // settled honey heap held 3.6 % mean compression at 4 sub-steps). One more
+            // 6,000-particle honey pour held 3.6 % mean compression at 4 sub-steps). One more
             // constraint pass puts the density back; it moves positions only, so no pressure
             // push enters the velocity (0.6 %; the Huppert exponent error fell from 7 to 2 %).
             s.project(&ctx, &self.id, &self.neighbours);
