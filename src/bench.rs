@@ -6,7 +6,7 @@
 
 use serde::Serialize;
 
-use crate::sim::{Limits, Preset, SimError, SimParams, StageTimes, World, WorldStatus};
+use crate::sim::{Limits, Material, Preset, SimError, SimParams, StageTimes, World, WorldStatus};
 
 /// Height of the dam-break column, m (the preset's).
 pub const COLUMN_HEIGHT: f64 = 1.0;
@@ -250,9 +250,8 @@ pub fn viscosity_cost(
         max_particles: particles.max(1),
     };
     let honey = SimParams {
-        rest_density: 1420.0,
         viscosity,
-        ..params
+        ..Material::Honey20C.apply(&params)
     };
     // Per step: total ms, solve ms, CG iterations; and the largest residual.
     type Series = (Vec<f64>, Vec<f64>, Vec<f64>, f64);

@@ -492,13 +492,17 @@ fn bench_cmd(args: BenchArgs) -> Result<()> {
             bench::SANE_MEAN_COMPRESSION * 100.0
         );
     }
+    // Refused before the long dam-break runs, by the parameters' own range check.
     if let Some(viscosity) = args.viscosity {
-        if !(viscosity > 0.0 && viscosity <= pbf_server::sim::params::MAX_VISCOSITY) {
-            bail!(
-                "--viscosity must be in (0, {}] Pa·s",
-                pbf_server::sim::params::MAX_VISCOSITY
-            );
+        if viscosity == 0.0 {
+            bail!("--viscosity 0 has no solve to time: give a viscosity in Pa·s");
         }
+        SimParams {
+            viscosity,
+            ..SimParams::default()
+        }
+        .validate()
+        .context("--viscosity")?;
     }
     for &particles in &args.particles {
         let spinner = ProgressBar::new_spinner();
@@ -593,12 +597,6 @@ fn validate(args: ValidateArgs) -> Result<()> {
         iterations: args.iterations,
         ..HuppertConfig::default()
     };
-    if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= 3600.0) {
-        bail!("--duration must be in (0, 3600] s");
-    }
-    if !(args.fit_from >= 0.0 && args.fit_from < args.duration) {
-        bail!("--fit-from must be in [0, --duration)");
-    }
     let pool = thread_pool(args.threads)?;
     let bar = ProgressBar::new(1000).with_style(
         ProgressStyle::with_template("{bar:40} {percent:>3}% {elapsed} (eta {eta})")

@@ -74,7 +74,7 @@ pub fn apply(base: &SimParams, overrides: &Value) -> Result<SimParams, OverrideE
                 field: MATERIAL_KEY.to_string(),
                 message: format!(
                     "expected a material name (one of {}), got {other}",
-                    material_names()
+                    Material::names()
                 ),
             })
         }
@@ -110,11 +110,6 @@ pub fn apply(base: &SimParams, overrides: &Value) -> Result<SimParams, OverrideE
         })?;
     params.validate()?;
     Ok(params)
-}
-
-/// The material names, comma separated.
-fn material_names() -> String {
-    Material::ALL.map(Material::name).join(", ")
 }
 
 fn as_object(params: &SimParams) -> Map<String, Value> {

@@ -40,8 +40,6 @@ pub(crate) struct Context<'a> {
     pub viscosity_max_iterations: u32,
     /// Sub-step length, s.
     pub dt: f32,
-    /// Particle spacing at rest, m.
-    pub spacing: f32,
 }
 
 /// Largest position correction per Jacobi iteration, as a fraction of the particle spacing.
@@ -78,7 +76,6 @@ impl<'a> Context<'a> {
             viscosity_tolerance: params.viscosity_tolerance,
             viscosity_max_iterations: params.viscosity_max_iterations,
             dt: params.substep_length(),
-            spacing: params.particle_spacing,
         }
     }
 }

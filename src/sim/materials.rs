@@ -47,8 +47,13 @@ impl Material {
             .find(|m| m.name() == name)
             .ok_or_else(|| SimError::UnknownMaterial {
                 name: name.to_string(),
-                known: Material::ALL.map(Material::name).join(", "),
+                known: Material::names(),
             })
+    }
+
+    /// Every material's name, comma separated, for messages that list the known ones.
+    pub fn names() -> String {
+        Material::ALL.map(Material::name).join(", ")
     }
 
     /// One sentence for people choosing a material.

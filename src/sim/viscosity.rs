@@ -167,7 +167,7 @@ impl ViscositySolver {
         let lanes = LaneKernels::new(&ctx.kernels);
         let h = ctx.kernels.h;
         let nu_dt = ctx.kinematic_viscosity * ctx.dt;
-        let correction = lattice_correction(ctx.spacing, h);
+        let correction = ctx.walls.laplacian_correction();
         let pair_scale = Vec4::splat(-LAPLACIAN_FACTOR * nu_dt * ctx.volume * correction);
         let wall_scale = LAPLACIAN_FACTOR * nu_dt / (h * h);
         let epsilon = Vec4::splat(LAPLACIAN_EPSILON * h * h);
@@ -300,32 +300,49 @@ impl ViscositySolver {
     }
 }
 
-/// The factor that makes the pair sum of the Laplacian exact for a shear flow on a cubic
-/// lattice at `spacing` (m) with kernels of radius `h` (m): lap v_x of v = (y², 0, 0) is 2, and
-/// the sum over the lattice sites around one site gives 2 / factor. About 1.53 at h = 2
-/// spacings, 1.13 at 3.
-pub(crate) fn lattice_correction(spacing: f32, h: f32) -> f32 {
-    let ratio = f64::from(h / spacing);
+/// The pair sum of the Laplacian's x x-block between one site of a cubic lattice and the sites
+/// of the layer `dm` spacings above it, for `dm` in `-reach..=reach` (reach = ceil(h / spacing)),
+/// in units of spacing 1 and dt nu 1, uncorrected: sum over the layer of 10 (-f(r)) / (r² +
+/// eps h²) x², with grad W = f(r) r (spiky) and `ratio` = h / spacing. The lattice correction
+/// and the walls' no-slip calibration are both built from these.
+pub(crate) fn layer_couplings(ratio: f64) -> Vec<f64> {
     let reach = ratio.ceil() as i32;
     let norm = 45.0 / (std::f64::consts::PI * ratio.powi(6));
     let epsilon = f64::from(LAPLACIAN_EPSILON) * ratio * ratio;
-    let mut sum = 0.0f64;
-    for i in -reach..=reach {
-        for j in -reach..=reach {
-            for k in -reach..=reach {
-                let (x, y, z) = (f64::from(i), f64::from(j), f64::from(k));
-                let r2 = x * x + y * y + z * z;
-                let r = r2.sqrt();
-                if r2 == 0.0 || r >= ratio {
-                    continue;
+    (-reach..=reach)
+        .map(|dm| {
+            let mut total = 0.0;
+            for i in -reach..=reach {
+                for l in -reach..=reach {
+                    let r2 = f64::from(i * i + dm * dm + l * l);
+                    let r = r2.sqrt();
+                    if r2 == 0.0 || r >= ratio {
+                        continue;
+                    }
+                    let minus_f = norm * (ratio - r).powi(2) / r;
+                    total +=
+                        f64::from(LAPLACIAN_FACTOR) * minus_f / (r2 + epsilon) * f64::from(i * i);
                 }
-                // Site i at the origin, j at (x, y, z): x_ij = -(x, y, z), v_ij = (-y², 0, 0),
-                // so (v_ij . x_ij) x_ij,x = -x² y².
-                let f = -norm * (ratio - r).powi(2) / r;
-                sum += f64::from(LAPLACIAN_FACTOR) * f / (r2 + epsilon) * (-x * x * y * y);
             }
-        }
-    }
+            total
+        })
+        .collect()
+}
+
+/// The factor that makes the pair sum of the Laplacian exact for a shear flow on a cubic
+/// lattice at `spacing` (m) with kernels of radius `h` (m): lap v_x of v = (y², 0, 0) is 2, and
+/// the sum over the lattice sites around one site gives 2 / factor. About 1.53 at h = 2
+/// spacings, 1.13 at 3. Computed once per parameter set (`Walls::new` keeps it).
+pub(crate) fn lattice_correction(spacing: f32, h: f32) -> f32 {
+    // Site i at the origin, j in layer dm: v_ij = (-dm², 0, 0), so each layer's x x-coupling
+    // enters times dm².
+    let couplings = layer_couplings(f64::from(h / spacing));
+    let reach = (couplings.len() / 2) as i64;
+    let sum: f64 = couplings
+        .iter()
+        .enumerate()
+        .map(|(k, c)| c * ((k as i64 - reach) as f64).powi(2))
+        .sum();
     if sum > 0.0 {
         (2.0 / sum) as f32
     } else {

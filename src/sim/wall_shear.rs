@@ -11,6 +11,8 @@
 
 use std::sync::OnceLock;
 
+use super::viscosity::layer_couplings;
+
 /// The regulariser 0.01 h² of the Laplacian's denominator, in units of h².
 pub(crate) const LAPLACIAN_EPSILON: f32 = 0.01;
 
@@ -99,26 +101,10 @@ fn integrate() -> Table {
 pub(crate) fn no_slip_offset(spacing: f32, h: f32, lattice_correction: f32) -> f32 {
     let ratio = f64::from(h / spacing);
     let reach = ratio.ceil() as i32;
-    let epsilon = f64::from(LAPLACIAN_EPSILON) * ratio * ratio;
-    let norm = 45.0 / (std::f64::consts::PI * ratio.powi(6));
-    // Coupling of a layer with the layer `dm` above it: the pair coefficients' x x-part summed
-    // over the sites of that layer (units: spacing 1, dt nu 1).
-    let coupling: Vec<f64> = (-reach..=reach)
-        .map(|dm| {
-            let mut total = 0.0;
-            for i in -reach..=reach {
-                for l in -reach..=reach {
-                    let r2 = f64::from(i * i + dm * dm + l * l);
-                    let r = r2.sqrt();
-                    if r2 == 0.0 || r >= ratio {
-                        continue;
-                    }
-                    let g = norm * (ratio - r).powi(2) / r / (r2 + epsilon);
-                    total += f64::from(lattice_correction) * 10.0 * g * f64::from(i * i);
-                }
-            }
-            total
-        })
+    // Coupling of a layer with the layer `dm` above it, corrected as the solve's pairs are.
+    let coupling: Vec<f64> = layer_couplings(ratio)
+        .into_iter()
+        .map(|c| c * f64::from(lattice_correction))
         .collect();
     let plane_of = |offset: f64| -> f64 {
         let layers = (6 * reach + 8) as usize;

@@ -34,6 +34,10 @@ pub struct Walls {
     /// The same for the viscosity solve, metres: where its no-slip plane is the wall plane
     /// (`wall_shear::no_slip_offset`).
     shear_offset: f32,
+    /// The viscosity solve's lattice correction of its pair sum (`viscosity::lattice_correction`),
+    /// kept here because it depends on the spacing and h only, as the walls do, and the
+    /// no-slip calibration needs it too.
+    laplacian_correction: f32,
     /// Distance within which a particle touches a wall (friction, restitution), metres.
     contact_distance: f32,
     /// Tangential velocity fraction removed per sub-step in contact.
@@ -74,6 +78,7 @@ impl Walls {
         } else {
             container.max[1]
         };
+        let laplacian_correction = lattice_correction(spacing, h);
         let lower = container.min_corner();
         let upper = Vec3A::new(container.max[0], upper_y, container.max[2]);
         Self {
@@ -83,7 +88,8 @@ impl Walls {
             inner_lower: lower + h,
             inner_upper: upper - h,
             offset: lattice_offset(spacing, h),
-            shear_offset: no_slip_offset(spacing, h, lattice_correction(spacing, h)),
+            shear_offset: no_slip_offset(spacing, h, laplacian_correction),
+            laplacian_correction,
             clamp_margin: spacing * 1e-3,
             contact_distance: spacing * 0.6,
             friction: container.friction,
@@ -130,6 +136,13 @@ impl Walls {
             term.gradient[axes[k]] += rest_density * slope[k] * others * signs[k];
         }
         term
+    }
+
+    /// The factor the viscosity solve scales its pair coefficients by (about 1.53 at h = 2
+    /// spacings): see `viscosity::lattice_correction`.
+    #[inline]
+    pub(crate) fn laplacian_correction(&self) -> f32 {
+        self.laplacian_correction
     }
 
     /// The viscous drag of the walls within h of `p`, per world axis, dimensionless: the sum

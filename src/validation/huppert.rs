@@ -164,6 +164,20 @@ pub fn setup(config: &HuppertConfig) -> Result<(Scene, SimParams, Vec<Vec3A>), H
             allowed: "[0.05, 2]",
         });
     }
+    if !(config.duration.is_finite() && config.duration > 0.0 && config.duration <= 3600.0) {
+        return Err(HuppertError::Invalid {
+            field: "duration",
+            value: config.duration.to_string(),
+            allowed: "(0, 3600] s",
+        });
+    }
+    if !(config.fit_from >= 0.0 && config.fit_from < config.duration) {
+        return Err(HuppertError::Invalid {
+            field: "fit_from",
+            value: config.fit_from.to_string(),
+            allowed: "[0, duration) s",
+        });
+    }
     if !(1000..=2_000_000).contains(&config.particles) {
         return Err(HuppertError::Invalid {
             field: "particles",

@@ -2,7 +2,7 @@
 // create form (a preset, a material and every PBF parameter, defaults filled in from the preset
 // and the material, the server's validation error shown next to its field).
 
-import { rangeText } from './tuning.js';
+import { materialLabel, rangeText } from './tuning.js';
 
 /** The list of sessions across the top of the page. */
 export class SessionBar {
@@ -71,7 +71,7 @@ export class CreateForm {
     this.materialSelect = this.form.elements.material;
     this.materialSelect.replaceChildren(
       new Option("(preset's own)", ''),
-      ...materials.map((m) => new Option(`${m.name} (${m.rest_density} kg/m³, ${m.viscosity} Pa·s)`, m.name)),
+      ...materials.map((m) => new Option(materialLabel(m), m.name)),
     );
     this.materialDescription = dialog.querySelector('#create-material-description');
     this.buildParams(dialog.querySelector('#create-params'));

@@ -38,6 +38,11 @@ export function rangeText(property) {
   return `${low}, ${high}`;
 }
 
+/** A material as a dropdown shows it: its name, density and viscosity. */
+export function materialLabel(material) {
+  return `${material.name} (${material.rest_density} kg/m³, ${material.viscosity} Pa·s)`;
+}
+
 /**
  * The material whose density and viscosity `params` has (within f32 rounding), or null.
  * @param {object[]} materials from `GET /api/v1/materials`
@@ -87,7 +92,7 @@ export class TuningPanel {
     select.name = 'material';
     select.append(new Option('custom', ''));
     for (const material of this.materials) {
-      const option = new Option(`${material.name} (${material.rest_density} kg/m³, ${material.viscosity} Pa·s)`, material.name);
+      const option = new Option(materialLabel(material), material.name);
       option.title = material.description;
       select.append(option);
     }
