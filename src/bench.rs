@@ -293,3 +293,90 @@ pub fn viscosity_cost(
         max_residual,
     })
 }
+
+/// Simulated time of the dam-break frame that `bench --mesh` reconstructs, s: the column has
+/// collapsed into a wave running along the floor, with a thin front and splashes.
+pub const MESH_FRAME_TIME: f32 = 0.5;
+
+/// The dam break at `particles` after `seconds` of flow at 2 sub-steps per 1/60 s frame:
+/// its positions (m) and parameters. What the mesh benchmark and the mesh tests reconstruct.
+pub fn dam_break_frame(
+    particles: usize,
+    seconds: f32,
+) -> Result<(Vec<glam::Vec3A>, SimParams), SimError> {
+    let (scene, params) = Preset::DamBreak.build(Some(particles))?;
+    let params = SimParams {
+        time_step: FRAME,
+        substeps: 2,
+        ..params
+    };
+    let limits = Limits {
+        max_particles: particles.max(1),
+    };
+    let mut world = World::new(scene, params, &limits)?;
+    let frames = (seconds / FRAME).round() as usize;
+    for _ in 0..frames {
+        world.step();
+    }
+    Ok((world.positions().to_vec(), world.params().clone()))
+}
+
+/// What reconstructing one dam-break frame costs.
+#[derive(Clone, Debug, Serialize)]
+pub struct MeshCost {
+    /// Particles in the frame.
+    pub particles: usize,
+    /// Threads of the rayon pool.
+    pub threads: usize,
+    /// Simulated time of the frame, s.
+    pub frame_time: f32,
+    /// The reconstruction's parameters (defaults from the dam break's).
+    pub surface: crate::surface::SurfaceParams,
+    /// Median wall time of one reconstruction (normals included), ms.
+    pub ms: f64,
+    /// Fastest reconstruction, ms.
+    pub min_ms: f64,
+    /// Triangles of the mesh.
+    pub triangles: usize,
+    /// Vertices of the mesh.
+    pub vertices: usize,
+    /// The mesh's volume over N x spacing³ (1 is the fluid's own volume).
+    pub volume_ratio: f64,
+}
+
+/// Times `rounds` reconstructions of the dam break at `particles`, [`MESH_FRAME_TIME`] into
+/// the flow, with the default surface parameters.
+pub fn mesh_cost(
+    particles: usize,
+    rounds: usize,
+    progress: &mut dyn FnMut(&str),
+) -> Result<MeshCost, crate::surface::SurfaceError> {
+    progress("simulating the frame");
+    let (positions, params) = dam_break_frame(particles, MESH_FRAME_TIME)
+        .map_err(|e| crate::surface::SurfaceError::Reconstruction(e.to_string()))?;
+    let surface = crate::surface::SurfaceParams::for_fluid(&params);
+    let mut times = Vec::with_capacity(rounds);
+    let mut mesh = crate::surface::Mesh::default();
+    for round in 0..rounds.max(1) {
+        progress(&format!(
+            "reconstruction {} of {}",
+            round + 1,
+            rounds.max(1)
+        ));
+        let started = std::time::Instant::now();
+        mesh = crate::surface::reconstruct(&positions, &surface)?;
+        times.push(started.elapsed().as_secs_f64() * 1e3);
+    }
+    let fluid_volume = positions.len() as f64 * f64::from(params.particle_spacing).powi(3);
+    Ok(MeshCost {
+        particles: positions.len(),
+        threads: rayon::current_num_threads(),
+        frame_time: MESH_FRAME_TIME,
+        surface,
+        min_ms: times.iter().copied().fold(f64::INFINITY, f64::min),
+        ms: median(&mut times),
+        triangles: mesh.triangles.len(),
+        vertices: mesh.vertices.len(),
+        volume_ratio: mesh.signed_volume() / fluid_volume,
+    })
+}

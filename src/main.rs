@@ -1,6 +1,6 @@
 //! The `pbf-server` command line: `serve` (the default), `run` (headless), `bench` (the solver
 //! benchmark), `recover` (an unfinished recording into a finished one), `validate` (a
-//! published law, run and fitted).
+//! published law, run and fitted), `export` (a recording's frames as meshes or particle files).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -11,10 +11,12 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use pbf_server::bench;
+use pbf_server::export::{Export, ExportRequest, What};
 use pbf_server::overrides;
 use pbf_server::record::{self, FrameIn, RecordOptions, Recorder, RecorderState, RecordingStart};
 use pbf_server::server::{self, ServerConfig, ServerLimits};
 use pbf_server::sim::{Limits, Material, Preset, Scene, SimError, SimParams, World, WorldStatus};
+use pbf_server::surface::SurfaceOverrides;
 use pbf_server::validation::huppert::{self, HuppertConfig, HuppertReport};
 
 #[derive(Parser)]
@@ -47,6 +49,65 @@ enum Command {
     /// Run a validation against a published law and print the fit: `huppert` (a viscous
     /// puddle spreading on a no-slip floor, r_N ~ t^(1/8)).
     Validate(ValidateArgs),
+    /// Write a recording's frames as surface meshes (marching cubes) or particle files, one
+    /// file per frame (`frame_000042.ply`, by step), for Blender, Houdini or ParaView.
+    Export(ExportArgs),
+}
+
+/// What `export` writes.
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum ExportWhat {
+    /// The fluid's surface, reconstructed by marching cubes over an SPH level set.
+    Mesh,
+    /// The particles as recorded, with their speeds when recorded.
+    Particles,
+}
+
+#[derive(clap::Args)]
+struct ExportArgs {
+    /// The recording (an MCAP file of this server, finished or not).
+    recording: PathBuf,
+    /// The directory to write into (created when missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Meshes or particles.
+    #[arg(long, value_enum, default_value = "mesh")]
+    what: ExportWhat,
+    /// File format: ply, obj or vtk for meshes; ply, vtk or bgeo for particles.
+    #[arg(long, default_value = "ply")]
+    format: String,
+    /// One file every this many recorded frames.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    every: u32,
+    /// First simulated time to export, s (default: the first frame).
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
+    from: Option<f64>,
+    /// Last simulated time to export, s (default: the last frame).
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
+    to: Option<f64>,
+    /// Overwrite files of the same names in DIR.
+    #[arg(long)]
+    force: bool,
+    /// Particle radius r, m: each particle stands for a volume (2 r)³ (default: half the
+    /// recording's particle spacing).
+    #[arg(long, value_name = "M")]
+    particle_radius: Option<f32>,
+    /// Smoothing length, m: the kernel reaches twice it (default: half the recording's
+    /// smoothing radius h).
+    #[arg(long, value_name = "M")]
+    smoothing_length: Option<f32>,
+    /// Marching-cubes cell edge, m (default: 0.75 x the particle radius).
+    #[arg(long, value_name = "M")]
+    cube_size: Option<f32>,
+    /// Surface density as a fraction of the rest density (default 0.6).
+    #[arg(long, value_name = "FRACTION")]
+    iso_level: Option<f32>,
+    /// Threads for the reconstruction (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 /// The laws `validate` knows.
@@ -144,6 +205,10 @@ struct ServeArgs {
     /// Largest recording, bytes; one that grows past it is stopped (finished, state failed).
     #[arg(long, env = "PBF_MAX_RECORDING_BYTES", default_value_t = ServerLimits::default().max_recording_bytes)]
     max_recording_bytes: u64,
+    /// Surface reconstructions (GET /sessions/{id}/surface) at once; more are answered 429.
+    /// 0 turns the route off.
+    #[arg(long, env = "PBF_MAX_SURFACE_JOBS", default_value_t = ServerLimits::default().max_surface_jobs)]
+    max_surface_jobs: usize,
 }
 
 #[derive(clap::Args)]
@@ -184,8 +249,9 @@ struct RunArgs {
 
 #[derive(clap::Args)]
 struct BenchArgs {
-    /// Particle counts, comma separated.
-    #[arg(long, value_delimiter = ',', default_value = "8000,32000,128000")]
+    /// Particle counts, comma separated (default 8000,32000,128000; with --mesh
+    /// 32000,128000).
+    #[arg(long, value_delimiter = ',')]
     particles: Vec<usize>,
     /// Timed sub-steps per size for the per-sub-step figure.
     #[arg(long, default_value_t = 30)]
@@ -200,6 +266,13 @@ struct BenchArgs {
     /// on the same dam break with honey's density, against the same steps without it.
     #[arg(long, value_name = "PA_S")]
     viscosity: Option<f32>,
+    /// Instead of the solver, time the surface reconstruction (marching cubes, as `export`
+    /// and `GET /sessions/{id}/surface` run it) of a dam-break frame 0.5 s into the flow.
+    #[arg(long, conflicts_with = "viscosity")]
+    mesh: bool,
+    /// With --mesh: timed reconstructions per size.
+    #[arg(long, default_value_t = 5, requires = "mesh")]
+    rounds: usize,
 }
 
 fn main() -> ExitCode {
@@ -219,6 +292,7 @@ fn main() -> ExitCode {
         Some(Command::Bench(args)) => bench_cmd(args),
         Some(Command::Recover(args)) => recover(args),
         Some(Command::Validate(args)) => validate(args),
+        Some(Command::Export(args)) => export(args),
         Some(Command::Serve(args)) => serve(args),
         None => serve(cli.serve),
     };
@@ -248,6 +322,7 @@ fn serve(args: ServeArgs) -> Result<()> {
             max_body_bytes: args.max_body_bytes,
             max_replays: args.max_replays,
             max_recording_bytes: args.max_recording_bytes,
+            max_surface_jobs: args.max_surface_jobs,
         },
         token: args.token.clone(),
         demo: !args.no_demo,
@@ -356,7 +431,10 @@ fn run(args: RunArgs) -> Result<()> {
     };
     let record = |world: &World| -> Result<()> {
         if let Some(recorder) = &recorder {
-            if world.step_count() % u64::from(recorder.every()) == 0 {
+            if world
+                .step_count()
+                .is_multiple_of(u64::from(recorder.every()))
+            {
                 recorder.record(FrameIn {
                     step: world.step_count(),
                     time: world.time(),
@@ -475,9 +553,96 @@ fn recover(args: RecoverArgs) -> Result<()> {
     Ok(())
 }
 
-fn bench_cmd(args: BenchArgs) -> Result<()> {
-    if args.particles.is_empty() || args.particles.contains(&0) {
+fn export(args: ExportArgs) -> Result<()> {
+    let request = ExportRequest {
+        recording: args.recording.clone(),
+        out: args.out.clone(),
+        what: match args.what {
+            ExportWhat::Mesh => What::Mesh,
+            ExportWhat::Particles => What::Particles,
+        },
+        format: Some(args.format.clone()),
+        every: args.every,
+        from: args.from,
+        to: args.to,
+        force: args.force,
+        surface: SurfaceOverrides {
+            particle_radius: args.particle_radius,
+            smoothing_length: args.smoothing_length,
+            cube_size: args.cube_size,
+            iso_level: args.iso_level,
+        },
+    };
+    let pool = thread_pool(args.threads)?;
+    // Everything is checked before the first file is written.
+    let plan = Export::plan(&request)?;
+    let total = plan.frames().len() as u64;
+    let bar = ProgressBar::new(total).with_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}  {msg}")
+            .expect("a valid template"),
+    );
+    let unit = match request.what {
+        What::Mesh => "triangles",
+        What::Particles => "particles",
+    };
+    let summary = pool.install(|| {
+        plan.run(&mut |_, count| {
+            bar.set_message(format!("{count} {unit}"));
+            bar.inc(1);
+        })
+    });
+    bar.finish_and_clear();
+    let summary = summary?;
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+        return Ok(());
+    }
+    let per_frame = summary.seconds / summary.frames.max(1) as f64;
+    match request.what {
+        What::Mesh => println!(
+            "exported {} meshes ({}) into {}: {} triangles ({} per frame), {:.1} MB, in {:.1} s ({:.0} ms per frame)",
+            summary.frames,
+            summary.format,
+            summary.out,
+            summary.triangles,
+            summary.triangles / summary.frames.max(1) as u64,
+            summary.bytes as f64 / 1e6,
+            summary.seconds,
+            per_frame * 1e3
+        ),
+        What::Particles => println!(
+            "exported {} particle files ({}) into {}: {} particles ({} per frame), {:.1} MB, in {:.1} s",
+            summary.frames,
+            summary.format,
+            summary.out,
+            summary.vertices,
+            summary.vertices / summary.frames.max(1) as u64,
+            summary.bytes as f64 / 1e6,
+            summary.seconds
+        ),
+    }
+    if let Some(s) = &summary.surface {
+        println!(
+            "surface: particle radius {} m, smoothing length {} m, cube {} m, iso level {}",
+            s.particle_radius, s.smoothing_length, s.cube_size, s.iso_level
+        );
+    }
+    Ok(())
+}
+
+fn bench_cmd(mut args: BenchArgs) -> Result<()> {
+    if args.particles.is_empty() {
+        args.particles = if args.mesh {
+            vec![32_000, 128_000]
+        } else {
+            vec![8_000, 32_000, 128_000]
+        };
+    }
+    if args.particles.contains(&0) {
         bail!("--particles needs one or more counts of at least 1");
+    }
+    if args.mesh {
+        return bench_mesh(&args);
     }
     if args.steps == 0 {
         bail!("--steps must be at least 1");
@@ -505,14 +670,9 @@ fn bench_cmd(args: BenchArgs) -> Result<()> {
         .context("--viscosity")?;
     }
     for &particles in &args.particles {
-        let spinner = ProgressBar::new_spinner();
-        let report = pool.install(|| {
-            bench::run_size(particles, args.steps, &mut |what| {
-                spinner.set_message(format!("{particles} particles: {what}"));
-                spinner.tick();
-            })
+        let report = with_spinner(&pool, particles, |progress| {
+            bench::run_size(particles, args.steps, progress)
         })?;
-        spinner.finish_and_clear();
         if args.json {
             println!("{}", serde_json::to_string(&report)?);
             continue;
@@ -556,14 +716,9 @@ fn bench_cmd(args: BenchArgs) -> Result<()> {
         return Ok(());
     };
     for &particles in &args.particles {
-        let spinner = ProgressBar::new_spinner();
-        let cost = pool.install(|| {
-            bench::viscosity_cost(particles, viscosity, args.steps, &mut |what| {
-                spinner.set_message(format!("{particles} particles: {what}"));
-                spinner.tick();
-            })
+        let cost = with_spinner(&pool, particles, |progress| {
+            bench::viscosity_cost(particles, viscosity, args.steps, progress)
         })?;
-        spinner.finish_and_clear();
         if args.json {
             println!("{}", serde_json::to_string(&cost)?);
             continue;
@@ -579,6 +734,63 @@ fn bench_cmd(args: BenchArgs) -> Result<()> {
             cost.ms_per_step_without,
             (cost.ms_per_step / cost.ms_per_step_without - 1.0) * 100.0,
             cost.max_residual
+        );
+    }
+    Ok(())
+}
+
+/// Runs one size's measurement on `pool` under a spinner that says what it is doing.
+fn with_spinner<T: Send, E: Into<anyhow::Error> + Send>(
+    pool: &rayon::ThreadPool,
+    particles: usize,
+    measure: impl FnOnce(&mut dyn FnMut(&str)) -> Result<T, E> + Send,
+) -> Result<T> {
+    let spinner = ProgressBar::new_spinner();
+    let outcome = pool.install(|| {
+        measure(&mut |what| {
+            spinner.set_message(format!("{particles} particles: {what}"));
+            spinner.tick();
+        })
+    });
+    spinner.finish_and_clear();
+    outcome.map_err(Into::into)
+}
+
+fn bench_mesh(args: &BenchArgs) -> Result<()> {
+    if args.rounds == 0 {
+        bail!("--rounds must be at least 1");
+    }
+    let pool = thread_pool(args.threads)?;
+    if !args.json {
+        println!(
+            "surface of the dam break (spacing 0.05 m, h 0.1 m) {} s into the flow; \
+             marching cubes with the default parameters, median of {} reconstructions",
+            bench::MESH_FRAME_TIME,
+            args.rounds
+        );
+    }
+    for &particles in &args.particles {
+        let cost = with_spinner(&pool, particles, |progress| {
+            bench::mesh_cost(particles, args.rounds, progress)
+        })?;
+        if args.json {
+            println!("{}", serde_json::to_string(&cost)?);
+            continue;
+        }
+        let s = &cost.surface;
+        println!(
+            "{:>7} particles, {} threads: {:8.1} ms (median; fastest {:.1}), {} triangles, {} vertices, volume {:.3} x N spacing³ (radius {} m, smoothing length {} m, cube {} m, iso {})",
+            cost.particles,
+            cost.threads,
+            cost.ms,
+            cost.min_ms,
+            cost.triangles,
+            cost.vertices,
+            cost.volume_ratio,
+            s.particle_radius,
+            s.smoothing_length,
+            s.cube_size,
+            s.iso_level
         );
     }
     Ok(())

@@ -1,5 +1,6 @@
-//! The `pbf-server` binary end to end: `run` and `bench` on good input print what they promise,
-//! and bad input fails with one `error:` line on stderr that names the problem (never a panic).
+//! The `pbf-server` binary end to end: `run`, `bench` and `export` on good input print (and
+//! write) what they promise, and bad input fails with one `error:` line on stderr that names the
+//! problem (never a panic).
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -7,6 +8,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use serde_json::Value;
+
+mod common;
 
 // ---------------------------------------------------------------------------------------------
 // Helpers
@@ -351,4 +354,293 @@ fn bench_json_prints_one_report_per_size() {
         assert!(ms.is_number(), "stage {name} is not a number: {ms}");
     }
     eprintln!("bench --particles 1000 --steps 2 took {elapsed:.1?}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// export
+// ---------------------------------------------------------------------------------------------
+
+/// A dam break of 4,000 particles recorded every 5 steps for 20 steps: frames at steps 0, 5,
+/// 10, 15 and 20 (t = 0 to 1/3 s at 1/60 s a step).
+fn recorded_dam_break(dir: &common::Scratch) -> String {
+    let path = dir.join("dam.mcap");
+    let path = path.to_str().unwrap();
+    succeeds(&[
+        "run",
+        "--scene",
+        "dam_break",
+        "--particles",
+        "4000",
+        "--steps",
+        "20",
+        "--record",
+        path,
+        "--record-every",
+        "5",
+    ]);
+    path.to_string()
+}
+
+/// The files of `dir`, sorted.
+fn files_in(dir: &std::path::Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map(|entries| {
+            entries
+                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names
+}
+
+#[test]
+fn export_writes_one_mesh_per_frame_that_an_independent_reader_opens() {
+    let dir = common::Scratch::new("export-mesh");
+    let recording = recorded_dam_break(&dir);
+    let out = dir.join("meshes");
+    let summary = one_json_object(&succeeds(&[
+        "export",
+        &recording,
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]));
+    let names = files_in(&out);
+    assert_eq!(
+        names,
+        [
+            "frame_000000.ply",
+            "frame_000005.ply",
+            "frame_000010.ply",
+            "frame_000015.ply",
+            "frame_000020.ply"
+        ]
+    );
+    assert_eq!(summary["frames"], 5);
+    // The defaults come from the recording: spacing 0.05 m, h 0.1 m.
+    assert_eq!(summary["surface"]["particle_radius"], 0.025);
+    assert_eq!(summary["surface"]["smoothing_length"], 0.05);
+    let paths: Vec<PathBuf> = names.iter().map(|n| out.join(n)).collect();
+    let refs: Vec<&std::path::Path> = paths.iter().map(PathBuf::as_path).collect();
+    let Some(read) = common::python_json("mesh_read.py", &refs) else {
+        return;
+    };
+    let (mut vertices, mut faces) = (0, 0);
+    for path in &paths {
+        let r = &read[path.to_str().unwrap()];
+        assert_eq!(r["format"], "format binary_little_endian 1.0", "{r}");
+        assert!(r["faces"].as_u64().unwrap() > 1000, "{path:?}: {r}");
+        vertices += r["vertices"].as_u64().unwrap();
+        faces += r["faces"].as_u64().unwrap();
+    }
+    assert_eq!(summary["vertices"], vertices);
+    assert_eq!(summary["triangles"], faces);
+}
+
+#[test]
+fn export_picks_frames_by_time_and_every_and_writes_particles() {
+    let dir = common::Scratch::new("export-particles");
+    let recording = recorded_dam_break(&dir);
+    let out = dir.join("particles");
+    let stdout = succeeds(&[
+        "export",
+        &recording,
+        "--out",
+        out.to_str().unwrap(),
+        "--what",
+        "particles",
+        "--format",
+        "vtk",
+        "--from",
+        "0.05",
+        "--to",
+        "0.3",
+        "--every",
+        "2",
+    ]);
+    assert_mentions(
+        &stdout,
+        &["exported 2 particle files (vtk)", "8000 particles"],
+    );
+    // The frames from t = 0.05 to 0.3 s are steps 5, 10 and 15; every second one is kept.
+    let names = files_in(&out);
+    assert_eq!(names, ["frame_000005.vtk", "frame_000015.vtk"]);
+    let path = out.join(&names[0]);
+    let Some(read) = common::python_json("mesh_read.py", &[&path]) else {
+        return;
+    };
+    let r = &read[path.to_str().unwrap()];
+    assert_eq!(r["vertices"], 4000, "{r}");
+    assert_eq!(r["vertex_cells"], 4000, "{r}");
+    assert_eq!(r["point_data"], serde_json::json!(["speed"]), "{r}");
+}
+
+/// Runs a failing `export` and checks the standard's promises: exit code 1, one `error:` line
+/// that mentions `words`, and `out` left as it was.
+#[track_caller]
+fn export_refused(args: &[&str], out: &std::path::Path, words: &[&str]) {
+    let before = files_in(out);
+    let existed = out.exists();
+    let line = fails(args);
+    assert_mentions(&line, words);
+    assert_eq!(pbf(args).status.code(), Some(1), "{args:?}");
+    assert_eq!(out.exists(), existed, "{args:?} created {out:?}");
+    assert_eq!(files_in(out), before, "{args:?} wrote into {out:?}");
+}
+
+#[test]
+fn export_refuses_bad_input_with_one_line_and_writes_nothing() {
+    let dir = common::Scratch::new("export-refused");
+    let recording = recorded_dam_break(&dir);
+    let out = dir.join("out");
+    let out_str = out.to_str().unwrap();
+
+    // Not MCAP at all.
+    let text_file = dir.join("notes.mcap");
+    std::fs::write(&text_file, "not a recording").unwrap();
+    export_refused(
+        &["export", text_file.to_str().unwrap(), "--out", out_str],
+        &out,
+        &["notes.mcap", "is not a pbf-server MCAP recording"],
+    );
+    // A missing file.
+    export_refused(
+        &[
+            "export",
+            dir.join("none.mcap").to_str().unwrap(),
+            "--out",
+            out_str,
+        ],
+        &out,
+        &["none.mcap"],
+    );
+
+    // A recording without frames: started and finished before any step.
+    let empty = dir.join("empty.mcap");
+    let (scene, params) = pbf_server::sim::Preset::DamBreak.build(Some(100)).unwrap();
+    let recorder = pbf_server::record::Recorder::create(
+        &empty,
+        "empty",
+        pbf_server::record::RecordingStart {
+            session: "test".into(),
+            scene,
+            params,
+            started: std::time::SystemTime::now(),
+        },
+        pbf_server::record::RecordOptions::default(),
+    )
+    .unwrap();
+    recorder.finish();
+    export_refused(
+        &["export", empty.to_str().unwrap(), "--out", out_str],
+        &out,
+        &["empty.mcap holds no frames"],
+    );
+
+    // A range outside the recording (0 to 1/3 s), a reversed one, and one between frames.
+    export_refused(
+        &["export", &recording, "--out", out_str, "--from", "5"],
+        &out,
+        &["--from 5 s is outside the recording", "[0, 0.333333] s"],
+    );
+    export_refused(
+        &["export", &recording, "--out", out_str, "--to", "-1"],
+        &out,
+        &["--to -1 s is outside the recording"],
+    );
+    export_refused(
+        &[
+            "export", &recording, "--out", out_str, "--from", "0.3", "--to", "0.1",
+        ],
+        &out,
+        &["no recorded frame between --from 0.3 s and --to 0.1 s"],
+    );
+    export_refused(
+        &[
+            "export", &recording, "--out", out_str, "--from", "0.01", "--to", "0.05",
+        ],
+        &out,
+        &["no recorded frame between"],
+    );
+
+    // Unknown formats, and a format that does not hold that kind of output.
+    export_refused(
+        &["export", &recording, "--out", out_str, "--format", "stl"],
+        &out,
+        &["unknown mesh format \"stl\"", "ply, obj, vtk"],
+    );
+    export_refused(
+        &[
+            "export",
+            &recording,
+            "--out",
+            out_str,
+            "--what",
+            "particles",
+            "--format",
+            "obj",
+        ],
+        &out,
+        &["unknown particle format \"obj\"", "ply, vtk, bgeo"],
+    );
+    // A reconstruction parameter out of range names it and its range.
+    export_refused(
+        &[
+            "export",
+            &recording,
+            "--out",
+            out_str,
+            "--cube-size",
+            "0.0001",
+        ],
+        &out,
+        &["cube_size = 0.0001 is out of range", "x particle_radius"],
+    );
+
+    // An existing output: refused without --force, nothing touched; replaced with it.
+    succeeds(&["export", &recording, "--out", out_str, "--to", "0.1"]);
+    let first = out.join("frame_000000.ply");
+    std::fs::write(&first, "left alone").unwrap();
+    export_refused(
+        &["export", &recording, "--out", out_str],
+        &out,
+        &[
+            "already holds 2 of the files",
+            "frame_000000.ply",
+            "--force",
+        ],
+    );
+    assert_eq!(std::fs::read(&first).unwrap(), b"left alone");
+    succeeds(&["export", &recording, "--out", out_str, "--force"]);
+    assert_eq!(files_in(&out).len(), 5);
+    assert!(std::fs::read(&first).unwrap().starts_with(b"ply\n"));
+    // An output that is a file.
+    export_refused(
+        &["export", &recording, "--out", text_file.to_str().unwrap()],
+        &text_file,
+        &["exists and is not a directory"],
+    );
+}
+
+#[test]
+fn bench_mesh_json_prints_the_reconstruction_cost() {
+    let report = one_json_object(&succeeds(&[
+        "bench",
+        "--mesh",
+        "--particles",
+        "2000",
+        "--rounds",
+        "1",
+        "--json",
+    ]));
+    assert_eq!(report["particles"], 2000);
+    assert!(report["ms"].as_f64().unwrap() > 0.0, "{report:?}");
+    assert!(report["triangles"].as_u64().unwrap() > 1000, "{report:?}");
+    // A small dam break has much surface for its volume, and the iso surface lies a little
+    // outside the outer particles: 2,000 particles measure about 1.08 (8,000: 1.03, the
+    // bound of tests/surface.rs).
+    let volume = report["volume_ratio"].as_f64().unwrap();
+    assert!((0.95..1.12).contains(&volume), "{report:?}");
+    assert_eq!(report["surface"]["iso_level"], 0.6);
 }

@@ -654,6 +654,32 @@ fn proto_does_no_io() {
     );
 }
 
+/// (b2) Surfaces are computation and encoding: files are `export`'s, HTTP the server's.
+#[test]
+fn surface_does_no_io_and_knows_no_server() {
+    let all = sources();
+    let surface = module(&all, "surface");
+    assert!(
+        !surface.is_empty(),
+        "src/surface has no .rs files: tidy would check nothing"
+    );
+    let forbidden = [
+        Pattern::Path("std", "fs"),
+        Pattern::Path("std", "net"),
+        Pattern::Crate("tokio"),
+        Pattern::Crate("mcap"),
+        Pattern::CrateItem("server"),
+        Pattern::CrateItem("record"),
+        Pattern::Macro("println"),
+        Pattern::Macro("eprintln"),
+    ];
+    assert_none(
+        "src/surface must only compute and encode into io::Write: no files, sockets, async, \
+         recordings, server or printing (src/export.rs writes the files)",
+        violations(surface, &forbidden),
+    );
+}
+
 /// (c) Recording does not depend on the server.
 #[test]
 fn record_does_not_reach_into_server() {

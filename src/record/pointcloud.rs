@@ -264,7 +264,7 @@ pub fn decode(bytes: &[u8]) -> Result<Cloud, RecordError> {
         .flatten()
         .max()
         .unwrap_or(0);
-    if stride < widest + 4 || data.len() % stride != 0 {
+    if stride < widest + 4 || !data.len().is_multiple_of(stride) {
         return Err(malformed(format!(
             "point_stride {stride} does not fit the fields or {} data bytes",
             data.len()

@@ -20,6 +20,10 @@ pub struct ServerLimits {
     /// Largest recording, bytes: a recording that grows past it is stopped (its file
     /// finished) with state `failed`. Default 10 GiB.
     pub max_recording_bytes: u64,
+    /// Surface reconstructions (`GET /sessions/{id}/surface`) at once; a request beyond it
+    /// is answered 429 at once. Each one uses every core for up to a second or two (128,000
+    /// particles: about 0.4 s on 2 cores). 0 turns the route off. Default 1.
+    pub max_surface_jobs: usize,
 }
 
 impl Default for ServerLimits {
@@ -32,6 +36,7 @@ impl Default for ServerLimits {
             max_body_bytes: 1 << 20,
             max_replays: 4,
             max_recording_bytes: 10 << 30,
+            max_surface_jobs: 1,
         }
     }
 }
