@@ -158,6 +158,7 @@ fn expected_routes() -> BTreeMap<&'static str, BTreeSet<&'static str>> {
         ("/api/v1/sessions/{id}/step", &["post"]),
         ("/api/v1/sessions/{id}/reset", &["post"]),
         ("/api/v1/sessions/{id}/stream", &["get"]),
+        ("/api/v1/sessions/{id}/surface", &["get"]),
         ("/api/v1/sessions/{id}/recording", &["post", "delete"]),
         ("/api/v1/recordings", &["get"]),
         ("/api/v1/recordings/{name}", &["get", "delete"]),
@@ -693,6 +694,21 @@ fn bounds_in_the_document_are_the_code_s() {
         .cloned()
         .expect("an encoding parameter");
     assert_eq!(encoding["schema"]["enum"], json!(["f32", "q16"]));
+    let format = operations(&doc)[&(
+        "/api/v1/sessions/{id}/surface".to_string(),
+        "get".to_string(),
+    )]["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "format")
+        .cloned()
+        .expect("a format parameter");
+    let names: Vec<&str> = pbf_server::surface::MeshFormat::ALL
+        .iter()
+        .map(|f| f.name())
+        .collect();
+    assert_eq!(format["schema"]["enum"], json!(names));
     let presets = &doc["components"]["schemas"]["CreateSession"]["properties"]["scene"]["oneOf"][0];
     let names: Vec<&str> = pbf_server::sim::Preset::ALL
         .iter()

@@ -5,7 +5,6 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
@@ -19,6 +18,8 @@ use serde_json::{json, Value};
 use tokio::sync::oneshot;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
+
+mod common;
 
 /// A fresh directory under the system's temporary one, removed on drop.
 struct TempDir(PathBuf);
@@ -190,37 +191,8 @@ fn recorded_frames(path: &Path) -> BTreeMap<u64, (u64, Vec<[f32; 3]>)> {
     frames
 }
 
-/// The Python of `scripts/test.sh`'s tool set-up (`PBF_TEST_PYTHON`), or none outside CI.
-fn python() -> Option<PathBuf> {
-    let path = std::env::var_os("PBF_TEST_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pytools/bin/python"));
-    if path.exists() {
-        return Some(path);
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "{} is missing: scripts/test.sh's ensure_python_tools installs mcap and \
-         mcap-protobuf-support; in CI the independent reader must run",
-        path.display()
-    );
-    eprintln!(
-        "note: {} is missing, the independent reader is skipped (run scripts/test.sh)",
-        path.display()
-    );
-    None
-}
-
 fn python_read(path: &Path) -> Option<Value> {
-    let python = python()?;
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/mcap_read.py");
-    let output = Command::new(python).arg(script).arg(path).output().unwrap();
-    assert!(
-        output.status.success(),
-        "mcap_read.py failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    Some(serde_json::from_slice(&output.stdout).unwrap())
+    common::python_json("mcap_read.py", &[path])
 }
 
 const STEPS: u64 = 40;
@@ -428,6 +400,18 @@ async fn a_replay_streams_the_recorded_frames_seeks_and_follows_its_speed() {
         };
         assert_eq!(shown.positions, frames[&step].1, "seek to {step}");
     }
+
+    // The surface route meshes the frame the replay shows (step 30, after the last seek).
+    let response = server
+        .http
+        .get(format!("{}/sessions/{rid}/surface?format=obj", server.base))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::OK);
+    assert_eq!(response.headers()["x-pbf-step"], "30");
+    let obj = response.text().await.unwrap();
+    assert!(obj.lines().filter(|l| l.starts_with("f ")).count() > 100);
 
     // Playing: every frame as recorded; the rate follows the speed.
     let rate = |speed: f64| {

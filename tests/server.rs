@@ -12,6 +12,8 @@ use tokio::sync::oneshot;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
+mod common;
+
 struct TestServer {
     base: String,
     ws_base: String,
@@ -862,5 +864,128 @@ async fn options_change_the_pace_and_the_step_limit_of_a_running_session() {
         .patch("/sessions/nope/options", json!({"pace": "max"}))
         .await;
     assert_eq!(status, StatusCode::NOT_FOUND);
+    server.stop().await;
+}
+
+/// The counts a PLY header declares: (vertices, faces).
+fn ply_counts(bytes: &[u8]) -> (u64, u64) {
+    let end = bytes
+        .windows(11)
+        .position(|w| w == b"end_header\n")
+        .expect("a PLY header");
+    let header = std::str::from_utf8(&bytes[..end]).unwrap();
+    let count = |element: &str| {
+        header
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("element {element} ")))
+            .and_then(|n| n.parse().ok())
+            .unwrap()
+    };
+    (count("vertex"), count("face"))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sessions_surface_comes_as_ply_obj_or_vtk_and_bad_queries_name_their_field() {
+    let server = TestServer::plain().await;
+    let id = server
+        .session(json!({"scene": "dam_break", "particles": 2000}))
+        .await;
+    let url = format!("{}/sessions/{id}/surface", server.base);
+    let response = server.http.get(&url).send().await.unwrap();
+    assert_eq!(response.status(), StatusCode::OK);
+    let header = |name: &str| response.headers()[name].to_str().unwrap().to_string();
+    assert_eq!(header("content-type"), "application/octet-stream");
+    let step: u64 = header("x-pbf-step").parse().unwrap();
+    assert_eq!(
+        header("content-disposition"),
+        format!("attachment; filename=\"{id}-step{step:06}.ply\"")
+    );
+    let (triangles, vertices): (u64, u64) = (
+        header("x-pbf-triangles").parse().unwrap(),
+        header("x-pbf-vertices").parse().unwrap(),
+    );
+    let ply = response.bytes().await.unwrap();
+    assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
+    assert_eq!(ply_counts(&ply), (vertices, triangles));
+    assert!(triangles > 1000, "{triangles} triangles");
+    // Read back by an independent reader.
+    let dir = common::Scratch::new("server-surface");
+    let path = dir.join("surface.ply");
+    std::fs::write(&path, &ply).unwrap();
+    if let Some(read) = common::python_json("mesh_read.py", &[&path]) {
+        let r = &read[path.to_str().unwrap()];
+        assert_eq!(
+            (r["vertices"].as_u64(), r["faces"].as_u64()),
+            (Some(vertices), Some(triangles)),
+            "{r}"
+        );
+    }
+
+    // OBJ and VTK, with a parameter given.
+    let response = server
+        .http
+        .get(format!("{url}?format=obj&iso_level=0.5"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::OK);
+    assert_eq!(response.headers()["content-type"], "model/obj");
+    let obj = response.text().await.unwrap();
+    assert!(obj.lines().filter(|l| l.starts_with("f ")).count() > 1000);
+    let response = server
+        .http
+        .get(format!("{url}?format=vtk"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::OK);
+    assert!(response
+        .bytes()
+        .await
+        .unwrap()
+        .starts_with(b"# vtk DataFile Version 3.0\n"));
+
+    // Bad input: each refusal names its field (and the range).
+    for (query, status, code, field) in [
+        ("format=stl", 422, "invalid_parameter", "format"),
+        ("cube_size=abc", 422, "invalid_parameter", "cube_size"),
+        ("cube_size=0.000001", 422, "invalid_parameter", "cube_size"),
+        ("iso_level=2", 422, "invalid_parameter", "iso_level"),
+        (
+            "smoothing_length=NaN",
+            422,
+            "invalid_parameter",
+            "smoothing_length",
+        ),
+        ("colour=red", 422, "unknown_parameter", "colour"),
+    ] {
+        let (got, body) = server.get(&format!("/sessions/{id}/surface?{query}")).await;
+        assert_eq!(got.as_u16(), status, "{query}: {body}");
+        assert_eq!(error_shape(&body), (code, Some(field)), "{query}: {body}");
+    }
+    let (status, body) = server.get("/sessions/nope/surface").await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+    assert_eq!(error_shape(&body).0, "not_found");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn surfaces_beyond_the_job_limit_are_refused_with_429() {
+    let config = ServerConfig {
+        limits: ServerLimits {
+            max_surface_jobs: 0,
+            ..ServerLimits::default()
+        },
+        ..ServerConfig::default()
+    };
+    let server = TestServer::start(config).await;
+    let id = server.session(json!({})).await;
+    let (status, body) = server.get(&format!("/sessions/{id}/surface")).await;
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "{body}");
+    assert_eq!(error_shape(&body).0, "limit_reached");
+    assert!(body["error"]["message"]
+        .as_str()
+        .unwrap()
+        .contains("--max-surface-jobs"));
     server.stop().await;
 }

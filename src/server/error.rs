@@ -44,7 +44,7 @@ pub struct ErrorDetail {
     /// `invalid_transition`, `body_too_large`, `invalid_body`, `invalid_parameter`,
     /// `unknown_parameter`, `unknown_material`, `invalid_scene`, `unknown_preset`, `needs_reset`,
     /// `limit_reached`, `unavailable`, `invalid_name`, `name_taken`, `not_a_recording`,
-    /// `recording_failed`.
+    /// `recording_failed`, `internal`.
     pub code: String,
     /// For people: what is wrong and what is allowed.
     pub message: String,

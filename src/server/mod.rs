@@ -6,7 +6,7 @@
 //! - `config`: limits and token. `manager`: sessions by id. `session`: the runner thread, its
 //!   commands and its published frames. `routes`: REST. `stream`: the WebSocket. `error`: the
 //!   one JSON error shape. `presets`: the scene presets. `materials`: the named fluids. `web`:
-//!   the embedded browser viewer.
+//!   the embedded browser viewer. `surface`: a session's frame as a surface mesh.
 //!   `recordings`: recording, the data directory and replays over REST; `replay`: the replay
 //!   runner thread.
 
@@ -23,6 +23,7 @@ pub mod replay;
 pub mod routes;
 pub mod session;
 pub mod stream;
+pub mod surface;
 pub mod web;
 
 use std::future::Future;
@@ -52,6 +53,8 @@ pub struct AppState {
     pub shutdown: watch::Receiver<bool>,
     /// The counters behind `/metrics`.
     pub metrics: Arc<metrics::Metrics>,
+    /// Permits for surface reconstructions at once (`--max-surface-jobs`).
+    pub surface_jobs: Arc<tokio::sync::Semaphore>,
 }
 
 /// The routes, with the state.
@@ -67,6 +70,7 @@ pub fn app(state: AppState) -> Router {
         .route("/sessions/{id}/step", post(routes::step))
         .route("/sessions/{id}/reset", post(routes::reset))
         .route("/sessions/{id}/stream", get(stream::stream))
+        .route("/sessions/{id}/surface", get(surface::surface))
         .route("/presets", get(presets::list))
         .route("/materials", get(materials::list))
         .route(
@@ -130,6 +134,7 @@ pub async fn serve(
         start_demos(&manager).await?;
     }
     let state = AppState {
+        surface_jobs: Arc::new(tokio::sync::Semaphore::new(config.limits.max_surface_jobs)),
         metrics: manager.metrics.clone(),
         manager: manager.clone(),
         config: Arc::new(config),

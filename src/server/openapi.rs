@@ -38,7 +38,7 @@ use utoipa::openapi::{Ref, RefOr};
 use utoipa::{Modify, OpenApi};
 
 use super::error::ErrorBody;
-use super::{materials, presets, recordings, routes};
+use super::{materials, presets, recordings, routes, surface};
 use crate::overrides::MATERIAL_KEY;
 use crate::proto::Encoding;
 use crate::sim::{Material, Preset};
@@ -72,6 +72,7 @@ const SCENE_SCHEMA: &str = include_str!("../../proto/scene.schema.json");
         routes::resume,
         routes::step,
         routes::reset,
+        surface::surface,
         presets::list,
         materials::list,
         recordings::start,

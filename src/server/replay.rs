@@ -18,8 +18,8 @@ use tokio::sync::{broadcast, watch};
 use super::error::ApiError;
 use super::recordings::ReplayView;
 use super::session::{
-    lock, transition, Command, Event, Frames, Pace, Rate, Reply, RunOptions, SeekTo, Session,
-    SessionKind, SessionState, Snapshot,
+    lock, transition, Command, Event, FrameCopy, Frames, Pace, Rate, Reply, RunOptions, SeekTo,
+    Session, SessionKind, SessionState, Snapshot,
 };
 use crate::record::reader::{Messages, RawMessage, Topic};
 use crate::record::{Entry, Recording};
@@ -366,6 +366,19 @@ impl ReplayRunner {
 
     fn obey(&mut self, command: Command) {
         let (reply, outcome): (Reply, Result<(), ApiError>) = match command {
+            Command::Positions(reply) => {
+                let (step, time, positions) = match &self.shown {
+                    Some((step, time, positions, _)) => (*step, *time, positions.clone()),
+                    None => (0, 0.0, Vec::new()),
+                };
+                let _ = reply.send(FrameCopy {
+                    step,
+                    time,
+                    positions,
+                    params: self.params.clone(),
+                });
+                return;
+            }
             Command::Pause(reply) => {
                 let outcome = match self.state {
                     SessionState::Running => {

@@ -132,7 +132,21 @@ pub(crate) enum Command {
         looping: Option<bool>,
         reply: Reply,
     },
+    /// A copy of the frame shown now (a surface mesh is made of it, off the runner).
+    Positions(oneshot::Sender<FrameCopy>),
     Shutdown,
+}
+
+/// The particles a session shows now, copied for work off its runner thread.
+pub(crate) struct FrameCopy {
+    /// The step shown.
+    pub step: u64,
+    /// Its simulated time, s.
+    pub time: f64,
+    /// The positions, m (none before a replay's first frame).
+    pub positions: Vec<glam::Vec3A>,
+    /// The parameters in force.
+    pub params: SimParams,
 }
 
 /// Where a replay seeks to.
@@ -364,6 +378,18 @@ impl Session {
         Ok(snapshot)
     }
 
+    /// A copy of the particles the session shows now, from its runner (which answers between
+    /// steps, so the copy is one whole step).
+    pub(crate) async fn frame_copy(&self) -> Result<FrameCopy, ApiError> {
+        let (reply, answer) = oneshot::channel();
+        self.commands
+            .send(Command::Positions(reply))
+            .map_err(|_| ApiError::conflict("the session has stopped"))?;
+        answer
+            .await
+            .map_err(|_| ApiError::conflict("the session has stopped"))
+    }
+
     /// Stops the runner and waits for its thread (call off the async workers).
     pub fn stop(&self) {
         self.deleted.send_replace(true);
@@ -446,7 +472,7 @@ impl Runner {
                 self.set_state(SessionState::Finished, None);
             }
             let step = self.world.step_count();
-            if step % u64::from(self.options.publish_every.max(1)) == 0 {
+            if step.is_multiple_of(u64::from(self.options.publish_every.max(1))) {
                 self.frames.publish(&self.world, &mut self.speeds);
             }
             let lag = match self.options.pace {
@@ -464,7 +490,11 @@ impl Runner {
         let Some(recorder) = &self.recorder else {
             return;
         };
-        if self.world.step_count() % u64::from(recorder.every()) != 0 {
+        if !self
+            .world
+            .step_count()
+            .is_multiple_of(u64::from(recorder.every()))
+        {
             return;
         }
         self.record_now();
@@ -523,6 +553,15 @@ impl Runner {
 
     fn obey(&mut self, command: Command, clock: &mut Clock) {
         let (reply, outcome) = match command {
+            Command::Positions(reply) => {
+                let _ = reply.send(FrameCopy {
+                    step: self.world.step_count(),
+                    time: self.world.time(),
+                    positions: self.world.positions().to_vec(),
+                    params: self.world.params().clone(),
+                });
+                return;
+            }
             Command::SetParams(params, reply) => {
                 let outcome = self
                     .world
