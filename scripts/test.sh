@@ -72,20 +72,24 @@ ensure_node_tools() {
     command -v npm >/dev/null 2>&1 || { echo "error: node and npm are not installed" >&2; return 1; }
     (cd "$ROOT/tests/browser" && npm ci --no-audit --no-fund)
 }
-# The independent MCAP reader of tests/record.rs (tests/mcap_read.py): Python `mcap` 1.6.0
-# and `mcap-protobuf-support` 0.6.0 in a virtual environment under target/pytools, installed
-# from PyPI only when missing. Exports PBF_TEST_PYTHON, the interpreter the test runs; in CI
-# (CI set) the test fails, never skips, without it. Where `python3 -m venv` is unavailable
-# (Debian without python3-venv) the packages go to target/pytools/lib with pip --target, and
-# PYTHONPATH points there.
+# The independent readers of the tests, in a virtual environment under target/pytools,
+# installed from PyPI only when missing: Python `mcap` 1.6.0 and `mcap-protobuf-support` 0.6.0
+# for the recordings (tests/mcap_read.py, tests/record.rs), and `plyfile`, Kitware's `vtk` and
+# `meshio` for the meshes and particle files (tests/mesh_read.py, tests/surface.rs,
+# tests/export.rs). Exports PBF_TEST_PYTHON, the interpreter the tests run; in CI (CI set) the
+# tests fail, never skip, without it. Where `python3 -m venv` is unavailable (Debian without
+# python3-venv) the packages go to target/pytools/lib with pip --target, and PYTHONPATH points
+# there.
 ensure_python_tools() {
-    header "ensure_python_tools: mcap 1.6.0, mcap-protobuf-support 0.6.0 (target/pytools)"
+    header "ensure_python_tools: mcap, mcap-protobuf-support, plyfile, vtk, meshio (target/pytools)"
     local tools="$ROOT/target/pytools"
     local check='import sys
 from importlib.metadata import version
-import mcap.reader, mcap_protobuf.decoder
-sys.exit(0 if (version("mcap"), version("mcap-protobuf-support")) == ("1.6.0", "0.6.0") else 1)'
-    local packages=(mcap==1.6.0 mcap-protobuf-support==0.6.0)
+import mcap.reader, mcap_protobuf.decoder, plyfile, meshio, vtkmodules.vtkIOLegacy
+wanted = {"mcap": "1.6.0", "mcap-protobuf-support": "0.6.0", "plyfile": "1.1.5",
+          "meshio": "5.3.5", "vtk": "9.7.2", "numpy": "2.4.6"}
+sys.exit(0 if all(version(name) == v for name, v in wanted.items()) else 1)'
+    local packages=(mcap==1.6.0 mcap-protobuf-support==0.6.0 plyfile==1.1.5 meshio==5.3.5 vtk==9.7.2 numpy==2.4.6)
     if [[ -x "$tools/bin/python" ]] && "$tools/bin/python" -c "$check" 2>/dev/null; then
         echo "installed in $tools"
         export PBF_TEST_PYTHON="$tools/bin/python"
@@ -137,8 +141,8 @@ rust_doc_tests() {
 browser_tests() {
     header "browser_tests: node --test tests/browser/*.test.mjs"
     cargo build --release --bin pbf-server
-    (cd "$ROOT/tests/browser" && node --test frame.test.mjs viewer.test.mjs)
-    echo "screenshot of the demo: $ROOT/target/browser/demo.png"
+    (cd "$ROOT/tests/browser" && node --test frame.test.mjs viewer.test.mjs surface.test.mjs)
+    echo "screenshots: $ROOT/target/browser/ (demo.png; surface.png, spheres.png, speed.png of the settled block; dam_break_surface.png)"
 }
 
 main() {

@@ -1,31 +1,19 @@
-// The viewer in a real headless Chromium against the real server binary on 127.0.0.1 port 0.
-//
-// Needs the release binary (scripts/test.sh builds it; PBF_SERVER_BIN overrides the path) and
-// Chromium (/usr/bin/chromium; CHROMIUM overrides). When either is missing the tests FAIL with
-// what is missing: they never skip. A screenshot of the demo is saved under
-// target/browser/demo.png for a person to look at.
+// The viewer in a real headless Chromium against the real server binary on 127.0.0.1 port 0
+// (harness.mjs: what is needed and where it comes from; the tests fail, never skip, without
+// it). A screenshot of the demo is saved under target/browser/demo.png for a person to look
+// at. The liquid surface's own figures are surface.test.mjs.
 import { after, before, test } from 'node:test';
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
-import { existsSync, mkdirSync, mkdtempSync, rmSync } from 'node:fs';
+import { mkdirSync, mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
-import { fileURLToPath } from 'node:url';
-import { dirname, join } from 'node:path';
+import { join } from 'node:path';
 
-import { chromium } from 'playwright-core';
+import {
+  afterTwoFrames, launchBrowser, openViewer as openViewerIn, screenshotDir, startServer as startServerWith,
+  stopServer, waitInPage,
+} from './harness.mjs';
 
-const root = fileURLToPath(new URL('../../', import.meta.url));
-const binary = process.env.PBF_SERVER_BIN ?? join(root, 'target/release/pbf-server');
-const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
-const screenshotPath = join(root, 'target/browser/demo.png');
-
-// The flags that work on these machines (../shared/RESEARCH.md section 6): no sandbox as root,
-// no network beyond loopback, WebGL2 on SwiftShader without a GPU.
-const CHROMIUM_ARGS = [
-  '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-  '--disable-background-networking', '--disable-component-update', '--disable-sync',
-  '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-];
+const screenshotPath = join(screenshotDir, 'demo.png');
 
 let server;
 let base;
@@ -35,24 +23,7 @@ const dataDir = mkdtempSync(join(tmpdir(), 'pbf-viewer-test-'));
 
 /** Starts the server on `bind` and resolves to the URL it prints. */
 function startServer(bind = '127.0.0.1:0') {
-  assert.ok(existsSync(binary), `the server binary ${binary} is missing: run cargo build --release (scripts/test.sh does)`);
-  const child = spawn(binary, ['--bind', bind, '--max-sessions', '4', '--data-dir', dataDir], {
-    env: { ...process.env, RUST_LOG: 'warn' },
-    stdio: ['ignore', 'pipe', 'inherit'],
-  });
-  return new Promise((resolve, reject) => {
-    let output = '';
-    const timer = setTimeout(() => reject(new Error(`no URL from the server within 20 s: ${output}`)), 20000);
-    child.on('exit', (code) => reject(new Error(`the server exited (${code}) before listening: ${output}`)));
-    child.stdout.on('data', (chunk) => {
-      output += chunk;
-      const match = output.match(/open (http:\/\/127\.0\.0\.1:\d+)\//);
-      if (match) {
-        clearTimeout(timer);
-        resolve({ child, url: match[1] });
-      }
-    });
-  });
+  return startServerWith(['--bind', bind, '--max-sessions', '4', '--data-dir', dataDir]);
 }
 
 async function getJson(path, origin = base) {
@@ -61,40 +32,9 @@ async function getJson(path, origin = base) {
   return response.json();
 }
 
-/** A fresh page on the viewer that records console errors, page errors and foreign requests. */
-async function openViewer(path = '/', origin = base) {
-  const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
-  const problems = [];
-  page.on('console', (message) => {
-    if (message.type() === 'error') problems.push(`console: ${message.text()}`);
-  });
-  page.on('pageerror', (error) => problems.push(`page error: ${error.message}`));
-  page.on('request', (request) => {
-    const url = request.url();
-    if (!url.startsWith(origin) && !url.startsWith(origin.replace('http', 'ws')) && !url.startsWith('data:')) {
-      problems.push(`request outside the server: ${url}`);
-    }
-  });
-  await page.goto(`${origin}${path}`);
-  await page.waitForFunction(() => window.pbfViewer?.ready === true, null, { timeout: 20000 });
-  return { page, problems };
-}
-
-/** Waits for `predicate(arg)` in the page; a timeout says what the viewer was doing. */
-async function waitInPage(page, predicate, arg, timeout = 20000) {
-  try {
-    await page.waitForFunction(predicate, arg, { timeout });
-  } catch (error) {
-    const viewer = await page.evaluate(() => ({
-      session: window.pbfViewer.sessionId,
-      connection: window.pbfViewer.connection,
-      detail: window.pbfViewer.connectionDetail,
-      frames: window.pbfViewer.framesReceived,
-      lastFrameStep: window.pbfViewer.lastFrameStep,
-      recentSteps: window.pbfViewer.recentSteps,
-    }));
-    throw new Error(`${error.message}\nwaiting for ${predicate} (${JSON.stringify(arg)}); the viewer: ${JSON.stringify(viewer)}`);
-  }
+/** A fresh page on the viewer (harness.mjs) at `origin + path`. */
+function openViewer(path = '/', origin = base) {
+  return openViewerIn(browser, origin, path);
 }
 
 async function framesAfter(page, count) {
@@ -102,20 +42,15 @@ async function framesAfter(page, count) {
 }
 
 before(async () => {
-  assert.ok(existsSync(browserPath), `Chromium is missing at ${browserPath}: apt-get install chromium (scripts/test.sh does)`);
+  browser = await launchBrowser();
   const started = await startServer();
   server = started.child;
   base = started.url;
-  browser = await chromium.launch({ executablePath: browserPath, args: CHROMIUM_ARGS });
 });
 
 after(async () => {
   await browser?.close();
-  if (server) {
-    const exited = new Promise((resolve) => server.on('exit', resolve));
-    server.kill('SIGTERM');
-    await exited;
-  }
+  await stopServer(server);
   rmSync(dataDir, { recursive: true, force: true });
 });
 
@@ -126,13 +61,20 @@ test('the demo loads without errors, streams and draws honey where the camera lo
     session: window.pbfViewer.sessionId,
     connection: window.pbfViewer.connection,
     particles: window.pbfViewer.particles,
+    drawMode: window.pbfViewer.drawMode,
+    surfaceAvailable: window.pbfViewer.surfaceAvailable,
   }));
   const [demo] = await getJson('/api/v1/sessions');
   assert.equal(viewer.session, demo.id);
   assert.equal(viewer.connection, 'open');
   assert.equal(viewer.particles, demo.particles);
-  // Two animation frames after a stream frame, the canvas holds it.
-  await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+  // The demo is honey: it opens as a liquid surface (SwiftShader has float render targets).
+  assert.equal(viewer.surfaceAvailable, true);
+  assert.equal(viewer.drawMode, 'surface');
+  assert.equal(await page.inputValue('#draw-mode'), 'surface');
+  // Two animation frames after a stream frame, the canvas holds it. The census counts amber
+  // pixels (red over green over blue), which the surface's honey is as the spheres were.
+  await afterTwoFrames(page);
   const census = await page.evaluate(() => window.pbfViewer.census());
   const pixels = census.width * census.height;
   assert.ok(census.honey > pixels * 0.01, `honey pixels ${census.honey} of ${pixels}`);
@@ -143,24 +85,29 @@ test('the demo loads without errors, streams and draws honey where the camera lo
   for (const label of ['steps/s', 'ms/step', 'density error', 'particles', 'viewers', 'frames', 'stream']) {
     assert.ok(overlay.includes(label), `overlay lacks ${label}: ${overlay}`);
   }
-  mkdirSync(dirname(screenshotPath), { recursive: true });
+  mkdirSync(screenshotDir, { recursive: true });
   await page.screenshot({ path: screenshotPath });
   assert.deepEqual(problems, []);
   await page.close();
 });
 
-test('q16 and the speed colours stream and draw too', { timeout: 60000 }, async () => {
+test('q16 streams and draws in every draw mode', { timeout: 90000 }, async () => {
   const { page, problems } = await openViewer();
   await framesAfter(page, 3);
   await page.selectOption('#encoding', 'q16');
   await page.waitForFunction(() => window.pbfViewer.encoding === 'q16' && window.pbfViewer.connection === 'open', null, { timeout: 10000 });
-  const before = await page.evaluate(() => window.pbfViewer.framesReceived);
-  await framesAfter(page, before + 5);
-  await page.selectOption('#colour', 'speed');
-  await framesAfter(page, before + 10);
-  await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
-  const census = await page.evaluate(() => window.pbfViewer.census());
-  assert.ok(census.drawn > census.width * census.height * 0.01, `drawn pixels ${census.drawn}`);
+  let received = await page.evaluate(() => window.pbfViewer.framesReceived);
+  await framesAfter(page, received + 5);
+  for (const mode of ['surface', 'speed', 'spheres']) {
+    await page.selectOption('#draw-mode', mode);
+    await page.waitForFunction((m) => window.pbfViewer.drawMode === m && window.pbfViewer.connection === 'open', mode, { timeout: 10000 });
+    received = await page.evaluate(() => window.pbfViewer.framesReceived);
+    await framesAfter(page, received + 3);
+    await afterTwoFrames(page);
+    const census = await page.evaluate(() => window.pbfViewer.census());
+    assert.ok(census.drawn > census.width * census.height * 0.01, `${mode}: drawn pixels ${census.drawn}`);
+    if (mode !== 'speed') assert.ok(census.honey > census.width * census.height * 0.01, `${mode}: honey pixels ${census.honey}`);
+  }
   assert.deepEqual(problems, []);
   await page.close();
 });

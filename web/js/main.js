@@ -6,12 +6,12 @@
 import { Api, ApiError } from './api.js';
 import { OrbitCamera } from './camera.js';
 import { RecordControl, RecordingList } from './recording.js';
-import { Renderer } from './renderer.js';
+import { DRAW_MODES, Renderer } from './renderer.js';
 import { CreateForm, SessionBar } from './sessions.js';
 import { FrameCounter, StatsOverlay } from './stats.js';
 import { SessionStream } from './stream.js';
 import { Timeline } from './timeline.js';
-import { TuningPanel } from './tuning.js';
+import { TuningPanel, materialOf } from './tuning.js';
 
 /** How often the session list (and the selected session's snapshot) is refreshed, ms. */
 const POLL_MS = 1000;
@@ -36,7 +36,12 @@ const state = {
   connection: { state: 'idle', detail: '' },
   stream: null,
   encoding: 'f32',
-  colour: 'honey',
+  /** One of DRAW_MODES; see `defaultDrawMode`. */
+  drawMode: 'spheres',
+  /** Set once the user picks a draw mode: then a new session keeps it. */
+  drawModeChosen: false,
+  /** From `GET /api/v1/materials`, to tell honey from other fluids. */
+  materials: [],
   frameCount: 0,
   lastFrameStep: null,
   recentSteps: [],
@@ -63,11 +68,38 @@ window.pbfViewer = {
   get recentSteps() { return [...state.recentSteps]; },
   get particles() { return state.frameCount; },
   get encoding() { return state.encoding; },
+  /** 'surface', 'spheres' or 'speed'. */
+  get drawMode() { return state.drawMode; },
+  /** Whether this browser can draw the liquid surface (float render targets). */
+  get surfaceAvailable() { return renderer?.surface != null; },
   get errors() { return [...state.errors]; },
   /** Where the camera is: yaw and pitch (radians), distance (m) and target (m). */
   get camera() { return { yaw: camera.yaw, pitch: camera.pitch, distance: camera.distance, target: [...camera.target] }; },
   /** Counts drawn, honey-coloured and central honey pixels of the canvas (see renderer.js). */
   census: () => renderer?.pixelCensus() ?? null,
+  /** The liquid surface's buffers of the last draw (see Renderer.surfaceBuffers), or null. */
+  surfaceBuffers: () => renderer?.surfaceBuffers() ?? null,
+  /**
+   * Times drawing in each of `modes`: `count` rounds, each drawing once in every mode in turn
+   * (so that both see the same load on the machine), each draw followed by a one-pixel read so
+   * that the GPU has finished; after one untimed round to warm up. Returns the milliseconds of
+   * each draw, by mode. The mode in force is restored after.
+   */
+  timeDraws(modes, count) {
+    const before = renderer.drawMode;
+    const times = Object.fromEntries(modes.map((mode) => [mode, []]));
+    for (let round = -1; round < count; round += 1) {
+      for (const mode of modes) {
+        renderer.drawMode = mode;
+        const start = performance.now();
+        renderer.draw(camera);
+        renderer.finish();
+        if (round >= 0) times[mode].push(performance.now() - start);
+      }
+    }
+    renderer.drawMode = before;
+    return times;
+  },
   ready: false,
 };
 
@@ -85,9 +117,11 @@ async function main() {
     throw error;
   }
   camera.attach($('#view'));
+  setupDrawModes();
   requestAnimationFrame(draw);
 
   const [openapi, presets, materials] = await Promise.all([api.openapi(), api.presets(), api.materials()]);
+  state.materials = materials;
   const schema = openapi.components.schemas.SimParams;
   tuning = new TuningPanel($('#tuning'), schema, (patch) => api.patchParams(state.sessionId, patch), materials);
   bar = new SessionBar($('#sessions'), { select, remove });
@@ -184,7 +218,7 @@ function select(id) {
 function openStream() {
   const id = state.sessionId;
   state.stream = new SessionStream(
-    () => api.streamUrl(id, { encoding: state.encoding, speed: state.colour === 'speed' }),
+    () => api.streamUrl(id, { encoding: state.encoding, speed: state.drawMode === 'speed' }),
     async () => {
       try {
         await api.getSession(id);
@@ -198,7 +232,8 @@ function openStream() {
       onHello(hello) {
         state.hello = hello;
         renderer.setContainer(hello.container);
-        renderer.radius = hello.params.particle_spacing / 2;
+        renderer.spacing = hello.params.particle_spacing;
+        if (!state.drawModeChosen) setDrawMode(defaultDrawMode(hello.params));
         const [min, max] = [hello.container.min, hello.container.max];
         // Top of the speed colours: the speed of a fall from the top of the walls, sqrt(2 g H).
         const g = Math.hypot(...hello.params.gravity);
@@ -254,7 +289,7 @@ async function remove(id) {
     state.stream?.close();
     state.stream = null;
     state.sessionId = null;
-    renderer.count = 0;
+    renderer.clearParticles();
   }
   await refreshSessions();
   if (!state.sessionId && state.sessions?.length) select(state.sessions[0].id);
@@ -279,12 +314,12 @@ function wireControls() {
     state.encoding = event.target.value;
     state.stream?.reconnect();
   });
-  $('#colour').addEventListener('change', (event) => {
-    state.colour = event.target.value;
-    renderer.colourMode = state.colour;
-    showLegend();
+  $('#draw-mode').addEventListener('change', (event) => {
+    state.drawModeChosen = true;
+    const neededSpeeds = state.drawMode === 'speed';
+    setDrawMode(event.target.value);
     // The speed channel is only sent to viewers that ask for it.
-    state.stream?.reconnect();
+    if ((state.drawMode === 'speed') !== neededSpeeds) state.stream?.reconnect();
   });
   window.addEventListener('keydown', (event) => {
     if (event.target.closest('input, select, textarea, dialog')) return;
@@ -316,9 +351,40 @@ function showSessionState() {
   timeline.update(s);
 }
 
+/** Offers the liquid surface only where the browser can draw it, and says so where not. */
+function setupDrawModes() {
+  const surface = $('#draw-mode option[value=surface]');
+  surface.disabled = !renderer.surface;
+  const note = $('#draw-mode-notice');
+  note.hidden = Boolean(renderer.surface);
+  note.textContent = renderer.surface ? ''
+    : 'This browser cannot render to float textures (EXT_color_buffer_float), so the liquid surface is not available: the fluid is drawn as spheres.';
+  setDrawMode(renderer.drawMode);
+}
+
+/**
+ * The draw mode a session opens in, unless the user picked one: the liquid surface for honey
+ * (the parameters have the density and viscosity of one of the server's materials named
+ * honey_*), spheres for anything else. The surface's colour and absorption are honey's.
+ */
+function defaultDrawMode(params) {
+  const material = materialOf(params, state.materials);
+  return material?.name.startsWith('honey') && renderer.surface ? 'surface' : 'spheres';
+}
+
+/** Draws in `mode` from the next frame on (spheres when the surface is not available) and
+ * shows it in the control and the legend. */
+function setDrawMode(mode) {
+  const wanted = DRAW_MODES.includes(mode) ? mode : 'spheres';
+  state.drawMode = wanted === 'surface' && !renderer.surface ? 'spheres' : wanted;
+  renderer.drawMode = state.drawMode;
+  $('#draw-mode').value = state.drawMode;
+  showLegend();
+}
+
 function showLegend() {
   const legend = $('#colour-legend');
-  legend.hidden = state.colour !== 'speed';
+  legend.hidden = state.drawMode !== 'speed';
   legend.textContent = `0 m/s (violet) to ${renderer.speedRange.toFixed(1)} m/s (yellow), the speed of a fall from the top of the walls`;
 }
 
