@@ -77,7 +77,7 @@ fn the_preset_is_a_thin_stream_of_honey_from_a_nozzle_high_above_the_floor() {
     let height = nozzle.position[1] - scene.container.min[1];
     assert!((0.15..=0.30).contains(&height), "fall of {height} m");
     assert_eq!(nozzle.unit_direction(), Vec3A::NEG_Y);
-    // At least 5 particles across the thread (RESEARCH.md: coiling needs 4 to 6).
+    // At least 5 particles across the thread (docs/facts.md: coiling needs 4 to 6).
     let across = nozzle
         .disc_offsets(params.particle_spacing)
         .iter()

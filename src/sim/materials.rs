@@ -2,7 +2,7 @@
 //! is a name rather than two numbers to look up. A material sets only `rest_density` and
 //! `viscosity`; explicitly given parameters override it (see `crate::overrides`).
 //!
-//! Figures: RESEARCH.md section 3 (clover honey, 16 % water: 19 Pa·s at 20 °C, 6.5 at 30 °C,
+//! Figures: `docs/facts.md`, section 2 (clover honey, 16 % water: 19 Pa·s at 20 °C, 6.5 at 30 °C,
 //! 2 at 40 °C; density 1417 to 1423 kg/m³ at 20 °C), water at 20 °C 998 kg/m³ and 1.0 mPa·s.
 
 use super::error::SimError;

@@ -174,8 +174,8 @@ pub mod honey_pour {
     /// and few enough that the viewer keeps up on two cores.
     pub const DEFAULT_PARTICLES: usize = 16_000;
 
-    /// Particle spacing, m: 2 mm, so the nozzle's diameter holds 5 particles (RESEARCH.md: a
-    /// coiling thread needs at least 4 to 6 across).
+    /// Particle spacing, m: 2 mm, so the nozzle's diameter holds 5 particles (`docs/facts.md`,
+    /// section 3: a coiling thread needs at least 4 to 6 across).
     pub const SPACING: f32 = 0.002;
 
     /// Side of the square floor, m. Water spreads to the walls; honey stays in the middle.
