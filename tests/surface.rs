@@ -172,12 +172,12 @@ fn no_particles_give_an_empty_mesh_and_non_finite_ones_are_left_out() {
     positions.push(Vec3A::splat(f32::NAN));
     positions.push(Vec3A::new(f32::INFINITY, 0.0, 0.0));
     let with_bad = reconstruct(&positions, &surface).unwrap();
-    // The library's parallel marching cubes orders its output differently from run to run;
-    // the surface itself is the same.
+    // The library's parallel marching cubes orders its output differently from run to run
+    // (and its f32 sums with it, in the last bits); the surface itself is the same.
     assert_eq!(with_bad.vertices.len(), clean.vertices.len());
     assert_eq!(with_bad.triangles.len(), clean.triangles.len());
     let (a, b) = (with_bad.signed_volume(), clean.signed_volume());
-    assert!((a - b).abs() < 1e-9 * b, "{a} against {b}");
+    assert!((a - b).abs() < 1e-6 * b, "{a} against {b}");
 }
 
 /// What `tests/mesh_read.py` says of each file.
