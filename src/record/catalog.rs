@@ -7,6 +7,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
+use super::bounded::{corrupt, guarded};
 use super::error::RecordError;
 use super::names;
 use super::reader::Recording;
@@ -74,8 +75,14 @@ pub fn describe(dir: &Path, name: &str) -> Result<Listed, RecordError> {
     Ok(describe_path(&file, &path))
 }
 
+/// Opens `path`, a panic (there should be none: [`super::bounded`]) turned into an error, so
+/// one bad file never takes the listing or the start-up recovery down.
+fn open_guarded(path: &Path) -> Result<Recording, RecordError> {
+    guarded(|| Recording::open(path)).unwrap_or_else(|panic| Err(corrupt(path, panic)))
+}
+
 fn describe_path(name: &str, path: &Path) -> Listed {
-    match Recording::open(path) {
+    match open_guarded(path) {
         Ok(recording) => Listed::of(name, &recording),
         Err(e) => Listed {
             name: name.to_string(),
@@ -110,7 +117,8 @@ pub fn names_in(dir: &Path) -> Result<Vec<String>, RecordError> {
 }
 
 /// Every recording in `dir`, sorted by name; those for which `skip` is true are left out
-/// (the caller describes them).
+/// (the caller describes them). A file that cannot be read is listed with its `error`, whatever
+/// it holds.
 pub fn list(dir: &Path, skip: impl Fn(&str) -> bool) -> Result<Vec<Listed>, RecordError> {
     Ok(names_in(dir)?
         .into_iter()
@@ -127,14 +135,20 @@ pub fn delete(dir: &Path, name: &str) -> Result<(), RecordError> {
 
 /// Recovers every unfinished recording in `dir` in place: each is rewritten into a hidden
 /// temporary file, which then replaces it (a rename, so a crash during recovery leaves the
-/// original). Files that are not recordings are left alone. Returns what was done per file.
+/// original). Finished recordings are not in the result; files that cannot be read (not
+/// recordings, damaged) are left alone and are in it with their error. Returns what was done
+/// per file; nothing in a file's content can make it fail or panic.
 pub fn recover_unfinished(dir: &Path) -> Vec<(String, Result<RecoverReport, RecordError>)> {
     let mut done = Vec::new();
     for name in names_in(dir).unwrap_or_default() {
         let path = dir.join(&name);
-        match Recording::open(&path) {
+        match open_guarded(&path) {
             Ok(r) if !r.finished() => {}
-            _ => continue,
+            Ok(_) => continue,
+            Err(e) => {
+                done.push((name, Err(e)));
+                continue;
+            }
         }
         let temporary = dir.join(format!(".{name}.recovering"));
         let _ = fs::remove_file(&temporary);

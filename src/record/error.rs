@@ -27,6 +27,16 @@ pub enum RecordError {
         /// What was wrong, for people.
         why: String,
     },
+    /// The file is damaged: a length, an offset or an index in it cannot be right (it points
+    /// past the file's end or claims more than the bounds of [`super::bounded`] allow), or the
+    /// MCAP library could not read a part of it. Nothing was allocated for what it claims.
+    #[error("{path} is damaged: {why}")]
+    Corrupt {
+        /// The file.
+        path: String,
+        /// What is wrong, for people.
+        why: String,
+    },
     /// A recorded message that cannot be decoded.
     #[error("a recorded {topic} message is malformed: {why}")]
     Malformed {

@@ -20,7 +20,10 @@
 //! - [`writer`]: the recorder and its writer thread. [`reader`]: open, seek and read back.
 //! - [`recover`]: an unfinished file into a finished, indexed one. [`catalog`]: the data
 //!   directory's listing. [`error`]: [`RecordError`].
+//! - [`bounded`]: reading any bytes with bounded memory and time, never a panic: the limits
+//!   every length in a file is checked against, the summary and linear reads built on them.
 
+pub mod bounded;
 pub mod catalog;
 pub mod error;
 pub mod names;

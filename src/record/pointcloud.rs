@@ -210,32 +210,40 @@ impl<'a> Fields<'a> {
 }
 
 /// Decodes a cloud that has float32 `x`, `y`, `z` and optionally `speed` fields.
+///
+/// Any bytes give a cloud or [`RecordError::Malformed`]: every length is checked against what
+/// is left of the payload, offsets and the stride against each other, and the points allocated
+/// are at most the payload's size over 12 bytes (a point of three float32).
 pub fn decode(bytes: &[u8]) -> Result<Cloud, RecordError> {
     let mut fields = Fields { bytes };
     let mut timestamp_ns = 0u64;
-    let mut stride = 0usize;
-    let mut offsets: [Option<usize>; 4] = [None; 4];
+    let mut stride = 0u64;
+    let mut offsets: [Option<u64>; 4] = [None; 4];
     let mut data: &[u8] = &[];
+    let out_of_range = || malformed("the timestamp is out of range");
     while let Some(field) = fields.next_field() {
         match field? {
             (1, Value::Bytes(ts)) => {
                 let mut ts = Fields { bytes: ts };
                 while let Some(f) = ts.next_field() {
-                    match f? {
-                        (1, Value::Int(s)) => timestamp_ns += s * 1_000_000_000,
-                        (2, Value::Int(n)) => timestamp_ns += n,
-                        _ => {}
-                    }
+                    let ns = match f? {
+                        (1, Value::Int(s)) => {
+                            s.checked_mul(1_000_000_000).ok_or_else(out_of_range)?
+                        }
+                        (2, Value::Int(n)) => n,
+                        _ => 0,
+                    };
+                    timestamp_ns = timestamp_ns.checked_add(ns).ok_or_else(out_of_range)?;
                 }
             }
-            (4, Value::Int(s)) => stride = s as usize,
+            (4, Value::Int(s)) => stride = s,
             (5, Value::Bytes(f)) => {
                 let mut f = Fields { bytes: f };
-                let (mut name, mut offset, mut kind) = (&b""[..], 0usize, 0u64);
+                let (mut name, mut offset, mut kind) = (&b""[..], 0u64, 0u64);
                 while let Some(x) = f.next_field() {
                     match x? {
                         (1, Value::Bytes(n)) => name = n,
-                        (2, Value::Int(o)) => offset = o as usize,
+                        (2, Value::Int(o)) => offset = o,
                         (3, Value::Int(t)) => kind = t,
                         _ => {}
                     }
@@ -259,26 +267,43 @@ pub fn decode(bytes: &[u8]) -> Result<Cloud, RecordError> {
     let [Some(ox), Some(oy), Some(oz), speed] = offsets else {
         return Err(malformed("x, y and z fields are required"));
     };
-    let widest = [Some(ox), Some(oy), Some(oz), speed]
+    // Offsets and the stride come from the payload: a field's end is computed in u64 without
+    // wrapping, and every field must end inside the stride, which is at least 12 bytes, so
+    // the points cost at most 16/12 of the payload (20/12 with speeds).
+    let widest_end = [Some(ox), Some(oy), Some(oz), speed]
         .into_iter()
         .flatten()
+        .map(|o| o.saturating_add(4))
         .max()
-        .unwrap_or(0);
-    if stride < widest + 4 || !data.len().is_multiple_of(stride) {
-        return Err(malformed(format!(
+        .unwrap_or(4);
+    let bad_stride = || {
+        malformed(format!(
             "point_stride {stride} does not fit the fields or {} data bytes",
             data.len()
-        )));
-    }
-    let f32_at = |point: &[u8], o: usize| {
-        f32::from_le_bytes([point[o], point[o + 1], point[o + 2], point[o + 3]])
+        ))
     };
+    if stride < widest_end.max(12) {
+        return Err(bad_stride());
+    }
+    let stride = usize::try_from(stride).map_err(|_| bad_stride())?;
+    if !data.len().is_multiple_of(stride) {
+        return Err(bad_stride());
+    }
+    // Every offset + 4 <= stride, so these fit in usize and inside each point.
+    let at = |o: u64| o as usize;
+    let f32_at = |point: &[u8], o: usize| {
+        point
+            .get(o..o + 4)
+            .and_then(|b| b.try_into().ok())
+            .map_or(f32::NAN, f32::from_le_bytes)
+    };
+    let (ox, oy, oz) = (at(ox), at(oy), at(oz));
     let points = data.chunks_exact(stride);
     let positions = points
         .clone()
         .map(|p| Vec3A::new(f32_at(p, ox), f32_at(p, oy), f32_at(p, oz)))
         .collect();
-    let speeds = speed.map(|o| points.map(|p| f32_at(p, o)).collect());
+    let speeds = speed.map(|o| points.map(|p| f32_at(p, at(o))).collect());
     Ok(Cloud {
         timestamp_ns,
         positions,
@@ -329,5 +354,45 @@ mod tests {
         for bytes in [&b"\xff\xff\xff"[..], b"\x32\x05ab", b"hello world", b""] {
             assert!(decode(bytes).is_err());
         }
+    }
+
+    /// A cloud of one point with the given stride and x offset (y at 4, z at 8).
+    fn cloud_with(stride: u32, x_offset: u64, data_len: usize, seconds: u64) -> Vec<u8> {
+        let mut out = Vec::new();
+        let mut ts = Vec::new();
+        key(&mut ts, 1, VARINT);
+        varint(&mut ts, seconds);
+        len_field(&mut out, 1, &ts);
+        key(&mut out, 4, FIXED32);
+        out.extend_from_slice(&stride.to_le_bytes());
+        for (name, offset) in [("x", x_offset), ("y", 4), ("z", 8)] {
+            let mut f = Vec::new();
+            len_field(&mut f, 1, name.as_bytes());
+            key(&mut f, 2, VARINT);
+            varint(&mut f, offset);
+            key(&mut f, 3, VARINT);
+            varint(&mut f, FLOAT32);
+            len_field(&mut out, 5, &f);
+        }
+        len_field(&mut out, 6, &vec![0u8; data_len]);
+        out
+    }
+
+    #[test]
+    fn offsets_strides_and_timestamps_from_the_payload_are_checked() {
+        assert!(decode(&cloud_with(12, 0, 24, 1)).is_ok());
+        // An offset near u64::MAX or usize::MAX: its end wraps in usize arithmetic.
+        for offset in [u64::MAX >> 3, usize::MAX as u64 - 3, usize::MAX as u64 - 1] {
+            assert!(decode(&cloud_with(12, offset, 24, 1)).is_err(), "{offset}");
+        }
+        // A stride of 0, or too small for x, y and z.
+        assert!(decode(&cloud_with(0, 0, 0, 1)).is_err());
+        assert!(decode(&cloud_with(4, 0, 8, 1)).is_err());
+        // Seconds whose nanoseconds overflow u64.
+        assert!(decode(&cloud_with(12, 0, 24, u64::MAX / 1000)).is_err());
+        // A length that claims more than is left.
+        let mut cut = cloud_with(12, 0, 24, 1);
+        cut.truncate(cut.len() - 1);
+        assert!(decode(&cut).is_err());
     }
 }

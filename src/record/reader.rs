@@ -10,16 +10,20 @@
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
-use mcap::records::Record;
-use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions};
-use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
-use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
+use mcap::records::{op, Record};
+use mcap::sans_io::indexed_reader::{
+    IndexedReadEvent, IndexedReader, IndexedReaderOptions, ReadOrder,
+};
 use mcap::Summary;
 use serde_json::Value;
 
+use super::bounded::{
+    check_metadata_index, corrupt, guarded, parse_checked, read_summary, LinearRecords, MAGIC,
+    MAX_RECORD_BYTES,
+};
 use super::error::RecordError;
 use super::pointcloud::{self, Cloud};
 use super::{METADATA_NAME, PARAMS_TOPIC, PARTICLES_TOPIC, STATS_TOPIC};
@@ -181,8 +185,31 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> RecordError + '_ {
     move |e| RecordError::io(path, e)
 }
 
+/// An error of the MCAP library while reading `path`: damage, but for an I/O error.
+fn read_error(path: &Path, e: mcap::McapError) -> RecordError {
+    match e {
+        mcap::McapError::Io(e) => RecordError::io(path, e),
+        e => corrupt(path, e.to_string()),
+    }
+}
+
+/// Options of every indexed read: file order, which for a recording is log-time order (the
+/// writer and recovery write in time order) and keeps one chunk in memory at a time whatever
+/// a damaged chunk index says about times (log-time order loads every chunk whose time range
+/// overlaps the next message's, at once); and a limit on any record and chunk.
+fn indexed_options() -> IndexedReaderOptions {
+    IndexedReaderOptions::new()
+        .with_order(ReadOrder::File)
+        .with_record_length_limit(usize::try_from(MAX_RECORD_BYTES).unwrap_or(usize::MAX))
+}
+
 impl Recording {
     /// Opens a recording: through its summary when finished, by one linear scan when not.
+    ///
+    /// Any content gives `Ok` or an error, with memory bounded by the file's size and the
+    /// limits of [`super::bounded`]: a file with a valid footer whose summary is damaged is
+    /// [`RecordError::Corrupt`]; one without a footer is read up to its first incomplete or
+    /// damaged record.
     pub fn open(path: &Path) -> Result<Recording, RecordError> {
         let mut file = File::open(path).map_err(io(path))?;
         let size = file.metadata().map_err(io(path))?.len();
@@ -192,12 +219,10 @@ impl Recording {
             why: "it does not start with the MCAP magic".into(),
         };
         file.read_exact(&mut magic).map_err(|_| not_mcap())?;
-        if &magic != b"\x89MCAP0\r\n" {
+        if &magic != MAGIC {
             return Err(not_mcap());
         }
-        file.seek(SeekFrom::Start(0)).map_err(io(path))?;
-        let summary = read_summary(&mut file).ok().flatten();
-        match summary {
+        match read_summary(path, &mut file, size)? {
             Some(summary) => Self::open_indexed(path, file, summary, size),
             None => Self::open_linear(path, size),
         }
@@ -218,19 +243,27 @@ impl Recording {
             .iter()
             .find(|m| m.name == METADATA_NAME)
             .ok_or_else(|| not("it has no pbf-server metadata"))?;
+        // `read_summary` checked the index lies inside the data section and is at most
+        // MAX_RECORD_BYTES; checked again here, where the allocation is.
+        check_metadata_index(index, size).map_err(|why| corrupt(path, why))?;
         file.seek(SeekFrom::Start(index.offset)).map_err(io(path))?;
         let mut record = vec![0u8; index.length as usize];
         file.read_exact(&mut record).map_err(io(path))?;
-        if record.len() < 9 {
-            return Err(not("its metadata record is truncated"));
-        }
-        let body_len = u64::from_le_bytes(record[1..9].try_into().unwrap_or([0; 8])) as usize;
-        let body = record
-            .get(9..9 + body_len)
+        let (head, rest) = record
+            .split_first_chunk::<9>()
             .ok_or_else(|| not("its metadata record is truncated"))?;
-        let meta = match mcap::parse_record(record[0], body)? {
-            Record::Metadata(m) => Meta::parse(path, &m.metadata)?,
-            _ => return Err(not("its metadata index points elsewhere")),
+        let body_len = u64::from_le_bytes(head[1..9].try_into().unwrap_or([0xff; 8]));
+        let body = usize::try_from(body_len)
+            .ok()
+            .and_then(|n| rest.get(..n))
+            .ok_or_else(|| corrupt(path, "its metadata record is longer than its index says"))?;
+        if head[0] != op::METADATA {
+            return Err(corrupt(path, "its metadata index points elsewhere"));
+        }
+        let meta = match parse_checked(op::METADATA, body) {
+            Ok(Record::Metadata(m)) => Meta::parse(path, &m.metadata)?,
+            Ok(_) => return Err(corrupt(path, "its metadata index points elsewhere")),
+            Err(why) => return Err(corrupt(path, format!("its metadata record: {why}"))),
         };
         let particles = summary
             .channels
@@ -288,9 +321,11 @@ impl Recording {
                 last = at;
             }
         }
-        let meta = match messages.metadata.take() {
-            Some(map) => Meta::parse(path, &map)?,
-            None => {
+        let meta = match (messages.metadata.take(), messages.damage.take()) {
+            (Some(map), _) => Meta::parse(path, &map)?,
+            // Damage before any metadata: say what it is rather than that metadata is missing.
+            (None, Some(why)) => return Err(corrupt(path, why)),
+            (None, None) => {
                 return Err(RecordError::NotARecording {
                     path: path.display().to_string(),
                     why: "it has no pbf-server metadata".into(),
@@ -336,11 +371,11 @@ impl Recording {
         chunks
     }
 
-    /// Every message with a log time at or after `time_ns`, in log-time order (file order for
-    /// an unfinished file, which is the same: the recorder writes in time order).
+    /// Every message with a log time at or after `time_ns`, in file order, which is log-time
+    /// order: the recorder and recovery write in time order.
     pub fn messages_from(&self, time_ns: u64) -> Result<Messages, RecordError> {
         match &self.summary {
-            Some(summary) => Messages::indexed(&self.path, summary, time_ns),
+            Some(summary) => Messages::indexed(&self.path, summary, self.size, time_ns),
             None => Messages::linear(&self.path, time_ns),
         }
     }
@@ -368,11 +403,11 @@ impl Recording {
         };
         match &self.summary {
             Some(summary) => {
-                let options = IndexedReaderOptions::new()
+                let options = indexed_options()
                     .include_topics([PARAMS_TOPIC])
                     .ending_at(time_ns);
-                let reader = IndexedReader::new_with_options(summary, options)?;
-                let mut messages = Messages::with_reader(&self.path, summary, reader, 0)?;
+                let reader = new_indexed_reader(&self.path, summary, options)?;
+                let mut messages = Messages::with_reader(&self.path, summary, reader, self.size)?;
                 for message in messages.by_ref() {
                     take(message?)?;
                 }
@@ -418,34 +453,28 @@ impl Recording {
     }
 }
 
-fn read_summary(file: &mut File) -> Result<Option<Summary>, RecordError> {
-    let mut reader = SummaryReader::new();
-    while let Some(event) = reader.next_event() {
-        match event? {
-            SummaryReadEvent::ReadRequest(need) => {
-                let n = file
-                    .read(reader.insert(need))
-                    .map_err(|e| RecordError::io("summary", e))?;
-                reader.notify_read(n);
-            }
-            SummaryReadEvent::SeekRequest(to) => {
-                let at = file.seek(to).map_err(|e| RecordError::io("summary", e))?;
-                reader.notify_seeked(at);
-            }
-        }
+/// mcap's indexed reader over a summary [`read_summary`] checked.
+fn new_indexed_reader(
+    path: &Path,
+    summary: &Summary,
+    options: IndexedReaderOptions,
+) -> Result<IndexedReader, RecordError> {
+    match guarded(|| IndexedReader::new_with_options(summary, options)) {
+        Ok(Ok(reader)) => Ok(reader),
+        Ok(Err(e)) => Err(read_error(path, e)),
+        Err(panic) => Err(corrupt(path, panic)),
     }
-    Ok(reader.finish())
 }
 
 enum Source {
     Linear {
-        file: BufReader<File>,
-        reader: Box<LinearReader>,
+        records: Box<LinearRecords>,
         channels: HashMap<u16, Topic>,
-        at_eof: bool,
     },
     Indexed {
         file: File,
+        /// The file's size: no chunk is read past it.
+        size: u64,
         reader: Box<IndexedReader>,
         channels: HashMap<u16, Topic>,
         chunk: Vec<u8>,
@@ -453,57 +482,54 @@ enum Source {
 }
 
 /// The messages of a recording from a time on (see [`Recording::messages_from`]). A linear
-/// read ends quietly at the first incomplete record: that is where an unfinished file ends.
+/// read ends quietly at the first incomplete record, which is where an unfinished file ends,
+/// or at the first damaged one; an indexed read ends with [`RecordError::Corrupt`] at a damaged
+/// chunk.
 pub struct Messages {
     source: Source,
     from: u64,
     done: bool,
     /// The metadata record, once a linear read has passed it.
     pub metadata: Option<std::collections::BTreeMap<String, String>>,
-    /// Whether a linear read ended at an incomplete record rather than at the file's end.
+    /// Whether a linear read ended at an incomplete or damaged record rather than at the
+    /// file's end.
     pub truncated: bool,
+    /// Why a linear read ended early, when it did.
+    damage: Option<String>,
     path: PathBuf,
-}
-
-enum Step {
-    Read(usize),
-    Message(RawMessage),
-    Nothing,
-    End,
-    Truncated,
 }
 
 impl Messages {
     fn linear(path: &Path, from: u64) -> Result<Messages, RecordError> {
-        let file = File::open(path).map_err(io(path))?;
         Ok(Messages {
             source: Source::Linear {
-                file: BufReader::with_capacity(1 << 20, file),
-                reader: Box::new(LinearReader::new()),
+                records: Box::new(LinearRecords::open(path)?),
                 channels: HashMap::new(),
-                at_eof: false,
             },
             from,
             done: false,
             metadata: None,
             truncated: false,
+            damage: None,
             path: path.to_path_buf(),
         })
     }
 
-    fn indexed(path: &Path, summary: &Summary, from: u64) -> Result<Messages, RecordError> {
-        let reader = IndexedReader::new_with_options(
-            summary,
-            IndexedReaderOptions::new().starting_at(from),
-        )?;
-        Self::with_reader(path, summary, reader, from)
+    fn indexed(
+        path: &Path,
+        summary: &Summary,
+        size: u64,
+        from: u64,
+    ) -> Result<Messages, RecordError> {
+        let reader = new_indexed_reader(path, summary, indexed_options().starting_at(from))?;
+        Self::with_reader(path, summary, reader, size)
     }
 
     fn with_reader(
         path: &Path,
         summary: &Summary,
         reader: IndexedReader,
-        from: u64,
+        size: u64,
     ) -> Result<Messages, RecordError> {
         let file = File::open(path).map_err(io(path))?;
         let channels = summary
@@ -514,86 +540,50 @@ impl Messages {
         Ok(Messages {
             source: Source::Indexed {
                 file,
+                size,
                 reader: Box::new(reader),
                 channels,
                 chunk: Vec::new(),
             },
-            from,
+            // The reader's options filter by time.
+            from: 0,
             done: false,
             metadata: None,
             truncated: false,
+            damage: None,
             path: path.to_path_buf(),
         })
     }
 
     fn next_linear(&mut self) -> Result<Option<RawMessage>, RecordError> {
-        let Source::Linear {
-            file,
-            reader,
-            channels,
-            at_eof,
-        } = &mut self.source
-        else {
+        let Source::Linear { records, channels } = &mut self.source else {
             return Ok(None);
         };
         loop {
-            let step = match reader.next_event() {
-                None => Step::End,
-                Some(Err(_)) => Step::Truncated,
-                Some(Ok(LinearReadEvent::ReadRequest(need))) => Step::Read(need),
-                Some(Ok(LinearReadEvent::Record { opcode, data })) => {
-                    match mcap::parse_record(opcode, data) {
-                        Err(_) => Step::Truncated,
-                        Ok(Record::Channel(c)) => {
-                            channels.insert(c.id, Topic::of(&c.topic));
-                            Step::Nothing
-                        }
-                        Ok(Record::Metadata(m)) if m.name == METADATA_NAME => {
-                            self.metadata = Some(m.metadata);
-                            Step::Nothing
-                        }
-                        Ok(Record::Message { header, data }) => {
-                            match channels.get(&header.channel_id) {
-                                Some(&topic) if header.log_time >= self.from => {
-                                    Step::Message(RawMessage {
-                                        topic,
-                                        log_time: header.log_time,
-                                        sequence: header.sequence,
-                                        data: data.into_owned(),
-                                    })
-                                }
-                                _ => Step::Nothing,
-                            }
-                        }
-                        Ok(Record::DataEnd(_)) | Ok(Record::Footer(_)) => Step::End,
-                        Ok(_) => Step::Nothing,
-                    }
-                }
-            };
-            match step {
-                Step::Read(need) => {
-                    let n = file
-                        .read(reader.insert(need))
-                        .map_err(|e| RecordError::io(&self.path, e))?;
-                    if n == 0 {
-                        if *at_eof {
-                            // The reader wants more and there is none: an unfinished file.
-                            self.truncated = true;
-                            return Ok(None);
-                        }
-                        *at_eof = true;
-                    } else {
-                        *at_eof = false;
-                    }
-                    reader.notify_read(n);
-                }
-                Step::Message(m) => return Ok(Some(m)),
-                Step::Nothing => {}
-                Step::End => return Ok(None),
-                Step::Truncated => {
-                    self.truncated = true;
+            match records.next_record()? {
+                None => {
+                    self.truncated = records.truncated;
+                    self.damage = records.damage.take();
                     return Ok(None);
                 }
+                Some(Record::Channel(c)) => {
+                    channels.insert(c.id, Topic::of(&c.topic));
+                }
+                Some(Record::Metadata(m)) if m.name == METADATA_NAME => {
+                    self.metadata = Some(m.metadata);
+                }
+                Some(Record::Message { header, data }) => match channels.get(&header.channel_id) {
+                    Some(&topic) if header.log_time >= self.from => {
+                        return Ok(Some(RawMessage {
+                            topic,
+                            log_time: header.log_time,
+                            sequence: header.sequence,
+                            data: data.into_owned(),
+                        }))
+                    }
+                    _ => {}
+                },
+                Some(_) => {}
             }
         }
     }
@@ -601,6 +591,7 @@ impl Messages {
     fn next_indexed(&mut self) -> Result<Option<RawMessage>, RecordError> {
         let Source::Indexed {
             file,
+            size,
             reader,
             channels,
             chunk,
@@ -608,11 +599,25 @@ impl Messages {
         else {
             return Ok(None);
         };
+        let path = &self.path;
         loop {
-            let request = match reader.next_event() {
+            // The message is copied out under the guard: the reader's buffer is not used after
+            // a panic.
+            let event = guarded(|| {
+                reader.next_event().map(|event| {
+                    event.map(|event| match event {
+                        IndexedReadEvent::Message { header, data } => Ok((header, data.to_vec())),
+                        IndexedReadEvent::ReadChunkRequest { offset, length } => {
+                            Err((offset, length))
+                        }
+                    })
+                })
+            })
+            .map_err(|panic| corrupt(path, panic))?;
+            let (offset, length) = match event {
                 None => return Ok(None),
-                Some(Err(e)) => return Err(e.into()),
-                Some(Ok(IndexedReadEvent::Message { header, data })) => {
+                Some(Err(e)) => return Err(read_error(path, e)),
+                Some(Ok(Ok((header, data)))) => {
                     let topic = channels
                         .get(&header.channel_id)
                         .copied()
@@ -621,18 +626,32 @@ impl Messages {
                         topic,
                         log_time: header.log_time,
                         sequence: header.sequence,
-                        data: data.to_vec(),
+                        data,
                     }));
                 }
-                Some(Ok(IndexedReadEvent::ReadChunkRequest { offset, length })) => (offset, length),
+                Some(Ok(Err(request))) => request,
             };
-            let (offset, length) = request;
+            // `read_summary` checked every chunk lies inside the file; checked again where
+            // the allocation is.
+            if offset
+                .checked_add(length as u64)
+                .is_none_or(|end| end > *size)
+            {
+                return Err(corrupt(
+                    path,
+                    format!("a chunk of {length} bytes at {offset} lies past its end"),
+                ));
+            }
             file.seek(SeekFrom::Start(offset))
-                .map_err(|e| RecordError::io(&self.path, e))?;
+                .map_err(|e| RecordError::io(path, e))?;
             chunk.resize(length, 0);
             file.read_exact(chunk)
-                .map_err(|e| RecordError::io(&self.path, e))?;
-            reader.insert_chunk_record_data(offset, chunk)?;
+                .map_err(|e| RecordError::io(path, e))?;
+            match guarded(|| reader.insert_chunk_record_data(offset, chunk)) {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => return Err(read_error(path, e)),
+                Err(panic) => return Err(corrupt(path, panic)),
+            }
         }
     }
 }
