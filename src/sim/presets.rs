@@ -103,14 +103,15 @@ impl Preset {
     }
 
     /// The scene with `particles` particles (the preset's default when `None`), and the
-    /// preset's parameters. The count must be at least 1.
+    /// preset's parameters. The count must be in [1, [`MAX_PRESET_PARTICLES`]] (a server's or
+    /// the CLI's particle cap bounds it further when the world is built).
     pub fn build(self, particles: Option<usize>) -> Result<(Scene, SimParams), SimError> {
         let count = particles.unwrap_or(self.default_particles());
-        if count == 0 {
+        if !(1..=MAX_PRESET_PARTICLES).contains(&count) {
             return Err(SimError::InvalidParam {
                 field: "particles".into(),
-                value: "0".into(),
-                allowed: "at least 1".into(),
+                value: count.to_string(),
+                allowed: format!("[1, {MAX_PRESET_PARTICLES}]"),
             });
         }
         let params = self.params();
@@ -262,13 +263,19 @@ fn dam_break_params() -> SimParams {
 }
 
 /// The smallest n with n³ >= count.
+/// The side of the smallest cube of particles that holds `count`. Checked arithmetic: a cube
+/// that overflows holds any count (the loop ends there instead of wrapping forever).
 fn cube_side(count: usize) -> usize {
     let mut side = (count as f64).cbrt().floor() as usize;
-    while side * side * side < count {
+    while side.checked_pow(3).is_some_and(|cube| cube < count) {
         side += 1;
     }
     side.max(1)
 }
+
+/// The most particles a preset is filled with: far above any session a machine steps, far
+/// below where the scene's geometry would lose precision.
+pub const MAX_PRESET_PARTICLES: usize = 100_000_000;
 
 fn open_box(size: [f32; 3], friction: f32) -> Container {
     Container {
