@@ -2,6 +2,7 @@
 //! benchmark), `recover` (an unfinished recording into a finished one), `validate` (a
 //! published law, run and fitted), `export` (a recording's frames as meshes or particle files).
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -209,6 +210,25 @@ struct ServeArgs {
     /// 0 turns the route off.
     #[arg(long, env = "PBF_MAX_SURFACE_JOBS", default_value_t = ServerLimits::default().max_surface_jobs)]
     max_surface_jobs: usize,
+    /// A host name requests may name (Host header); repeat or comma-separate. Default: the
+    /// bind address, localhost, 127.0.0.1 and ::1, or any host when bound to 0.0.0.0 or ::.
+    /// `*` allows any.
+    #[arg(
+        long = "allowed-host",
+        env = "PBF_ALLOWED_HOSTS",
+        value_delimiter = ','
+    )]
+    allowed_hosts: Vec<String>,
+    /// With --token: GETs (sessions, stream, recordings, metrics) work without it.
+    #[arg(long, env = "PBF_PUBLIC_READ")]
+    public_read: bool,
+    /// Connections at once (WebSockets included); more are closed when accepted.
+    #[arg(long, env = "PBF_MAX_CONNECTIONS", default_value_t = ServerLimits::default().max_connections)]
+    max_connections: usize,
+    /// Seconds a client has to send a request's headers; a slower one is disconnected.
+    #[arg(long, env = "PBF_HEADER_TIMEOUT", default_value_t = ServerLimits::default().header_timeout_s,
+          value_parser = clap::value_parser!(u64).range(1..=3600))]
+    header_timeout: u64,
 }
 
 #[derive(clap::Args)]
@@ -323,11 +343,19 @@ fn serve(args: ServeArgs) -> Result<()> {
             max_replays: args.max_replays,
             max_recording_bytes: args.max_recording_bytes,
             max_surface_jobs: args.max_surface_jobs,
+            max_connections: args.max_connections,
+            header_timeout_s: args.header_timeout,
         },
         token: args.token.clone(),
         demo: !args.no_demo,
         cors_origins: args.cors_origins.clone(),
         data_dir: args.data_dir.clone(),
+        allowed_hosts: if args.allowed_hosts.is_empty() {
+            server::config::default_allowed_hosts(args.bind)
+        } else {
+            args.allowed_hosts.clone()
+        },
+        public_read: args.public_read,
     };
     let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
     runtime.block_on(async move {
@@ -340,7 +368,9 @@ fn serve(args: ServeArgs) -> Result<()> {
             .await
             .context("the server stopped with an error")
     })?;
-    println!("pbf-server stopped");
+    // Not println!: with nobody reading stdout any more (a closed pipe) it would panic at
+    // the very end of a clean shutdown.
+    let _ = writeln!(std::io::stdout(), "pbf-server stopped");
     Ok(())
 }
 
@@ -859,7 +889,6 @@ fn validate(args: ValidateArgs) -> Result<()> {
 }
 
 fn write_huppert_csv(path: &Path, report: &HuppertReport) -> Result<()> {
-    use std::io::Write as _;
     let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
     let c = &report.config;
     writeln!(

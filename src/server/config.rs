@@ -24,6 +24,12 @@ pub struct ServerLimits {
     /// is answered 429 at once. Each one uses every core for up to a second or two (128,000
     /// particles: about 0.4 s on 2 cores). 0 turns the route off. Default 1.
     pub max_surface_jobs: usize,
+    /// Connections at once, WebSockets included; one more is closed when accepted. Default
+    /// 512.
+    pub max_connections: usize,
+    /// Seconds a client has to send a request's headers (from the request's first byte, or
+    /// the connection's opening); a slower one is disconnected. Default 10.
+    pub header_timeout_s: u64,
 }
 
 impl Default for ServerLimits {
@@ -37,6 +43,8 @@ impl Default for ServerLimits {
             max_replays: 4,
             max_recording_bytes: 10 << 30,
             max_surface_jobs: 1,
+            max_connections: 512,
+            header_timeout_s: 10,
         }
     }
 }
@@ -61,6 +69,29 @@ pub struct ServerConfig {
     /// Where recordings are written, listed and replayed from (created at the first
     /// recording). Default [`DEFAULT_DATA_DIR`].
     pub data_dir: PathBuf,
+    /// The host names (or addresses) requests may name in `Host`; `*` is any. Default
+    /// `127.0.0.1`, `localhost` and `::1` (the binary adds its bind address, or `*` when
+    /// bound to all interfaces).
+    pub allowed_hosts: Vec<String>,
+    /// With a token: let GETs through without it (the stream, the recordings, the sessions);
+    /// mutating routes still need it. Default false.
+    pub public_read: bool,
+}
+
+/// The hosts a server bound to `bind` answers to when none are configured: any, when bound
+/// to all interfaces (a container, a LAN server: name them with `--allowed-host` to check);
+/// else the bound address and the loopback names.
+pub fn default_allowed_hosts(bind: std::net::SocketAddr) -> Vec<String> {
+    if bind.ip().is_unspecified() {
+        return vec![super::guard::ANY_HOST.to_string()];
+    }
+    let mut hosts = vec![bind.ip().to_string()];
+    for name in ["localhost", "127.0.0.1", "::1"] {
+        if !hosts.iter().any(|h| h == name) {
+            hosts.push(name.to_string());
+        }
+    }
+    hosts
 }
 
 impl Default for ServerConfig {
@@ -71,6 +102,8 @@ impl Default for ServerConfig {
             demo: false,
             cors_origins: Vec::new(),
             data_dir: PathBuf::from(DEFAULT_DATA_DIR),
+            allowed_hosts: ["127.0.0.1", "localhost", "::1"].map(String::from).to_vec(),
+            public_read: false,
         }
     }
 }

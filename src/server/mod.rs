@@ -8,11 +8,13 @@
 //!   one JSON error shape. `presets`: the scene presets. `materials`: the named fluids. `web`:
 //!   the embedded browser viewer. `surface`: a session's frame as a surface mesh.
 //!   `recordings`: recording, the data directory and replays over REST; `replay`: the replay
-//!   runner thread.
+//!   runner thread. `listener`: the accept loop (connection cap, header deadline).
 
 pub mod config;
 pub mod cors;
 pub mod error;
+pub mod guard;
+pub mod listener;
 pub mod manager;
 pub mod materials;
 pub mod metrics;
@@ -86,12 +88,7 @@ pub fn app(state: AppState) -> Router {
         .route("/replays/{id}", patch(recordings::patch_replay))
         .route("/replays/{id}/seek", post(recordings::seek))
         .route("/openapi.json", get(openapi::serve))
-        .route("/healthz", get(routes::healthz))
-        // Only matched routes: an unknown path stays a 404 with or without the token.
-        .route_layer(axum::middleware::from_fn_with_state(
-            state.clone(),
-            routes::require_token,
-        ));
+        .route("/healthz", get(routes::healthz));
     Router::new()
         .nest("/api/v1", api)
         .route("/healthz", get(routes::healthz))
@@ -102,6 +99,11 @@ pub fn app(state: AppState) -> Router {
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
             cors::layer,
+        ))
+        // Outermost: host, origin and token are checked before anything else runs.
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            guard::layer,
         ))
         .with_state(state)
 }
@@ -127,7 +129,7 @@ pub async fn serve(
                 "recovered the unfinished recording {name}: {} frames up to its last flush",
                 report.frames
             ),
-            Err(e) => warn!("cannot recover the unfinished recording {name}: {e}"),
+            Err(e) => warn!("cannot read or recover the recording {name}, left as it is: {e}"),
         }
     }
     if config.demo {
@@ -145,9 +147,11 @@ pub async fn serve(
         // Viewers close first, so the graceful shutdown does not wait on their sockets.
         let _ = stop_tx.send(true);
     };
-    axum::serve(listener, app(state))
-        .with_graceful_shutdown(graceful)
-        .await?;
+    let connections = listener::ConnectionLimits {
+        max_connections: state.config.limits.max_connections,
+        header_timeout: std::time::Duration::from_secs(state.config.limits.header_timeout_s),
+    };
+    listener::serve(listener, app(state), connections, graceful).await?;
     for session in manager.drain() {
         routes::stop(session).await;
     }

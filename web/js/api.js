@@ -77,8 +77,13 @@ export class Api {
   stopRecording(id) { return this.request('DELETE', `/sessions/${encodeURIComponent(id)}/recording`); }
   listRecordings() { return this.request('GET', '/recordings'); }
   deleteRecording(name) { return this.request('DELETE', `/recordings/${encodeURIComponent(name)}`); }
-  /** The download URL of a recording (a plain GET: a link works, no token needed). */
-  recordingUrl(name) { return `${this.base}/recordings/${encodeURIComponent(name)}`; }
+  /** The download URL of a recording: a link cannot send a header, so the token (when the
+   * server has one) goes in the query. */
+  recordingUrl(name) {
+    const url = new URL(`${this.base}/recordings/${encodeURIComponent(name)}`);
+    if (this.token) url.searchParams.set('token', this.token);
+    return url.toString();
+  }
   createReplay(spec) { return this.request('POST', '/replays', spec); }
   seekReplay(id, target) { return this.request('POST', `/replays/${encodeURIComponent(id)}/seek`, target); }
   patchReplay(id, changes) { return this.request('PATCH', `/replays/${encodeURIComponent(id)}`, changes); }
