@@ -89,6 +89,17 @@ impl ApiError {
         Self::new(StatusCode::BAD_REQUEST, "malformed_json", message)
     }
 
+    /// 500: a task of the server's own failed (a panic in a blocking task); never the
+    /// client's mistake.
+    pub fn internal(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", message)
+    }
+
+    /// The answer for a blocking task that did not finish (it panicked or was cancelled).
+    pub fn joined(e: tokio::task::JoinError) -> Self {
+        Self::internal(format!("a server task failed: {e}"))
+    }
+
     /// Names the offending field.
     pub fn with_field(mut self, field: impl Into<String>) -> Self {
         self.field = Some(field.into());
@@ -133,9 +144,31 @@ impl From<OverrideError> for ApiError {
     }
 }
 
+/// The last component of a path, for messages to clients: the server's directories are its
+/// own business.
+fn file_part(path: &str) -> String {
+    std::path::Path::new(path)
+        .file_name()
+        .map_or_else(|| path.to_string(), |n| n.to_string_lossy().into_owned())
+}
+
 impl From<RecordError> for ApiError {
     fn from(e: RecordError) -> Self {
-        let message = e.to_string();
+        let message = match &e {
+            RecordError::NotARecording { path, why } => {
+                format!(
+                    "{} is not a pbf-server MCAP recording: {why}",
+                    file_part(path)
+                )
+            }
+            RecordError::Io { path, source } => {
+                format!("i/o error on {}: {source}", file_part(path))
+            }
+            RecordError::Corrupt { path, why } => {
+                format!("{} is damaged: {why}", file_part(path))
+            }
+            other => other.to_string(),
+        };
         match e {
             RecordError::InvalidName { .. } => {
                 ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_name", message)
@@ -145,7 +178,13 @@ impl From<RecordError> for ApiError {
                 ApiError::new(StatusCode::CONFLICT, "name_taken", message).with_field("name")
             }
             RecordError::NotFound(_) => ApiError::new(StatusCode::NOT_FOUND, "not_found", message),
-            RecordError::NotARecording { .. } | RecordError::Malformed { .. } => {
+            // Deleted between the check and the open (a concurrent DELETE).
+            RecordError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+                ApiError::new(StatusCode::NOT_FOUND, "not_found", message)
+            }
+            RecordError::NotARecording { .. }
+            | RecordError::Malformed { .. }
+            | RecordError::Corrupt { .. } => {
                 ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "not_a_recording", message)
                     .with_field("recording")
             }

@@ -1,14 +1,14 @@
 //! The session manager: sessions by id, and the limits on how many and how large.
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, RwLock};
 
 use super::config::ServerLimits;
 use super::error::ApiError;
 use super::metrics::Metrics;
 use super::replay::{self, ReplayOptions};
-use super::session::{RunOptions, Session, SessionKind};
+use super::session::{Command, RunOptions, Session, SessionKind, Snapshot};
 use crate::sim::{Limits, Scene, SimParams};
 
 /// Every live session, with the limits that bound them.
@@ -19,6 +19,9 @@ pub struct SessionManager {
     pub limits: ServerLimits,
     /// The server's counters, handed to every runner.
     pub metrics: Arc<Metrics>,
+    /// Replays being opened (counted against `max_replays` before they are in the table, so
+    /// that concurrent requests cannot all pass the check).
+    replays_opening: AtomicUsize,
 }
 
 impl SessionManager {
@@ -29,7 +32,20 @@ impl SessionManager {
             next_id: AtomicU64::new(1),
             limits,
             metrics: Arc::new(Metrics::default()),
+            replays_opening: AtomicUsize::new(0),
         }
+    }
+
+    /// The particles left of `max_total_particles` once the live sessions other than
+    /// `except` have what they reserved (what each can grow to), and the per-session cap.
+    fn room(&self, sessions: &BTreeMap<String, Arc<Session>>, except: Option<&str>) -> usize {
+        let in_use: usize = sessions
+            .values()
+            .filter(|s| s.kind == SessionKind::Live && Some(s.id.as_str()) != except)
+            .map(|s| s.reserved.load(Ordering::SeqCst))
+            .fold(0, usize::saturating_add);
+        let room = self.limits.max_total_particles.saturating_sub(in_use);
+        self.limits.max_particles_per_session.min(room)
     }
 
     /// Starts a session, or refuses it with 429 when a limit would be passed.
@@ -63,13 +79,8 @@ impl SessionManager {
             ))
             .with_field("sessions"));
         }
-        let in_use: usize = sessions
-            .values()
-            .filter(|s| s.kind == SessionKind::Live)
-            .map(|s| s.snapshot().particles)
-            .sum();
-        let room = self.limits.max_total_particles.saturating_sub(in_use);
-        let cap = self.limits.max_particles_per_session.min(room);
+        // What the session may grow to counts (an emitter pours later), not what it holds.
+        let cap = self.room(&sessions, None);
         let id = format!("s{}", self.next_id.fetch_add(1, Ordering::Relaxed));
         let session = Session::start(
             id.clone(),
@@ -92,26 +103,66 @@ impl SessionManager {
         path: &std::path::Path,
         options: ReplayOptions,
     ) -> Result<Arc<Session>, ApiError> {
-        let replays = self
-            .all()
-            .iter()
-            .filter(|s| s.kind == SessionKind::Replay)
-            .count();
-        if replays >= self.limits.max_replays {
-            return Err(ApiError::limit(format!(
-                "{} replays are running, the limit (--max-replays)",
-                self.limits.max_replays
-            ))
-            .with_field("replays"));
+        {
+            // Checked and counted under the table's lock: replays being opened count too.
+            let sessions = self.sessions.write().unwrap_or_else(|p| p.into_inner());
+            let replays = sessions
+                .values()
+                .filter(|s| s.kind == SessionKind::Replay)
+                .count()
+                + self.replays_opening.load(Ordering::SeqCst);
+            if replays >= self.limits.max_replays {
+                return Err(ApiError::limit(format!(
+                    "{} replays are running, the limit (--max-replays)",
+                    self.limits.max_replays
+                ))
+                .with_field("replays"));
+            }
+            self.replays_opening.fetch_add(1, Ordering::SeqCst);
         }
         let id = format!("s{}", self.next_id.fetch_add(1, Ordering::Relaxed));
         // Opening may read the whole file: not under the table's lock.
-        let session = replay::start(id.clone(), name, path, options)?;
-        self.sessions
-            .write()
-            .unwrap_or_else(|p| p.into_inner())
-            .insert(id, session.clone());
+        let started = replay::start(id.clone(), name, path, options);
+        let mut sessions = self.sessions.write().unwrap_or_else(|p| p.into_inner());
+        self.replays_opening.fetch_sub(1, Ordering::SeqCst);
+        let session = started?;
+        sessions.insert(id, session.clone());
         Ok(session)
+    }
+
+    /// Resets a live session, from its own scene or `replacement`, within the particles left
+    /// for it (the others' reservations held while it rebuilds, so a concurrent create cannot
+    /// take them). Waits for the runner: call off the async workers.
+    pub fn reset(
+        &self,
+        session: &Session,
+        replacement: Option<(Scene, SimParams)>,
+    ) -> Result<Snapshot, ApiError> {
+        let sessions = self.sessions.write().unwrap_or_else(|p| p.into_inner());
+        let limits = if session.kind == SessionKind::Live {
+            Limits {
+                max_particles: self.room(&sessions, Some(&session.id)),
+            }
+        } else {
+            Limits::default()
+        };
+        let reserved = replacement
+            .as_ref()
+            .map(|(scene, params)| scene.max_particle_count(params.particle_spacing));
+        let (reply, answer) = tokio::sync::oneshot::channel();
+        session
+            .commands
+            .send(Command::Reset(replacement, limits, reply))
+            .map_err(|_| ApiError::conflict("the session has stopped"))?;
+        let mut snapshot = answer
+            .blocking_recv()
+            .map_err(|_| ApiError::conflict("the session has stopped"))??;
+        session.decorate(&mut snapshot);
+        if let (Some(reserved), SessionKind::Live) = (reserved, session.kind) {
+            session.reserved.store(reserved, Ordering::SeqCst);
+        }
+        drop(sessions);
+        Ok(snapshot)
     }
 
     /// The session with that id.

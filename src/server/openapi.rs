@@ -31,7 +31,7 @@
 use std::sync::OnceLock;
 
 use axum::Json;
-use serde_json::{Map, Value};
+use serde_json::{json, Map, Value};
 use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, Schema, Type};
 use utoipa::openapi::security::{ApiKey, ApiKeyValue, HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::openapi::{Ref, RefOr};
@@ -57,8 +57,10 @@ const SCENE_SCHEMA: &str = include_str!("../../proto/scene.schema.json");
                        REST, watch its particles over a WebSocket (proto/PROTOCOL.md). Every \
                        error the API answers is an `ErrorBody` (the framework's own rejections \
                        of a malformed WebSocket upgrade are plain text). The `bearer` security \
-                       applies only when the server runs with `--token`; reads (GET) never \
-                       need it.",
+                       applies only when the server runs with `--token`; reads need it too \
+                       unless the server runs with `--public-read`; the health check and this \
+                       document never do. Every route refuses a host not in `--allowed-host` \
+                       and a cross-site origin not in `--cors-origin` (403).",
         license(name = "MIT OR Apache-2.0")
     ),
     paths(
@@ -114,8 +116,9 @@ impl Modify for Security {
                 HttpBuilder::new()
                     .scheme(HttpAuthScheme::Bearer)
                     .description(Some(
-                        "`Authorization: Bearer <token>`, required by every mutating route and \
-                         the stream when the server runs with `--token` (`PBF_TOKEN`)",
+                        "`Authorization: Bearer <token>`, required by every route but the \
+                         health check and this document when the server runs with `--token` \
+                         (`PBF_TOKEN`); with `--public-read`, by the mutating routes only",
                     ))
                     .build(),
             ),
@@ -124,8 +127,8 @@ impl Modify for Security {
             "token_query",
             SecurityScheme::ApiKey(ApiKey::Query(ApiKeyValue::with_description(
                 "token",
-                "the same token as `?token=`, on the stream only (browsers cannot set headers \
-                 on a WebSocket)",
+                "the same token as `?token=`, on GET routes (a WebSocket or a download link \
+                 cannot set headers)",
             ))),
         );
     }
@@ -147,17 +150,54 @@ pub fn document() -> Value {
     // is required (utoipa marks a body required unless its type is an `Option`, and an
     // `Option` would document a JSON `null`, which is refused).
     let paths = doc.get_mut("paths").and_then(Value::as_object_mut);
-    for item in paths.into_iter().flat_map(|p| p.values_mut()) {
-        for body in item
-            .as_object_mut()
-            .into_iter()
-            .flat_map(|o| o.values_mut())
-            .filter_map(|o| o.get_mut("requestBody"))
-        {
-            body["required"] = Value::Bool(false);
+    for (path, item) in paths.into_iter().flat_map(|p| p.iter_mut()) {
+        let open = OPEN_PATHS.contains(&path.as_str());
+        for (method, operation) in item.as_object_mut().into_iter().flat_map(|o| o.iter_mut()) {
+            guarded(operation, method == "get", open);
         }
     }
     doc
+}
+
+/// The routes that never need the token.
+const OPEN_PATHS: [&str; 3] = ["/healthz", "/api/v1/healthz", "/api/v1/openapi.json"];
+
+/// What the guard (`guard.rs`) and the body reader (`routes::JsonBody`) add to every
+/// operation, written once here instead of on every handler: 403 for a host or an origin
+/// that is not allowed; security and 401 on every route but the open ones (GETs may give
+/// the token as `?token=`); 415 for a body that is not declared JSON. A body is never
+/// required: an empty one is `{}` (utoipa marks a body required unless its type is an
+/// `Option`, and an `Option` would document a JSON `null`, which is refused).
+fn guarded(operation: &mut Value, get: bool, open: bool) {
+    let error = |description: &str| {
+        json!({"description": description,
+               "content": {"application/json": {"schema":
+                   {"$ref": "#/components/schemas/ErrorBody"}}}})
+    };
+    let responses = &mut operation["responses"];
+    responses["403"] = error(
+        "The request names a host that is not one of `--allowed-host` \
+         (`host_not_allowed`), or comes from a page of another origin than the server's own \
+         and `--cors-origin` (`origin_not_allowed`)",
+    );
+    if !open {
+        responses["401"] = error(
+            "The server runs with `--token` and the request did not carry it \
+             (`unauthorized`): `Authorization: Bearer <token>`, or `?token=` on a GET",
+        );
+        let mut security = vec![json!({}), json!({"bearer": []})];
+        if get {
+            security.push(json!({"token_query": []}));
+        }
+        operation["security"] = Value::Array(security);
+    }
+    if let Some(body) = operation.get_mut("requestBody") {
+        body["required"] = Value::Bool(false);
+        operation["responses"]["415"] = error(
+            "A body came without `Content-Type: application/json` \
+             (`unsupported_media_type`)",
+        );
+    }
 }
 
 /// `GET /api/v1/openapi.json`: the [`document`], built once.
@@ -324,7 +364,8 @@ pub(crate) mod sim {
         },
     }
 
-    /// Statistics of the state after a step.
+    /// Statistics of the state after a step. A figure that is not a finite number (in a
+    /// world that diverged) is `null`, as JSON has no NaN or infinity.
     #[derive(Serialize, ToSchema)]
     pub(crate) struct StepStats {
         /// Steps taken so far.
@@ -334,27 +375,27 @@ pub(crate) mod sim {
         /// Particles in the world.
         particles: usize,
         /// Mean over particles of the compression max(rho / rest_density - 1, 0), a fraction.
-        mean_compression: f64,
+        mean_compression: Option<f64>,
         /// Largest compression of any particle, a fraction.
-        max_compression: f64,
+        max_compression: Option<f64>,
         /// Mean signed density error rho / rest_density - 1 (negative at free surfaces), a
         /// fraction.
-        mean_density_error: f64,
+        mean_density_error: Option<f64>,
         /// Kinetic energy, joules.
-        kinetic_energy: f64,
+        kinetic_energy: Option<f64>,
         /// Largest particle speed, m/s.
-        max_speed: f64,
+        max_speed: Option<f64>,
         /// Particles outside the container or with a non-finite position. Always 0 unless
         /// diverged.
         outside: usize,
         /// Mean neighbours per particle in the last sub-step.
-        mean_neighbours: f64,
+        mean_neighbours: Option<f64>,
         /// Conjugate-gradient iterations of the viscosity solve, summed over the step's
         /// sub-steps (0 when `viscosity` is 0).
         viscosity_iterations: u32,
         /// Largest relative residual the viscosity solve ended a sub-step with (0 when
         /// `viscosity` is 0).
-        viscosity_residual: f64,
+        viscosity_residual: Option<f64>,
         /// Time per stage of this step, ms.
         stage_ms: StageTimes,
         /// Running or diverged.
@@ -376,8 +417,11 @@ pub(crate) mod sim {
                    at most 10 times a second and `state` and `params` messages as they change; \
                    it closes with a close frame when the session is deleted or the server stops. \
                    Messages are specified in proto/PROTOCOL.md. The checks run in this order: \
-                   the upgrade headers (400, 426, plain text from the framework), the token \
-                   (401), the session (404), the encoding (422), the viewer limit (429).",
+                   the host and the origin (403), the token (401), the upgrade headers (400, \
+                   426, plain text from the framework), the session (404), the encoding (422), \
+                   the viewer limit (429). A viewer that takes no message for 10 s, or sends \
+                   nothing (not even a pong to the stream's pings, every 15 s) for 45 s, is \
+                   dropped; messages from viewers are limited to 4 KiB.",
     params(
         ("id" = String, Path, description = "Session id", example = "s1"),
         ("encoding" = inline(Option<EncodingName>), Query,
@@ -388,7 +432,6 @@ pub(crate) mod sim {
                            or none leaves it out",
             example = "1")
     ),
-    security((), ("bearer" = []), ("token_query" = [])),
     responses(
         (status = 101, description = "Switching Protocols: the WebSocket is open",
             headers(("Sec-WebSocket-Protocol" = String,
@@ -398,9 +441,6 @@ pub(crate) mod sim {
                                       header) or an unreadable query string: plain text from \
                                       the framework, not an ErrorBody",
             body = String, content_type = "text/plain"),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came in the Authorization header or `?token=`",
-            body = ErrorBody),
         (status = 404, description = "No session with that id", body = ErrorBody),
         (status = 422, description = "`encoding` is neither `f32` nor `q16` (field `encoding`)",
             body = ErrorBody),

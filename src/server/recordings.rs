@@ -311,7 +311,17 @@ pub(crate) async fn start_on(
             None => names::generated(&id, start.started, |n| dir.join(n).exists()),
         };
         let path = dir.join(&name);
-        Recorder::create(&path, &name, start, plan.options).map(|r| (r, path))
+        match Recorder::create(&path, &name, start, plan.options) {
+            Ok(recorder) => Ok((recorder, path)),
+            // Someone else's file: never touched.
+            Err(e @ record::RecordError::Exists(_)) => Err(e),
+            Err(e) => {
+                // Created, then the first write failed (a full disk): the empty file would
+                // hold the name and make the retry a 409.
+                let _ = std::fs::remove_file(&path);
+                Err(e)
+            }
+        }
     })
     .await
     .map_err(|_| ApiError::conflict("the recording could not be started"))??;
@@ -343,12 +353,9 @@ pub(crate) async fn start_on(
                    finishes the file.",
     params(("id" = String, Path, description = "Session id", example = "s1")),
     request_body(content = StartRecording, description = "Name, every, speed; all optional"),
-    security((), ("bearer" = [])),
     responses(
         (status = 201, description = "Recording; `recording` shows its progress", body = Snapshot),
         (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session records already or is a replay \
                                       (`invalid_transition`), or a recording of that name \
@@ -383,11 +390,8 @@ pub async fn start(
     description = "Writes what is queued, then the summary and the index; the session goes on. \
                    Answers when the file is finished.",
     params(("id" = String, Path, description = "Session id", example = "s1")),
-    security((), ("bearer" = [])),
     responses(
         (status = 200, description = "Stopped; `recording` shows the finished file", body = Snapshot),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session is not recording (`invalid_transition`)",
             body = ErrorBody)
@@ -462,6 +466,12 @@ pub async fn list(State(state): State<AppState>) -> Result<Json<Vec<RecordingLis
 fn recording_path(state: &AppState, name: &str) -> Result<(String, PathBuf), ApiError> {
     let file = names::file_name(name)?;
     let path = catalog::path_of(&state.config.data_dir, &file)?;
+    // A link could point anywhere on the server's disk: only plain files of the data
+    // directory are recordings.
+    let plain = std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_file());
+    if !plain {
+        return Err(record::RecordError::NotFound(file).into());
+    }
     Ok((file, path))
 }
 
@@ -535,11 +545,8 @@ pub async fn download(
     summary = "Delete a recording",
     description = "Removes the file. A replay playing it goes on (it holds the file open).",
     params(("name" = String, Path, description = "Recording name", example = "honey.mcap")),
-    security((), ("bearer" = [])),
     responses(
         (status = 204, description = "Deleted"),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No recording of that name (`not_found`)", body = ErrorBody),
         (status = 409, description = "A session is recording into it (`invalid_transition`)",
             body = ErrorBody),
@@ -580,13 +587,10 @@ pub async fn delete(
                    loop through `/api/v1/replays/{id}`. Frames come at the recorded simulated \
                    times, scaled by the speed. `DELETE /api/v1/sessions/{id}` ends it.",
     request_body(content = CreateReplay, description = "The recording, speed, loop, paused"),
-    security((), ("bearer" = [])),
     responses(
         (status = 201, description = "The replay, on its first frame", body = Snapshot,
             headers(("Location" = String, description = "`/api/v1/sessions/{id}`"))),
         (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No recording of that name (`not_found`)", body = ErrorBody),
         (status = 413, description = "The body is larger than `--max-body-bytes` \
                                       (`body_too_large`)", body = ErrorBody),
@@ -640,12 +644,9 @@ pub async fn create_replay(
                    index; an unfinished one reads from its start.",
     params(("id" = String, Path, description = "Replay session id", example = "s2")),
     request_body(content = SeekReplay, description = "`{\"step\": n}` or `{\"time\": s}`"),
-    security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The replay on the frame found", body = Snapshot),
         (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session is live, not a replay \
                                       (`invalid_transition`)", body = ErrorBody),
@@ -689,12 +690,9 @@ pub async fn seek(
     description = "Either or both; the new speed applies from the frame shown now.",
     params(("id" = String, Path, description = "Replay session id", example = "s2")),
     request_body(content = PatchReplay, description = "`speed` and/or `loop`"),
-    security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The replay with its new settings", body = Snapshot),
         (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session is live, not a replay \
                                       (`invalid_transition`)", body = ErrorBody),

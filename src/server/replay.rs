@@ -95,6 +95,7 @@ pub fn start(
         kind: SessionKind::Replay,
         recording: None,
         replay: None,
+        batch: None,
     }));
     let (commands, inbox) = mpsc::channel();
     let frames = Arc::new(Frames::new());
@@ -141,6 +142,7 @@ pub fn start(
         recording: Arc::new(Mutex::new(None)),
         replay: Some(view),
         thread: Mutex::new(Some(thread)),
+        reserved: AtomicUsize::new(0),
     }))
 }
 
@@ -421,7 +423,7 @@ impl ReplayRunner {
                 };
                 (reply, outcome)
             }
-            Command::Reset(replacement, reply) => {
+            Command::Reset(replacement, _, reply) => {
                 let outcome = if replacement.is_some() {
                     Err(ApiError::conflict(
                         "a replay plays its recorded scene and parameters; reset takes no body",

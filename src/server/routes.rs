@@ -25,6 +25,20 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
+        // A body must say it is JSON: a browser page of another site can send text/plain
+        // without asking the server first (a "simple" request), never application/json.
+        let declared_json = req
+            .headers()
+            .get(header::CONTENT_TYPE)
+            .and_then(|v| v.to_str().ok())
+            .map(|v| {
+                v.split(';')
+                    .next()
+                    .unwrap_or_default()
+                    .trim()
+                    .to_ascii_lowercase()
+            })
+            .is_some_and(|t| t == "application/json" || t.ends_with("+json"));
         let bytes = axum::body::Bytes::from_request(req, state)
             .await
             .map_err(|e| {
@@ -38,18 +52,58 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
                     ApiError::bad_json(e.body_text())
                 }
             })?;
-        let bytes = if bytes.is_empty() {
-            &b"{}"[..]
-        } else {
-            &bytes[..]
-        };
-        parse(bytes).map(JsonBody)
+        if bytes.is_empty() {
+            return parse(b"{}").map(JsonBody);
+        }
+        if !declared_json {
+            return Err(ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported_media_type",
+                "a request body must be JSON with Content-Type: application/json",
+            ));
+        }
+        parse(&bytes).map(JsonBody)
+    }
+}
+
+/// `8262.0` as `8262`: JSON Schema calls a number with no fraction an integer, and clients
+/// (JavaScript's, Python's `json` of a float) send one so; serde would refuse it for an
+/// integer field. Floats are read from integers anyway, so nothing else changes.
+fn integral_floats_as_integers(value: Value) -> Value {
+    match value {
+        Value::Number(n) if n.is_f64() => {
+            let f = n.as_f64().unwrap_or(f64::NAN);
+            // Below 2^53 every integer is exact in an f64.
+            if f.fract() == 0.0 && f.abs() < 9_007_199_254_740_992.0 {
+                Value::from(f as i64)
+            } else {
+                Value::Number(n)
+            }
+        }
+        Value::Array(items) => {
+            Value::Array(items.into_iter().map(integral_floats_as_integers).collect())
+        }
+        Value::Object(map) => Value::Object(
+            map.into_iter()
+                .map(|(k, v)| (k, integral_floats_as_integers(v)))
+                .collect(),
+        ),
+        other => other,
     }
 }
 
 fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     let value: Value =
         serde_json::from_slice(bytes).map_err(|e| ApiError::bad_json(format!("not JSON: {e}")))?;
+    let value = integral_floats_as_integers(value);
+    // serde reads a struct from an array too (its fields in order): every body is an object.
+    if !value.is_object() {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_body",
+            "the body must be a JSON object",
+        ));
+    }
     // The path tells which field was wrong even when serde's message does not name it (an
     // unknown enum variant names only the value).
     serde_path_to_error::deserialize(value).map_err(|e| {
@@ -75,8 +129,10 @@ pub struct CreateSession {
     #[serde(default)]
     #[schema(schema_with = super::openapi::scene_spec)]
     pub scene: Option<Value>,
-    /// Particle count for a preset.
+    /// Particle count for a preset, [1, 100000000] (the server's `--max-particles` bounds it
+    /// further).
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 100_000_000)]
     pub particles: Option<usize>,
     /// Any subset of the parameters, over the preset's (Table 1 for an inline scene),
     /// optionally with `material` (applied first; the other fields override it).
@@ -106,8 +162,9 @@ pub struct ResetSession {
     #[serde(default)]
     #[schema(schema_with = super::openapi::scene_spec)]
     pub scene: Option<Value>,
-    /// Particle count for a preset.
+    /// Particle count for a preset, [1, 100000000].
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 100_000_000)]
     pub particles: Option<usize>,
     /// Parameters over the new scene's (or the session's current ones), optionally with
     /// `material` (applied first; the other fields override it).
@@ -204,39 +261,6 @@ fn resolve_scene(
     }
 }
 
-/// Middleware on the API's routes: refuses a mutating request (any method but GET, HEAD and
-/// OPTIONS) that lacks the configured `--token`, before its body is read, so a client without
-/// the token hears that first rather than what is wrong with its JSON. The stream, a GET,
-/// checks its own token, which browsers can only give as `?token=`.
-pub(crate) async fn require_token(
-    State(state): State<AppState>,
-    request: Request,
-    next: axum::middleware::Next,
-) -> Response {
-    let reads = matches!(
-        *request.method(),
-        axum::http::Method::GET | axum::http::Method::HEAD | axum::http::Method::OPTIONS
-    );
-    let Some(token) = state.config.token.as_deref().filter(|_| !reads) else {
-        return next.run(request).await;
-    };
-    let given = request
-        .headers()
-        .get(header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "));
-    if given == Some(token) {
-        next.run(request).await
-    } else {
-        ApiError::new(
-            StatusCode::UNAUTHORIZED,
-            "unauthorized",
-            "this server requires Authorization: Bearer <token>",
-        )
-        .into_response()
-    }
-}
-
 /// `POST /api/v1/sessions`.
 #[utoipa::path(
     post,
@@ -247,13 +271,10 @@ pub(crate) async fn require_token(
                    parameters over the preset's (Table 1 for an inline scene), and starts \
                    stepping it. An empty body is `{}`: a honey_drop session at realtime pace.",
     request_body(content = CreateSession, description = "The session to create"),
-    security((), ("bearer" = [])),
     responses(
         (status = 201, description = "Created and running", body = Snapshot,
             headers(("Location" = String, description = "`/api/v1/sessions/{id}`"))),
         (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 409, description = "The world could not be built: its builder task failed \
                                       (`invalid_transition`)", body = ErrorBody),
         (status = 413, description = "The body is larger than `--max-body-bytes` \
@@ -277,11 +298,6 @@ pub async fn create(
     State(state): State<AppState>,
     JsonBody(body): JsonBody<CreateSession>,
 ) -> Result<Response, ApiError> {
-    let (scene, base) = resolve_scene(body.scene.as_ref(), body.particles)?;
-    let params = match &body.params {
-        Some(overrides) => overrides::apply(&base, overrides)?,
-        None => base,
-    };
     let publish_every = check_publish_every(body.publish_every.unwrap_or(1))?;
     let options = RunOptions {
         pace: body.pace,
@@ -300,11 +316,18 @@ pub async fn create(
         })?;
     let manager = state.manager.clone();
     let paused = plan.is_some();
-    // Building a world fills its blocks: off the async workers.
-    let session =
-        tokio::task::spawn_blocking(move || manager.create_with(scene, params, options, paused))
-            .await
-            .map_err(|_| ApiError::conflict("the session could not be built"))??;
+    // Resolving the scene and building its world fill blocks: off the async workers.
+    let (scene, particles, overrides) = (body.scene, body.particles, body.params);
+    let session = tokio::task::spawn_blocking(move || {
+        let (scene, base) = resolve_scene(scene.as_ref(), particles)?;
+        let params = match &overrides {
+            Some(overrides) => overrides::apply(&base, overrides)?,
+            None => base,
+        };
+        manager.create_with(scene, params, options, paused)
+    })
+    .await
+    .map_err(ApiError::joined)??;
     let snapshot = match plan {
         None => session.snapshot(),
         // Paused at step 0 until the recording is in place, so step 0 is its first frame.
@@ -369,11 +392,8 @@ pub async fn get(
     summary = "Delete a session",
     description = "Stops its runner; its viewers get a close frame.",
     params(("id" = String, Path, description = "Session id", example = "s1")),
-    security((), ("bearer" = [])),
     responses(
         (status = 204, description = "Deleted"),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
     )
 )]
@@ -407,12 +427,9 @@ pub async fn stop(session: Arc<Session>) {
         description = "Any subset of the parameters, optionally with `material` (its density \
                        and viscosity first, the other fields over them); `{}` or an empty \
                        body changes nothing"),
-    security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The session with its new parameters", body = Snapshot),
         (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session's runner has stopped (`invalid_transition`)",
             body = ErrorBody),
@@ -462,12 +479,9 @@ pub async fn patch_params(
                    finishes a running session.",
     params(("id" = String, Path, description = "Session id", example = "s1")),
     request_body(content = SetOptions, description = "The options to change"),
-    security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The session with its new options", body = Snapshot),
         (status = 400, description = "The body is not JSON (`bad_json`)", body = ErrorBody),
-        (status = 401, description = "A token is required and the right one did not come \
-                                      (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session's runner has stopped (`invalid_transition`)",
             body = ErrorBody),
@@ -504,11 +518,8 @@ pub async fn set_options(
     summary = "Pause a session",
     description = "A running session stops stepping until resumed (or stepped by hand). The body, if any, is ignored.",
     params(("id" = String, Path, description = "Session id", example = "s1")),
-    security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The paused session", body = Snapshot),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session is not running (`invalid_transition`)", body = ErrorBody)
     )
@@ -529,11 +540,8 @@ pub async fn pause(
     summary = "Resume a session",
     description = "A paused session steps again; realtime pace restarts its clock. The body, if any, is ignored.",
     params(("id" = String, Path, description = "Session id", example = "s1")),
-    security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The running session", body = Snapshot),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session is not paused (`invalid_transition`)", body = ErrorBody)
     )
@@ -553,18 +561,23 @@ pub async fn resume(
     tag = "sessions",
     summary = "Step a paused session",
     description = "Exactly `count` steps, now, after which the session is still paused (or \
-                   failed, when the world diverged). An empty body is one step.",
+                   failed, when the world diverged). An empty body is one step. The steps run \
+                   one at a time with every other command served between them (a PATCH, a \
+                   pause, a delete takes effect after the current step). The answer comes when \
+                   the batch is done (200), or after 2 s with the batch going on (202): its \
+                   progress is the session's `batch` (`count`, `steps_left`; null when done). \
+                   Resume, reset or delete end a batch early.",
     params(("id" = String, Path, description = "Session id", example = "s1")),
     request_body(content = StepSession, description = "How many steps"),
-    security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The session after the steps", body = Snapshot),
+        (status = 202, description = "The session 2 s into a batch that goes on: `batch` says \
+                                      how far it is", body = Snapshot),
         (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
-        (status = 409, description = "The session is not paused, or its runner has stopped \
-                                      (`invalid_transition`)", body = ErrorBody),
+        (status = 409, description = "The session is not paused, a batch is running already, \
+                                      or its runner has stopped (`invalid_transition`)",
+            body = ErrorBody),
         (status = 413, description = "The body is larger than `--max-body-bytes` \
                                       (`body_too_large`)", body = ErrorBody),
         (status = 422, description = "`count` is out of [1, 10000] (`invalid_parameter`) or \
@@ -576,7 +589,7 @@ pub async fn step(
     State(state): State<AppState>,
     Path(id): Path<String>,
     JsonBody(body): JsonBody<StepSession>,
-) -> Result<Json<Snapshot>, ApiError> {
+) -> Result<(StatusCode, Json<Snapshot>), ApiError> {
     if !(1..=MAX_STEP_COUNT).contains(&body.count) {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -589,11 +602,15 @@ pub async fn step(
         .with_field("count"));
     }
     let session = state.manager.get(&id)?;
-    Ok(Json(
-        session
-            .ask(|reply| Command::Step(body.count, reply))
-            .await?,
-    ))
+    let snapshot = session
+        .ask(|reply| Command::Step(body.count, reply))
+        .await?;
+    let status = if snapshot.batch.is_some() {
+        StatusCode::ACCEPTED
+    } else {
+        StatusCode::OK
+    };
+    Ok((status, Json(snapshot)))
 }
 
 /// `POST /api/v1/sessions/{id}/reset`, optionally with a new scene and params.
@@ -608,12 +625,9 @@ pub async fn step(
     params(("id" = String, Path, description = "Session id", example = "s1")),
     request_body(content = ResetSession,
         description = "A new scene and/or parameters; empty for the session's own"),
-    security((), ("bearer" = [])),
     responses(
         (status = 200, description = "The rebuilt session", body = Snapshot),
         (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
-        (status = 401, description = "The server requires a token and none (or a wrong one) \
-                                      came (`unauthorized`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session's runner has stopped (`invalid_transition`)",
             body = ErrorBody),
@@ -643,30 +657,38 @@ pub async fn reset(
         )
         .with_field("particles"));
     }
-    let replacement = if body.scene.is_some() || body.params.is_some() {
-        let (scene, base) = match &body.scene {
-            Some(spec) => resolve_scene(Some(spec), body.particles)?,
-            None => (
-                session
-                    .scene
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .clone(),
-                session.snapshot().params,
-            ),
+    let manager = state.manager.clone();
+    let runner = session.clone();
+    // Resolving the scene and rebuilding the world: off the async workers (the runner
+    // builds it; this thread waits for its answer).
+    let (snapshot, new_scene) = tokio::task::spawn_blocking(move || {
+        let replacement = if body.scene.is_some() || body.params.is_some() {
+            let (scene, base) = match &body.scene {
+                Some(spec) => resolve_scene(Some(spec), body.particles)?,
+                None => (
+                    runner
+                        .scene
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .clone(),
+                    runner.snapshot().params,
+                ),
+            };
+            let params = match &body.params {
+                Some(overrides) => overrides::apply(&base, overrides)?,
+                None => base,
+            };
+            Some((scene, params))
+        } else {
+            None
         };
-        let params = match &body.params {
-            Some(overrides) => overrides::apply(&base, overrides)?,
-            None => base,
-        };
-        Some((scene, params))
-    } else {
-        None
-    };
-    let new_scene = replacement.as_ref().map(|(scene, _)| scene.clone());
-    let snapshot = session
-        .ask(|reply| Command::Reset(replacement, reply))
-        .await?;
+        let new_scene = replacement.as_ref().map(|(scene, _)| scene.clone());
+        manager
+            .reset(&runner, replacement)
+            .map(|snapshot| (snapshot, new_scene))
+    })
+    .await
+    .map_err(ApiError::joined)??;
     // The runner accepted it: new viewers' hello shows the new container.
     if let Some(scene) = new_scene {
         *session.scene.lock().unwrap_or_else(|p| p.into_inner()) = scene;

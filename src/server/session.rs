@@ -105,6 +105,30 @@ pub struct Snapshot {
     pub recording: Option<RecordingView>,
     /// Where the replay is: its recording, position, range, speed and loop (replays only).
     pub replay: Option<ReplayView>,
+    /// The step batch in progress (`POST /step` answers 202 while it goes on); null when none.
+    pub batch: Option<BatchProgress>,
+}
+
+/// Where a step batch is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, ToSchema)]
+pub struct BatchProgress {
+    /// Steps the batch was asked for.
+    pub count: u64,
+    /// Steps it has left.
+    pub steps_left: u64,
+}
+
+/// How long `POST /step` waits for its batch before it answers 202 and lets the batch go on,
+/// its progress in the session's `batch`.
+pub const BATCH_REPLY_AFTER: Duration = Duration::from_secs(2);
+
+/// A step batch in progress on a runner.
+struct Batch {
+    count: u64,
+    left: u64,
+    /// Who waits for it, until it ends or [`BATCH_REPLY_AFTER`] has passed.
+    reply: Option<Reply>,
+    started: Instant,
 }
 
 /// A change the stream tells every viewer about.
@@ -122,7 +146,9 @@ pub(crate) enum Command {
     Pause(Reply),
     Resume(Reply),
     Step(u64, Reply),
-    Reset(Option<(Scene, SimParams)>, Reply),
+    /// Rebuild at step 0 (from this scene and these params, or the session's own), within
+    /// these limits (the room the manager found for it).
+    Reset(Option<(Scene, SimParams)>, Limits, Reply),
     SetOptions(RunOptions, Reply),
     StartRecording(Box<Recorder>, Reply),
     StopRecording(Reply),
@@ -257,6 +283,9 @@ pub struct Session {
     pub(crate) replay: Option<Arc<Mutex<ReplayView>>>,
     pub(crate) commands: mpsc::Sender<Command>,
     pub(crate) thread: Mutex<Option<JoinHandle<()>>>,
+    /// The most particles the session can hold (its blocks plus its emitters' caps): what it
+    /// counts against `--max-total-particles`, since an emitter grows it later. 0 for replays.
+    pub(crate) reserved: AtomicUsize,
 }
 
 impl Session {
@@ -271,6 +300,7 @@ impl Session {
         paused: bool,
     ) -> Result<Arc<Session>, ApiError> {
         let world = World::new(scene.clone(), params.clone(), &limits)?;
+        let reserved = scene.max_particle_count(params.particle_spacing);
         let state = if paused {
             SessionState::Paused
         } else {
@@ -293,6 +323,7 @@ impl Session {
             kind: SessionKind::Live,
             recording: None,
             replay: None,
+            batch: None,
         }));
         let recording: RecordingCell = Arc::new(Mutex::new(None));
         let (commands, inbox) = mpsc::channel();
@@ -312,6 +343,7 @@ impl Session {
             metrics,
             recorder: None,
             recording: recording.clone(),
+            batch: None,
         };
         let thread = std::thread::Builder::new()
             .name(format!("session-{id}"))
@@ -336,6 +368,7 @@ impl Session {
             recording,
             replay: None,
             thread: Mutex::new(Some(thread)),
+            reserved: AtomicUsize::new(reserved),
         }))
     }
 
@@ -346,7 +379,7 @@ impl Session {
         s
     }
 
-    fn decorate(&self, s: &mut Snapshot) {
+    pub(crate) fn decorate(&self, s: &mut Snapshot) {
         s.viewers = self.viewers.load(Ordering::Relaxed);
         s.kind = self.kind;
         s.recording = lock(&self.recording)
@@ -418,6 +451,9 @@ struct Runner {
     metrics: Arc<Metrics>,
     recorder: Option<Recorder>,
     recording: RecordingCell,
+    /// A step batch in progress (`POST /step`). It is stepped one step per turn of the loop,
+    /// so commands are served between its steps.
+    batch: Option<Batch>,
 }
 
 impl Runner {
@@ -428,7 +464,12 @@ impl Runner {
         loop {
             let stepping = self.state == SessionState::Running;
             // Take every waiting command; block only when there is nothing to step.
-            let next = if stepping {
+            let next = if self.batch.is_some() {
+                // A batch steps as fast as it computes, a command between any two steps.
+                inbox
+                    .try_recv()
+                    .map_err(|e| e == mpsc::TryRecvError::Disconnected)
+            } else if stepping {
                 match self.options.pace {
                     Pace::Max => inbox
                         .try_recv()
@@ -454,6 +495,10 @@ impl Runner {
                     continue;
                 }
                 Err(false) => {}
+            }
+            if self.batch.is_some() {
+                self.step_batch();
+                continue;
             }
             if self.state != SessionState::Running {
                 continue;
@@ -537,6 +582,10 @@ impl Runner {
         s.steps_per_s = steps_per_s;
         s.lag_s = lag_s;
         s.options = self.options;
+        s.batch = self.batch.as_ref().map(|b| BatchProgress {
+            count: b.count,
+            steps_left: b.left,
+        });
     }
 
     fn set_state(&mut self, state: SessionState, reason: Option<String>) {
@@ -548,6 +597,54 @@ impl Runner {
             self.state = state;
             lock(&self.snapshot).reason = reason.clone();
             let _ = self.events.send(Event::State(state, reason));
+        }
+    }
+
+    /// One step of the batch in progress; at its last step, or when the world diverges, the
+    /// batch ends, and its request is answered then or after [`BATCH_REPLY_AFTER`],
+    /// whichever comes first. Frames are published as the session's `publish_every` says,
+    /// so viewers watch the batch's progress.
+    fn step_batch(&mut self) {
+        let ms = self.world.step().stage_ms.total();
+        self.metrics.observe_step(ms);
+        self.record_if_due();
+        if let Some(batch) = &mut self.batch {
+            batch.left = batch.left.saturating_sub(1);
+        }
+        let diverged = !matches!(self.world.status(), WorldStatus::Running);
+        if let WorldStatus::Diverged { reason, .. } = self.world.status().clone() {
+            self.set_state(SessionState::Failed, Some(reason));
+        }
+        let done = diverged || self.batch.as_ref().is_some_and(|b| b.left == 0);
+        if done
+            || self
+                .world
+                .step_count()
+                .is_multiple_of(u64::from(self.options.publish_every.max(1)))
+        {
+            self.frames.publish(&self.world, &mut self.speeds);
+        }
+        self.update_snapshot(0.0, 0.0);
+        if done {
+            self.end_batch();
+        } else if let Some(batch) = self
+            .batch
+            .as_mut()
+            .filter(|b| b.started.elapsed() >= BATCH_REPLY_AFTER)
+        {
+            if let Some(reply) = batch.reply.take() {
+                let _ = reply.send(Ok(lock(&self.snapshot).clone()));
+            }
+        }
+    }
+
+    /// Ends the batch in progress, if any, answering its request if it still waits.
+    fn end_batch(&mut self) {
+        if let Some(batch) = self.batch.take() {
+            self.update_snapshot(0.0, 0.0);
+            if let Some(reply) = batch.reply {
+                let _ = reply.send(Ok(lock(&self.snapshot).clone()));
+            }
         }
     }
 
@@ -590,6 +687,7 @@ impl Runner {
             Command::Resume(reply) => {
                 let outcome = match self.state {
                     SessionState::Paused => {
+                        self.end_batch();
                         *clock = Clock::new(self.world.time());
                         self.set_state(SessionState::Running, None);
                         Ok(())
@@ -599,32 +697,34 @@ impl Runner {
                 (reply, outcome)
             }
             Command::Step(count, reply) => {
-                let outcome = match self.state {
-                    SessionState::Paused => {
-                        // Exactly `count` steps, here and now, then still paused.
-                        for _ in 0..count {
-                            let ms = self.world.step().stage_ms.total();
-                            self.metrics.observe_step(ms);
-                            self.record_if_due();
-                            if !matches!(self.world.status(), WorldStatus::Running) {
-                                break;
-                            }
-                        }
-                        if let WorldStatus::Diverged { reason, .. } = self.world.status().clone() {
-                            self.set_state(SessionState::Failed, Some(reason));
-                        }
-                        self.frames.publish(&self.world, &mut self.speeds);
-                        Ok(())
+                let outcome = match (self.state, &self.batch) {
+                    (SessionState::Paused, None) => {
+                        // Exactly `count` steps, one per turn of the loop (commands are
+                        // served between them); the reply waits for the last, or for
+                        // BATCH_REPLY_AFTER.
+                        self.batch = Some(Batch {
+                            count,
+                            left: count,
+                            reply: Some(reply),
+                            started: Instant::now(),
+                        });
+                        return;
                     }
-                    other => Err(transition("step", other)),
+                    (SessionState::Paused, Some(Batch { left, .. })) => Err(ApiError::conflict(format!(
+                        "a step batch is running ({left} steps left): wait for it, or resume, \
+                         reset or delete the session to end it"
+                    ))),
+                    (other, _) => Err(transition("step", other)),
                 };
                 (reply, outcome)
             }
-            Command::Reset(replacement, reply) => {
+            Command::Reset(replacement, limits, reply) => {
+                self.end_batch();
                 let (scene, params) = replacement
                     .unwrap_or_else(|| (self.scene.clone(), self.world.params().clone()));
-                let outcome = match World::new(scene.clone(), params.clone(), &self.limits) {
+                let outcome = match World::new(scene.clone(), params.clone(), &limits) {
                     Ok(world) => {
+                        self.limits = limits;
                         // Time starts again at 0: the recording ends here, finished.
                         self.stop_recording();
                         self.world = world;

@@ -20,6 +20,19 @@ use super::AppState;
 use crate::proto::messages::Message as Wire;
 use crate::proto::{self, Encoding};
 
+/// The largest message (and frame) a viewer may send, bytes. Viewers have nothing to say (the
+/// stream takes no messages), so anything larger than a short text is refused by the library
+/// before it is buffered: without a bound it buffered up to 64 MiB per viewer.
+pub const MAX_VIEWER_MESSAGE: usize = 4096;
+/// How often an idle stream pings its viewer.
+pub const PING_EVERY: Duration = Duration::from_secs(15);
+/// A viewer that has sent nothing (not even the pong a browser answers a ping with) for this
+/// long is dropped: it is gone, or stalled.
+pub const VIEWER_SILENCE: Duration = Duration::from_secs(45);
+/// A viewer that does not take a message within this long (its socket's buffer full: it
+/// does not read) is dropped, so that stalled clients cannot hold the `--max-viewers` places.
+pub const SEND_DEADLINE: Duration = Duration::from_secs(10);
+
 /// Query parameters of the stream.
 #[derive(Deserialize, Default)]
 pub struct StreamQuery {
@@ -39,22 +52,9 @@ pub async fn stream(
     State(state): State<AppState>,
     Path(id): Path<String>,
     Query(query): Query<StreamQuery>,
-    headers: axum::http::HeaderMap,
     upgrade: WebSocketUpgrade,
 ) -> Result<Response, ApiError> {
-    if let Some(token) = &state.config.token {
-        let header = headers
-            .get(axum::http::header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
-        if header != Some(token) && query.token.as_deref() != Some(token) {
-            return Err(ApiError::new(
-                StatusCode::UNAUTHORIZED,
-                "unauthorized",
-                "this server requires a token: Authorization: Bearer <token> or ?token=",
-            ));
-        }
-    }
+    // The token, when the server has one, was checked by the guard (`?token=` here).
     let session = state.manager.get(&id)?;
     let encoding = match query.encoding.as_deref() {
         None => Encoding::F32,
@@ -80,6 +80,8 @@ pub async fn stream(
     let shutdown = state.shutdown.clone();
     let metrics = state.metrics.clone();
     Ok(upgrade
+        .max_message_size(MAX_VIEWER_MESSAGE)
+        .max_frame_size(MAX_VIEWER_MESSAGE)
         .protocols([proto::SUBPROTOCOL])
         .on_failed_upgrade({
             let session = session.clone();
@@ -129,12 +131,9 @@ async fn serve_viewer(
     let mut stats_tick = tokio::time::interval(Duration::from_millis(100));
     stats_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut last_stats_step = u64::MAX;
-    let close = |reason: &'static str| {
-        Message::Close(Some(CloseFrame {
-            code: axum::extract::ws::close_code::AWAY,
-            reason: Utf8Bytes::from_static(reason),
-        }))
-    };
+    let mut ping = tokio::time::interval_at(tokio::time::Instant::now() + PING_EVERY, PING_EVERY);
+    ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut last_heard = tokio::time::Instant::now();
     loop {
         tokio::select! {
             // In this order: at shutdown the runners stop right after the signal, so a stream
@@ -143,16 +142,16 @@ async fn serve_viewer(
             // deleted" instead of "server shutting down" (seen under load).
             biased;
             _ = shutdown.changed() => {
-                let _ = sink.send(close("server shutting down")).await;
+                close_within(&mut sink, "server shutting down").await;
                 return;
             }
             _ = deleted.changed() => {
-                let _ = sink.send(close("session deleted")).await;
+                close_within(&mut sink, "session deleted").await;
                 return;
             }
             changed = frames.changed() => {
                 if changed.is_err() {
-                    let _ = sink.send(close("session deleted")).await;
+                    close_within(&mut sink, "session deleted").await;
                     return;
                 }
                 let bytes = frames.borrow_and_update().clone();
@@ -167,7 +166,7 @@ async fn serve_viewer(
                 };
                 last_frame_step = step.or(last_frame_step);
                 let size = bytes.len();
-                if sink.send(Message::Binary(bytes)).await.is_err() {
+                if send_within(&mut sink, Message::Binary(bytes)).await.is_err() {
                     return;
                 }
                 metrics.observe_frame(size, skipped);
@@ -181,7 +180,7 @@ async fn serve_viewer(
                     Ok(Event::Params(params)) => Wire::Params { params },
                     Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => continue,
                     Err(tokio::sync::broadcast::error::RecvError::Closed) => {
-                        let _ = sink.send(close("session deleted")).await;
+                        close_within(&mut sink, "session deleted").await;
                         return;
                     }
                 };
@@ -198,7 +197,17 @@ async fn serve_viewer(
                     }
                 }
             }
+            _ = ping.tick() => {
+                if last_heard.elapsed() > VIEWER_SILENCE {
+                    close_within(&mut sink, "viewer silent: no pong").await;
+                    return;
+                }
+                if send_within(&mut sink, Message::Ping(Default::default())).await.is_err() {
+                    return;
+                }
+            }
             received = incoming.next() => {
+                last_heard = tokio::time::Instant::now();
                 match received {
                     None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
                     Some(Ok(Message::Text(text))) => {
@@ -239,5 +248,29 @@ where
     S: SinkExt<Message> + Unpin,
 {
     let text = serde_json::to_string(message).map_err(|_| ())?;
-    sink.send(Message::Text(text.into())).await.map_err(|_| ())
+    send_within(sink, Message::Text(text.into())).await
+}
+
+/// Sends the close frame with `reason`, waiting at most a second for a viewer that does not
+/// read: a shutdown or a deletion must not wait on it.
+async fn close_within<S>(sink: &mut S, reason: &'static str)
+where
+    S: SinkExt<Message> + Unpin,
+{
+    let frame = Message::Close(Some(CloseFrame {
+        code: axum::extract::ws::close_code::AWAY,
+        reason: Utf8Bytes::from_static(reason),
+    }));
+    let _ = tokio::time::timeout(Duration::from_secs(1), sink.send(frame)).await;
+}
+
+/// Sends one message, or gives up after [`SEND_DEADLINE`] (the viewer does not read).
+async fn send_within<S>(sink: &mut S, message: Message) -> Result<(), ()>
+where
+    S: SinkExt<Message> + Unpin,
+{
+    match tokio::time::timeout(SEND_DEADLINE, sink.send(message)).await {
+        Ok(Ok(())) => Ok(()),
+        _ => Err(()),
+    }
 }

@@ -126,8 +126,12 @@ fn parse_query(query: Option<&str>) -> Result<(MeshFormat, SurfaceOverrides), Ap
     responses(
         (status = 200, description = "The mesh file, as an attachment; `X-Pbf-Step`, \
                                       `X-Pbf-Triangles` and `X-Pbf-Vertices` say what it \
-                                      holds",
-            content_type = "application/octet-stream",
+                                      holds. PLY and VTK come as application/octet-stream, \
+                                      OBJ as model/obj",
+            content(
+                ("application/octet-stream"),
+                ("model/obj")
+            ),
             headers(
                 ("Content-Disposition" = String,
                     description = "`attachment; filename=\"{id}-step{step}.{format}\"`"),

@@ -251,7 +251,9 @@ test('a settled honey block as a liquid surface: no holes, amber, smooth; every 
     // A paused session sends no frame until it steps: step it once the stream is open.
     await waitInPage(page, (id) => window.pbfViewer.sessionId === id && window.pbfViewer.connection === 'open', session.id);
     const stepped = await post(`/api/v1/sessions/${session.id}/step`, { count: SETTLE_STEPS });
-    await waitInPage(page, (step) => window.pbfViewer.lastFrameStep === step, stepped.step, 60000);
+    // A batch longer than the server waits for answers 202 with its progress and goes on.
+    const lastStep = stepped.step + (stepped.batch?.steps_left ?? 0);
+    await waitInPage(page, (step) => window.pbfViewer.lastFrameStep === step, lastStep, 90000);
     // Honey, and no mode chosen by hand: the surface.
     assert.equal(await page.evaluate(() => window.pbfViewer.drawMode), 'surface');
     await afterTwoFrames(page);
@@ -277,7 +279,7 @@ test('a settled honey block as a liquid surface: no holes, amber, smooth; every 
 
     // Every mode in turn, and back. Speed needs the stream's speed channel: the viewer
     // reconnects for it, and a paused session sends its next frame when it steps.
-    let step = stepped.step;
+    let step = lastStep;
     for (const mode of ['spheres', 'speed', 'surface']) {
       await page.selectOption('#draw-mode', mode);
       await waitInPage(page, (m) => window.pbfViewer.drawMode === m && window.pbfViewer.connection === 'open', mode);
