@@ -72,24 +72,24 @@ ensure_node_tools() {
     command -v npm >/dev/null 2>&1 || { echo "error: node and npm are not installed" >&2; return 1; }
     (cd "$ROOT/tests/browser" && npm ci --no-audit --no-fund)
 }
-# The independent readers of the tests, in a virtual environment under target/pytools,
-# installed from PyPI only when missing: Python `mcap` 1.6.0 and `mcap-protobuf-support` 0.6.0
-# for the recordings (tests/mcap_read.py, tests/record.rs), and `plyfile`, Kitware's `vtk` and
-# `meshio` for the meshes and particle files (tests/mesh_read.py, tests/surface.rs,
-# tests/export.rs). Exports PBF_TEST_PYTHON, the interpreter the tests run; in CI (CI set) the
+# The independent readers and clients of the tests, in a virtual environment under
+# target/pytools, installed from PyPI only when missing: Python `mcap` 1.6.0 and
+# `mcap-protobuf-support` 0.6.0 for the recordings (tests/mcap_read.py, tests/record.rs);
+# `plyfile`, Kitware's `vtk` and `meshio` for the meshes and particle files
+# (tests/mesh_read.py, tests/surface.rs, tests/cli.rs); Schemathesis for api_fuzz_tests. Exports PBF_TEST_PYTHON, the interpreter the tests run; in CI (CI set) the
 # tests fail, never skip, without it. Where `python3 -m venv` is unavailable (Debian without
 # python3-venv) the packages go to target/pytools/lib with pip --target, and PYTHONPATH points
 # there.
 ensure_python_tools() {
-    header "ensure_python_tools: mcap, mcap-protobuf-support, plyfile, vtk, meshio (target/pytools)"
+    header "ensure_python_tools: mcap, mcap-protobuf-support, plyfile, vtk, meshio, schemathesis (target/pytools)"
     local tools="$ROOT/target/pytools"
     local check='import sys
 from importlib.metadata import version
-import mcap.reader, mcap_protobuf.decoder, plyfile, meshio, vtkmodules.vtkIOLegacy
+import mcap.reader, mcap_protobuf.decoder, plyfile, meshio, vtkmodules.vtkIOLegacy, schemathesis
 wanted = {"mcap": "1.6.0", "mcap-protobuf-support": "0.6.0", "plyfile": "1.1.5",
-          "meshio": "5.3.5", "vtk": "9.7.2", "numpy": "2.4.6"}
+          "meshio": "5.3.5", "vtk": "9.7.2", "numpy": "2.4.6", "schemathesis": "4.32.5"}
 sys.exit(0 if all(version(name) == v for name, v in wanted.items()) else 1)'
-    local packages=(mcap==1.6.0 mcap-protobuf-support==0.6.0 plyfile==1.1.5 meshio==5.3.5 vtk==9.7.2 numpy==2.4.6)
+    local packages=(mcap==1.6.0 mcap-protobuf-support==0.6.0 plyfile==1.1.5 meshio==5.3.5 vtk==9.7.2 numpy==2.4.6 schemathesis==4.32.5)
     if [[ -x "$tools/bin/python" ]] && "$tools/bin/python" -c "$check" 2>/dev/null; then
         echo "installed in $tools"
         export PBF_TEST_PYTHON="$tools/bin/python"
@@ -129,6 +129,47 @@ rust_tests() {
     cargo build --release --benches --examples
 }
 
+# The API fuzzed from its own OpenAPI document: Schemathesis generates requests for every
+# operation (examples, boundary values, random data and chains of calls through the
+# document's links) for API_FUZZ_SECONDS (90) against the release binary. A server error
+# (5xx), a status the document does not list, a response that breaks its schema or an
+# undocumented content type fails the run. The WebSocket route is tested elsewhere
+# (tests/server.rs, tests/reliability.rs): Schemathesis speaks plain HTTP.
+api_fuzz_tests() {
+    local seconds="${API_FUZZ_SECONDS:-90}"
+    header "api_fuzz_tests: schemathesis over /api/v1/openapi.json for ${seconds} s"
+    cargo build --release --bin pbf-server
+    local work
+    work="$(mktemp -d)"
+    "$ROOT/target/release/pbf-server" --bind 127.0.0.1:0 --no-demo \
+        --data-dir "$work/recordings" > "$work/server.log" 2>&1 &
+    local pid=$! url=""
+    for _ in $(seq 100); do
+        url="$(grep -o 'http://127\.0\.0\.1:[0-9]*' "$work/server.log" | head -n 1 || true)"
+        [[ -n "$url" ]] && break
+        sleep 0.1
+    done
+    if [[ -z "$url" ]]; then
+        kill "$pid" 2>/dev/null || true
+        echo "error: the server did not start: $(cat "$work/server.log")" >&2
+        return 1
+    fi
+    local rc=0
+    # From the scratch folder: Schemathesis keeps a .schemathesis/ cache in its working folder.
+    (cd "$work" && "$PBF_TEST_PYTHON" -c 'import sys; from schemathesis.cli import schemathesis; sys.exit(schemathesis())' \
+        run "$url/api/v1/openapi.json" --url "$url" \
+        --checks not_a_server_error,status_code_conformance,content_type_conformance,response_schema_conformance \
+        --exclude-path-regex '/stream$' --max-time "$seconds" --workers 2 --no-color \
+        --report junit --report-junit-path "$ROOT/target/schemathesis.xml") || rc=$?
+    kill -TERM "$pid" 2>/dev/null || true
+    wait "$pid" || true
+    if ((rc != 0)); then
+        echo "error: schemathesis found failures (above); the server's log: $work/server.log" >&2
+        return "$rc"
+    fi
+    rm -rf "$work"
+}
+
 # The examples in doc comments.
 rust_doc_tests() {
     header "rust_doc_tests: cargo test --release --no-fail-fast --doc"
@@ -153,6 +194,7 @@ main() {
     ensure_python_tools
     rust_tests
     rust_doc_tests
+    api_fuzz_tests
     browser_tests
     header "all tests passed"
 }

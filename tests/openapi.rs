@@ -255,9 +255,14 @@ fn error_responses_reference_the_error_schema() {
                 assert!(has(status), "{method} {path} reads a JSON body: {status}");
             }
         }
-        // Mutating routes take the token; reads do not.
-        let mutating = method != "get" || path.ends_with("/stream");
-        assert_eq!(secured, mutating, "{method} {path}: security");
+        // Every route takes the token but the health checks and this document; every route
+        // answers 403 for a host or an origin it refuses, and a body route 415.
+        let open = ["/healthz", "/api/v1/healthz", "/api/v1/openapi.json"].contains(&path.as_str());
+        assert_eq!(secured, !open, "{method} {path}: security");
+        assert!(has("403"), "{method} {path}: the guard's 403");
+        if operation.get("requestBody").is_some() {
+            assert!(has("415"), "{method} {path} reads a JSON body: 415");
+        }
     }
     assert!(errors > 30, "only {errors} error responses");
 }
@@ -537,17 +542,24 @@ async fn the_server_answers_what_the_document_says() {
         (status, materials.as_array().map(Vec::len)),
         (StatusCode::OK, Some(4))
     );
-    let response = server
-        .http
-        .post(format!("{}{sessions}", server.base))
-        .body("{not json")
-        .send()
-        .await
-        .unwrap();
-    let status = response.status();
-    let answer: Value = response.json().await.unwrap();
-    conforms(&doc, sessions, &Method::POST, status, &answer);
-    assert_eq!(status, StatusCode::BAD_REQUEST);
+    // Not JSON (400), and JSON without saying so (415): both documented.
+    for (content_type, expected) in [
+        ("application/json", StatusCode::BAD_REQUEST),
+        ("text/plain", StatusCode::UNSUPPORTED_MEDIA_TYPE),
+    ] {
+        let response = server
+            .http
+            .post(format!("{}{sessions}", server.base))
+            .header("content-type", content_type)
+            .body("{not json")
+            .send()
+            .await
+            .unwrap();
+        let status = response.status();
+        let answer: Value = response.json().await.unwrap();
+        conforms(&doc, sessions, &Method::POST, status, &answer);
+        assert_eq!(status, expected);
+    }
 
     // Every documented operation on a session that does not exist: a documented 404 from
     // the handler itself (not the fallback for unknown routes), or the upgrade's 400.

@@ -409,7 +409,7 @@ async fn client_mistakes_get_their_status_and_the_error_shape() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_token_guards_mutating_routes_and_the_stream() {
+async fn the_token_guards_every_route_but_the_health_check_and_the_document() {
     let config = ServerConfig {
         token: Some("sesame".into()),
         ..ServerConfig::default()
@@ -442,11 +442,43 @@ async fn the_token_guards_mutating_routes_and_the_stream() {
         .as_str()
         .unwrap()
         .to_string();
-    // Reads are open.
-    assert_eq!(
-        server.get(&format!("/sessions/{id}")).await.0,
-        StatusCode::OK
-    );
+    // Reads need it too: as a header, or as `?token=` (a download link cannot send one).
+    for path in [
+        format!("/sessions/{id}"),
+        "/sessions".into(),
+        "/recordings".into(),
+        "/presets".into(),
+        format!("/sessions/{id}/surface"),
+    ] {
+        assert_eq!(
+            server.get(&path).await.0,
+            StatusCode::UNAUTHORIZED,
+            "{path}"
+        );
+        let with = server
+            .http
+            .get(format!("{}{path}", server.base))
+            .bearer_auth("sesame")
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(with.status(), StatusCode::OK, "{path}");
+    }
+    let (status, _) = server.get(&format!("/sessions/{id}?token=sesame")).await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, _) = server.get(&format!("/sessions/{id}?token=sesamE")).await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    let metrics = server.base.replace("/api/v1", "/metrics");
+    let status = server.http.get(&metrics).send().await.unwrap().status();
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    // A token in the query is for GETs only.
+    let (status, _) = server
+        .post(&format!("/sessions/{id}/pause?token=sesame"), json!({}))
+        .await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    for open in ["/healthz", "/openapi.json"] {
+        assert_eq!(server.get(open).await.0, StatusCode::OK, "{open}");
+    }
     for path in ["pause", "resume", "step", "reset"] {
         let (status, _) = server
             .post(&format!("/sessions/{id}/{path}"), json!({}))
@@ -476,6 +508,21 @@ async fn the_token_guards_mutating_routes_and_the_stream() {
     assert!(tokio_tungstenite::connect_async(url.clone()).await.is_err());
     let mut socket = server.connect(&id, "?token=sesame").await;
     next_text(&mut socket, "hello").await;
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn public_read_opens_the_gets_and_keeps_the_token_on_changes() {
+    let config = ServerConfig {
+        token: Some("sesame".into()),
+        public_read: true,
+        ..ServerConfig::default()
+    };
+    let server = TestServer::start(config).await;
+    assert_eq!(server.get("/sessions").await.0, StatusCode::OK);
+    assert_eq!(server.get("/recordings").await.0, StatusCode::OK);
+    let (status, _) = server.post("/sessions", json!({})).await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
     server.stop().await;
 }
 
