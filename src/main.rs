@@ -41,8 +41,9 @@ enum Command {
     Serve(ServeArgs),
     /// Run a scene headless with a progress bar and print a summary.
     Run(RunArgs),
-    /// Benchmark the solver on the dam break (a 1 m water column, spacing 0.05 m, h 0.1 m,
-    /// 4 iterations per sub-step).
+    /// Benchmark the solver: the dam break at several sizes (a 1 m water column, spacing
+    /// 0.05 m, h 0.1 m, 4 iterations per sub-step), one scene from its start with --scene, or
+    /// the surface reconstruction with --mesh.
     Bench(BenchArgs),
     /// Rewrite an unfinished recording (a crash, a kill) into a finished, indexed one: every
     /// frame up to its last flush.
@@ -172,12 +173,17 @@ struct ServeArgs {
     /// Address to listen on (port 0 picks a free port).
     #[arg(long, env = "PBF_BIND", default_value = "127.0.0.1:8080")]
     bind: std::net::SocketAddr,
-    /// Require this bearer token on mutating routes and the stream.
+    /// Require this bearer token on every route but the health checks and the OpenAPI
+    /// document (reads too, unless --public-read).
     #[arg(long, env = "PBF_TOKEN")]
     token: Option<String>,
     /// Do not start the demo honey sessions.
     #[arg(long, env = "PBF_NO_DEMO")]
     no_demo: bool,
+    /// The demo sessions start again once their honey has settled (the session option
+    /// `loop_when_settled`), so a page opened at any time shows honey falling.
+    #[arg(long, env = "PBF_DEMO_LOOP", default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
+    demo_loop: bool,
     /// Sessions at once.
     #[arg(long, env = "PBF_MAX_SESSIONS", default_value_t = ServerLimits::default().max_sessions)]
     max_sessions: usize,
@@ -270,12 +276,26 @@ struct RunArgs {
 #[derive(clap::Args)]
 struct BenchArgs {
     /// Particle counts, comma separated (default 8000,32000,128000; with --mesh
-    /// 32000,128000).
+    /// 32000,128000; with --scene one count, the preset's own by default).
     #[arg(long, value_delimiter = ',')]
     particles: Vec<usize>,
-    /// Timed sub-steps per size for the per-sub-step figure.
-    #[arg(long, default_value_t = 30)]
-    steps: usize,
+    /// Timed sub-steps per size for the per-sub-step figure (default 30); with --scene, timed
+    /// steps (default 120).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Instead of the dam-break sizes, run this scene from its start and time every step: a
+    /// preset name (report2018, dam_break, honey_drop, honey_pour) or a scene JSON file.
+    #[arg(long, conflicts_with_all = ["viscosity", "mesh"])]
+    scene: Option<String>,
+    /// With --scene: untimed steps before the timed ones (to time a later stage of the flow).
+    #[arg(long, default_value_t = 0, requires = "scene")]
+    warmup: u64,
+    /// With --scene: a JSON file of parameters over the scene's (as `run --params`).
+    #[arg(long, requires = "scene")]
+    params: Option<PathBuf>,
+    /// With --scene: a material over the scene's parameters (as `run --material`).
+    #[arg(long, requires = "scene")]
+    material: Option<String>,
     /// Solver threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -348,6 +368,7 @@ fn serve(args: ServeArgs) -> Result<()> {
         },
         token: args.token.clone(),
         demo: !args.no_demo,
+        demo_loop: args.demo_loop,
         cors_origins: args.cors_origins.clone(),
         data_dir: args.data_dir.clone(),
         allowed_hosts: if args.allowed_hosts.is_empty() {
@@ -661,6 +682,10 @@ fn export(args: ExportArgs) -> Result<()> {
 }
 
 fn bench_cmd(mut args: BenchArgs) -> Result<()> {
+    if let Some(scene) = args.scene.clone() {
+        return bench_scene(&args, &scene);
+    }
+    let steps = args.steps.unwrap_or(30);
     if args.particles.is_empty() {
         args.particles = if args.mesh {
             vec![32_000, 128_000]
@@ -674,7 +699,7 @@ fn bench_cmd(mut args: BenchArgs) -> Result<()> {
     if args.mesh {
         return bench_mesh(&args);
     }
-    if args.steps == 0 {
+    if steps == 0 {
         bail!("--steps must be at least 1");
     }
     let pool = thread_pool(args.threads)?;
@@ -701,7 +726,7 @@ fn bench_cmd(mut args: BenchArgs) -> Result<()> {
     }
     for &particles in &args.particles {
         let report = with_spinner(&pool, particles, |progress| {
-            bench::run_size(particles, args.steps, progress)
+            bench::run_size(particles, steps, progress)
         })?;
         if args.json {
             println!("{}", serde_json::to_string(&report)?);
@@ -747,7 +772,7 @@ fn bench_cmd(mut args: BenchArgs) -> Result<()> {
     };
     for &particles in &args.particles {
         let cost = with_spinner(&pool, particles, |progress| {
-            bench::viscosity_cost(particles, viscosity, args.steps, progress)
+            bench::viscosity_cost(particles, viscosity, steps, progress)
         })?;
         if args.json {
             println!("{}", serde_json::to_string(&cost)?);
@@ -784,6 +809,85 @@ fn with_spinner<T: Send, E: Into<anyhow::Error> + Send>(
     });
     spinner.finish_and_clear();
     outcome.map_err(Into::into)
+}
+
+fn bench_scene(args: &BenchArgs, name: &str) -> Result<()> {
+    let particles = match args.particles[..] {
+        [] => None,
+        [count] => Some(count),
+        _ => bail!("--scene takes one --particles count"),
+    };
+    let steps = args.steps.unwrap_or(120);
+    if steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    let (scene, preset_params) = load_scene(name, particles)?;
+    let base = match &args.material {
+        Some(material) => Material::from_name(material)
+            .context("--material")?
+            .apply(&preset_params),
+        None => preset_params,
+    };
+    let params = load_params(base, args.params.as_deref())?;
+    // The scene's own size is the limit: a benchmark is not the place to refuse a big scene.
+    let limits = Limits {
+        max_particles: scene.max_particle_count(params.particle_spacing).max(1),
+    };
+    let pool = thread_pool(args.threads)?;
+    let spinner = ProgressBar::new_spinner();
+    let report = pool.install(|| {
+        bench::scene_cost(
+            scene,
+            params,
+            &limits,
+            args.warmup,
+            steps as u64,
+            &mut |what| {
+                spinner.set_message(format!("{name}: {what}"));
+                spinner.tick();
+            },
+        )
+    });
+    spinner.finish_and_clear();
+    let report = report?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        let stages: Vec<String> = report
+            .stages
+            .iter()
+            .map(|(name, ms)| format!("{name} {ms:.2}"))
+            .collect();
+        println!(
+            "{}: {} particles, {} threads, {} sub-steps x {} iterations, steps {}..{}: \
+             {:.2} ms/step, {:.2} steps/s, {:.3} x realtime (medians; {})",
+            report.scene,
+            report.particles,
+            report.threads,
+            report.substeps,
+            report.iterations,
+            report.warmup_steps,
+            report.warmup_steps + report.steps,
+            report.ms_per_step,
+            report.steps_per_s,
+            report.realtime_factor,
+            stages.join(", "),
+        );
+        println!(
+            "    viscosity solve {:.2} ms and {:.1} CG iterations per sub-step (medians), \
+             largest residual {:.1e}; mean compression {:.3} %, max {:.2} %, max speed {:.2} m/s",
+            report.viscosity_ms_per_substep,
+            report.cg_iterations_per_substep,
+            report.max_viscosity_residual,
+            report.mean_compression * 100.0,
+            report.max_compression * 100.0,
+            report.max_speed,
+        );
+    }
+    if let Some(reason) = &report.diverged {
+        bail!("{name} diverged: {reason}");
+    }
+    Ok(())
 }
 
 fn bench_mesh(args: &BenchArgs) -> Result<()> {

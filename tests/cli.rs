@@ -356,6 +356,56 @@ fn bench_json_prints_one_report_per_size() {
     eprintln!("bench --particles 1000 --steps 2 took {elapsed:.1?}");
 }
 
+#[test]
+fn bench_scene_times_a_preset_with_its_viscosity_solve_and_refuses_mistakes() {
+    // The honey drop at 512 particles, 20 timed steps after 10: the fall, with viscosity.
+    let stdout = succeeds(&[
+        "bench",
+        "--scene",
+        "honey_drop",
+        "--particles",
+        "512",
+        "--warmup",
+        "10",
+        "--steps",
+        "20",
+        "--json",
+    ]);
+    let report = one_json_object(&stdout);
+    assert_eq!(report["scene"], "honey_drop");
+    assert_eq!(report["particles"], 512);
+    assert_eq!(report["warmup_steps"], 10);
+    assert_eq!(report["steps"], 20);
+    for key in [
+        "ms_per_step",
+        "steps_per_s",
+        "realtime_factor",
+        "viscosity_ms_per_substep",
+        "cg_iterations_per_substep",
+        "mean_compression",
+    ] {
+        let value = report[key].as_f64();
+        assert!(value.is_some_and(|v| v > 0.0), "{key} in {report:?}");
+    }
+    // Steps per second and ms per step are one figure.
+    let (ms, rate) = (
+        report["ms_per_step"].as_f64().unwrap(),
+        report["steps_per_s"].as_f64().unwrap(),
+    );
+    assert!((ms * rate - 1000.0).abs() < 1e-6, "{ms} ms, {rate} steps/s");
+    assert_eq!(report["diverged"], Value::Null);
+    // The table form names the scene and the solve.
+    let text = succeeds(&["bench", "--scene", "report2018", "--steps", "2"]);
+    assert_mentions(&text, &["report2018", "steps/s", "CG iterations"]);
+    // Mistakes: one line each, exit non-zero.
+    let line = fails(&["bench", "--scene", "nope", "--steps", "1"]);
+    assert_mentions(&line, &["nope", "honey_pour"]);
+    let line = fails(&["bench", "--scene", "honey_drop", "--particles", "10,20"]);
+    assert_mentions(&line, &["one", "--particles"]);
+    let line = fails(&["bench", "--scene", "honey_drop", "--steps", "0"]);
+    assert_mentions(&line, &["--steps"]);
+}
+
 // ---------------------------------------------------------------------------------------------
 // export
 // ---------------------------------------------------------------------------------------------

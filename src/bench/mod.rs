@@ -6,6 +6,10 @@
 
 use serde::Serialize;
 
+mod scene;
+
+pub use scene::{scene_cost, SceneReport};
+
 use crate::sim::{Limits, Material, Preset, SimError, SimParams, StageTimes, World, WorldStatus};
 
 /// Height of the dam-break column, m (the preset's).
