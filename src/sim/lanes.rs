@@ -113,7 +113,7 @@ pub(crate) fn velocity_offsets(v: Vec3A, velocity: &[Vec3A], group: &[u32]) -> V
 /// Square root per lane (correctly rounded, as `f32::sqrt`).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn sqrt(x: Vec4) -> Vec4 {
+pub(crate) fn sqrt(x: Vec4) -> Vec4 {
     // SAFETY: SSE is part of the x86-64 baseline: every x86-64 CPU has `sqrtps`.
     Vec4::from(unsafe { std::arch::x86_64::_mm_sqrt_ps(x.into()) })
 }
@@ -121,7 +121,7 @@ fn sqrt(x: Vec4) -> Vec4 {
 /// Square root per lane (correctly rounded, as `f32::sqrt`).
 #[cfg(not(target_arch = "x86_64"))]
 #[inline(always)]
-fn sqrt(x: Vec4) -> Vec4 {
+pub(crate) fn sqrt(x: Vec4) -> Vec4 {
     Vec4::from_array(x.to_array().map(f32::sqrt))
 }
 

@@ -36,7 +36,7 @@ use glam::{Mat3A, Vec3A, Vec4};
 use rayon::prelude::*;
 
 use super::context::Context;
-use super::lanes::{velocity_offsets, LaneKernels};
+use super::lanes::{self, velocity_offsets, LaneKernels};
 use super::neighbours::{NeighbourLists, CHUNK};
 use super::wall_shear::LAPLACIAN_EPSILON;
 
@@ -59,9 +59,13 @@ pub(crate) struct SolveReport {
 /// The solve's buffers, reused every sub-step (a warmed-up step allocates nothing).
 #[derive(Default)]
 pub(crate) struct ViscositySolver {
-    /// Per neighbour chunk: c_ij in neighbour-list order, each particle's run padded with zeros
-    /// to a multiple of four (one `Vec4` load per group of neighbours). Dimensionless per m².
-    coefficients: Vec<Vec<f32>>,
+    /// Per neighbour chunk, in neighbour-list order, the pair vectors w_ij = sqrt(c_ij) x_ij
+    /// (c_ij >= 0), so that the pair term is (w_ij . v_ij) w_ij: per group of four neighbours
+    /// the four x, then the four y, then the four z components (three `Vec4` loads), each
+    /// particle's run padded with zeros to a multiple of four. Dimensionless. Stored once per
+    /// solve, they spare every CG iteration the gather of the neighbours' positions and the
+    /// offsets' arithmetic.
+    weights: Vec<Vec<f32>>,
     /// Per particle: the walls' drag w_i by axis, dimensionless.
     wall: Vec<Vec3A>,
     /// Per particle: the inverse of its 3 x 3 diagonal block of A.
@@ -107,7 +111,7 @@ impl ViscositySolver {
             buffer.resize(n, Vec3A::ZERO);
         }
         self.preconditioner.resize(n, Mat3A::IDENTITY);
-        self.coefficients.resize_with(chunks, Vec::new);
+        self.weights.resize_with(chunks, Vec::new);
         self.partials.resize(chunks, [0.0; 2]);
         self.assemble(ctx, positions, lists);
 
@@ -124,14 +128,14 @@ impl ViscositySolver {
         let threshold = tolerance * tolerance * scale;
 
         // r = b - A x, z = P^-1 r, p = z.
-        self.multiply(ctx, positions, lists, velocity, Operand::Guess);
+        self.multiply(lists, velocity, Operand::Guess);
         let (mut rz, mut rr) = self.precondition_residual();
         self.direction.copy_from_slice(&self.preconditioned);
         let mut iterations = 0;
         while rr > threshold && iterations < ctx.viscosity_max_iterations {
             iterations += 1;
             let direction = std::mem::take(&mut self.direction);
-            let p_ap = self.multiply(ctx, positions, lists, &direction, Operand::Direction);
+            let p_ap = self.multiply(lists, &direction, Operand::Direction);
             self.direction = direction;
             if p_ap <= 0.0 || !p_ap.is_finite() {
                 // Only round-off can do this (A is positive definite): stop where we are.
@@ -171,14 +175,14 @@ impl ViscositySolver {
         let pair_scale = Vec4::splat(-LAPLACIAN_FACTOR * nu_dt * ctx.volume * correction);
         let wall_scale = LAPLACIAN_FACTOR * nu_dt / (h * h);
         let epsilon = Vec4::splat(LAPLACIAN_EPSILON * h * h);
-        self.coefficients
+        self.weights
             .par_iter_mut()
             .zip(lists.chunks().par_iter())
             .zip(self.wall.par_chunks_mut(CHUNK))
             .zip(self.preconditioner.par_chunks_mut(CHUNK))
             .enumerate()
-            .for_each(|(c, (((coefficients, chunk), walls), blocks))| {
-                coefficients.clear();
+            .for_each(|(c, (((weights, chunk), walls), blocks))| {
+                weights.clear();
                 let first = c * CHUNK;
                 for (k, (wall, block)) in walls.iter_mut().zip(blocks.iter_mut()).enumerate() {
                     let p = positions[first + k];
@@ -190,7 +194,10 @@ impl ViscositySolver {
                         let r = lanes.offsets(p, positions, group);
                         // Padding lanes: the factor is 0, so is the coefficient.
                         let cij = pair_scale * lanes.spiky_grad_factor(r.r2) / (r.r2 + epsilon);
-                        coefficients.extend_from_slice(&cij.to_array());
+                        let root = lanes::sqrt(cij.max(Vec4::ZERO));
+                        for component in [r.x, r.y, r.z] {
+                            weights.extend_from_slice(&(root * component).to_array());
+                        }
                         xx += cij * r.x * r.x;
                         yy += cij * r.y * r.y;
                         zz += cij * r.z * r.z;
@@ -211,15 +218,7 @@ impl ViscositySolver {
 
     /// `A x` for `x` the current guess (then `residual = rhs - A x`, and the result is 0) or
     /// the search direction (then `product = A p`, and the result is `p . A p`).
-    fn multiply(
-        &mut self,
-        ctx: &Context,
-        positions: &[Vec3A],
-        lists: &NeighbourLists,
-        x: &[Vec3A],
-        operand: Operand,
-    ) -> f64 {
-        let lanes = LaneKernels::new(&ctx.kernels);
+    fn multiply(&mut self, lists: &NeighbourLists, x: &[Vec3A], operand: Operand) -> f64 {
         let out = match operand {
             Operand::Guess => &mut self.residual,
             Operand::Direction => &mut self.product,
@@ -227,27 +226,31 @@ impl ViscositySolver {
         let rhs = &self.rhs;
         out.par_chunks_mut(CHUNK)
             .zip(lists.chunks().par_iter())
-            .zip(self.coefficients.par_iter())
+            .zip(self.weights.par_iter())
             .zip(self.wall.par_chunks(CHUNK))
             .zip(self.partials.par_iter_mut())
             .enumerate()
-            .for_each(|(c, ((((slots, chunk), coefficients), walls), partial))| {
+            .for_each(|(c, ((((slots, chunk), weights), walls), partial))| {
                 let first = c * CHUNK;
                 let mut at = 0usize;
                 let mut dot = 0.0f64;
                 for (k, (slot, &wall)) in slots.iter_mut().zip(walls).enumerate() {
                     let i = first + k;
-                    let (p, v) = (positions[i], x[i]);
+                    let v = x[i];
                     let (mut ax, mut ay, mut az) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
                     for group in chunk.of(k).chunks(4) {
-                        let r = lanes.offsets(p, positions, group);
                         let dv = velocity_offsets(v, x, group);
-                        let cij = Vec4::from_slice(&coefficients[at..at + 4]);
-                        at += 4;
-                        let s = cij * (r.x * dv.x + r.y * dv.y + r.z * dv.z);
-                        ax += s * r.x;
-                        ay += s * r.y;
-                        az += s * r.z;
+                        let w = &weights[at..at + 12];
+                        let (wx, wy, wz) = (
+                            Vec4::from_slice(&w[0..4]),
+                            Vec4::from_slice(&w[4..8]),
+                            Vec4::from_slice(&w[8..12]),
+                        );
+                        at += 12;
+                        let s = wx * dv.x + wy * dv.y + wz * dv.z;
+                        ax += s * wx;
+                        ay += s * wy;
+                        az += s * wz;
                     }
                     let pairs = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());
                     let product = v * (Vec3A::ONE + wall) + pairs;
