@@ -16,7 +16,8 @@ pub enum Preset {
     /// sub-step): the benchmark scene. Extra particles deepen the tank (the flow stays the same).
     DamBreak,
     /// A half-metre block of honey at 20 °C (Material::Honey20C: 1420 kg/m³, 19 Pa·s) falling
-    /// into a glass box, at the dam break's resolution: the viewer's demo.
+    /// into a glass box, at the dam break's resolution, one sub-step of 1/60 s with 6
+    /// iterations: the viewer's demo.
     HoneyDrop,
     /// A thin stream of honey (Material::Honey20C) poured from a nozzle onto the floor of an
     /// open-top box: with honey it piles up and buckles, with water it splashes and spreads.
@@ -93,7 +94,16 @@ impl Preset {
             Preset::DamBreak => dam_break_params(),
             // Honey's own density and viscosity; XSPH keeps a little of the report's smoothing
             // (it was 0.2, doing the viscosity's work, before viscosity was physical).
+            //
+            // One sub-step of 1/60 s with 6 iterations, not the dam break's 2 x 4: the implicit
+            // viscosity is stable at any step, and the density holds (mean compression 0.35 %
+            // over the first 2 s against 0.16 %, 0.99 % over the impact, 0.25-0.75 s, against
+            // 0.45 %; largest 27 % for one step at the impact against 14 %) at 1.6 x the speed:
+            // the demo must keep realtime with a browser on the same two cores (`bench --scene
+            // honey_drop --params`, ARCHITECTURE.md "Fewer, longer sub-steps").
             Preset::HoneyDrop => Material::Honey20C.apply(&SimParams {
+                substeps: 1,
+                iterations: 6,
                 xsph: 0.05,
                 vorticity: 0.0,
                 ..dam_break_params()
@@ -262,7 +272,6 @@ fn dam_break_params() -> SimParams {
     }
 }
 
-/// The smallest n with n³ >= count.
 /// The side of the smallest cube of particles that holds `count`. Checked arithmetic: a cube
 /// that overflows holds any count (the loop ends there instead of wrapping forever).
 fn cube_side(count: usize) -> usize {
