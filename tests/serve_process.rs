@@ -42,6 +42,10 @@ async fn the_binary_serves_the_demo_and_exits_zero_on_sigterm() {
     assert_eq!(sessions[1]["scene"], "honey_pour", "{sessions}");
     assert_eq!(sessions[1]["state"], "paused", "{sessions}");
     assert_eq!(sessions[1]["step"], 0, "{sessions}");
+    // Both demos start again once settled (--demo-loop is on by default).
+    for demo in sessions.as_array().unwrap() {
+        assert_eq!(demo["options"]["loop_when_settled"], true, "{demo}");
+    }
     let id = sessions[0]["id"].as_str().unwrap();
 
     let mut request = format!("{}api/v1/sessions/{id}/stream", url.replace("http", "ws"))

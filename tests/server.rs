@@ -914,6 +914,94 @@ async fn options_change_the_pace_and_the_step_limit_of_a_running_session() {
     server.stop().await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_settled_session_with_loop_when_settled_starts_again_unless_it_records() {
+    let dir = common::Scratch::new("settle");
+    let server = TestServer::start(ServerConfig {
+        data_dir: dir.0.clone(),
+        ..ServerConfig::default()
+    })
+    .await;
+    // The honey drop at 512 particles falls, spreads and is still about 3 s in; at max pace
+    // its 3 s of stillness pass in well under a second of wall time.
+    let create = |extra: Value| {
+        let mut body = json!({"scene": "honey_drop", "particles": 512, "pace": "max"});
+        for (k, v) in extra.as_object().unwrap() {
+            body[k] = v.clone();
+        }
+        body
+    };
+    let (status, looping) = server
+        .post("/sessions", create(json!({"loop_when_settled": true})))
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{looping}");
+    assert_eq!(looping["options"]["loop_when_settled"], true);
+    assert_eq!(looping["restarts"], 0);
+    let looping = looping["id"].as_str().unwrap().to_string();
+    // The same, recording: a restart would end the recording, so it never restarts.
+    let (status, recorded) = server
+        .post(
+            "/sessions",
+            create(json!({"loop_when_settled": true, "record": {"name": "settle", "every": 50}})),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{recorded}");
+    let recorded = recorded["id"].as_str().unwrap().to_string();
+    // Off by default.
+    let plain = server.session(json!({})).await;
+    let (_, session) = server.get(&format!("/sessions/{plain}")).await;
+    assert_eq!(session["options"]["loop_when_settled"], false, "{session}");
+
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let restarted = loop {
+        let (_, s) = server.get(&format!("/sessions/{looping}")).await;
+        if s["restarts"].as_u64().unwrap() >= 1 {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "no restart: {s}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    // It started again from the top: the time began again at 0.
+    assert!(restarted["time"].as_f64().unwrap() < 3.0, "{restarted}");
+    // The recorded session, well past the point where it would have settled (10 s), has
+    // not started again, and still records.
+    loop {
+        let (_, s) = server.get(&format!("/sessions/{recorded}")).await;
+        if s["step"].as_u64().unwrap() >= 600 {
+            assert_eq!(s["restarts"], 0, "{s}");
+            assert_eq!(s["recording"]["state"], "recording", "{s}");
+            break;
+        }
+        assert!(Instant::now() < deadline, "too slow: {s}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    // The option is switched off (and on) through the options route; off, it stays.
+    let path = format!("/sessions/{looping}/options");
+    let (status, session) = server
+        .patch(&path, json!({"loop_when_settled": false}))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{session}");
+    assert_eq!(session["options"]["loop_when_settled"], false);
+    let restarts = session["restarts"].as_u64().unwrap();
+    let step = session["step"].as_u64().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let (_, s) = server.get(&format!("/sessions/{looping}")).await;
+        if s["step"].as_u64().unwrap() > step + 600 {
+            assert_eq!(s["restarts"].as_u64().unwrap(), restarts, "{s}");
+            break;
+        }
+        assert!(Instant::now() < deadline, "too slow: {s}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let (status, error) = server
+        .patch(&path, json!({"loop_when_settled": "yes"}))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{error}");
+    assert_eq!(error_shape(&error).1, Some("loop_when_settled"), "{error}");
+    server.stop().await;
+}
+
 /// The counts a PLY header declares: (vertices, faces).
 fn ply_counts(bytes: &[u8]) -> (u64, u64) {
     let end = bytes

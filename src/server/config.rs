@@ -57,12 +57,15 @@ pub const DEFAULT_DATA_DIR: &str = "recordings";
 pub struct ServerConfig {
     /// The limits.
     pub limits: ServerLimits,
-    /// When set, mutating routes and the stream require `Authorization: Bearer <token>` (or
-    /// `?token=` on the stream).
+    /// When set, every route but the health checks and the OpenAPI document requires
+    /// `Authorization: Bearer <token>` (or `?token=` on a GET); see `public_read`.
     pub token: Option<String>,
     /// Start the demo sessions at boot: `honey_drop` running and `honey_pour` paused at
     /// step 0.
     pub demo: bool,
+    /// The demo sessions start again once settled (`loop_when_settled`), so a page opened at
+    /// any time shows honey falling. Default true.
+    pub demo_loop: bool,
     /// Origins allowed to call the API from another site's page (CORS). None by default: the
     /// viewer is served from the same origin and needs none.
     pub cors_origins: Vec<String>,
@@ -100,6 +103,7 @@ impl Default for ServerConfig {
             limits: ServerLimits::default(),
             token: None,
             demo: false,
+            demo_loop: true,
             cors_origins: Vec::new(),
             data_dir: PathBuf::from(DEFAULT_DATA_DIR),
             allowed_hosts: ["127.0.0.1", "localhost", "::1"].map(String::from).to_vec(),

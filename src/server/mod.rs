@@ -24,6 +24,7 @@ pub mod recordings;
 pub mod replay;
 pub mod routes;
 pub mod session;
+pub mod settle;
 pub mod stream;
 pub mod surface;
 pub mod web;
@@ -133,7 +134,7 @@ pub async fn serve(
         }
     }
     if config.demo {
-        start_demos(&manager).await?;
+        start_demos(&manager, config.demo_loop).await?;
     }
     let state = AppState {
         surface_jobs: Arc::new(tokio::sync::Semaphore::new(config.limits.max_surface_jobs)),
@@ -160,11 +161,12 @@ pub async fn serve(
 
 /// The demo sessions: `honey_drop` running, and `honey_pour` paused at step 0 (two demos
 /// stepping at once would share the cores and both lag; the viewer's Play starts the second).
-async fn start_demos(manager: &Arc<SessionManager>) -> std::io::Result<()> {
+async fn start_demos(manager: &Arc<SessionManager>, demo_loop: bool) -> std::io::Result<()> {
     let demo = RunOptions {
         pace: Pace::Realtime,
         publish_every: 1,
         max_steps: None,
+        loop_when_settled: demo_loop,
     };
     for (preset, paused) in [(Preset::HoneyDrop, false), (Preset::HoneyPour, true)] {
         let (scene, params) = preset.build(None).expect("the demo presets are valid");

@@ -87,6 +87,7 @@ pub fn start(
             pace: Pace::Realtime,
             publish_every: meta.every.max(1),
             max_steps: None,
+            loop_when_settled: false,
         },
         stats: StepStats::default(),
         steps_per_s: 0.0,
@@ -96,6 +97,7 @@ pub fn start(
         recording: None,
         replay: None,
         batch: None,
+        restarts: 0,
     }));
     let (commands, inbox) = mpsc::channel();
     let frames = Arc::new(Frames::new());

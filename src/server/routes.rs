@@ -149,6 +149,12 @@ pub struct CreateSession {
     /// Stop after this many steps.
     #[serde(default)]
     pub max_steps: Option<u64>,
+    /// Start again from the scene's first state once the motion has died down (the rms speed
+    /// under 2 % of sqrt(g x spacing) for 3 simulated seconds; never while recording).
+    /// Default false.
+    #[serde(default)]
+    #[schema(default = false)]
+    pub loop_when_settled: Option<bool>,
     /// Record from the first step (as `POST /sessions/{id}/recording` with this body).
     #[serde(default)]
     pub record: Option<super::recordings::StartRecording>,
@@ -188,6 +194,9 @@ pub struct SetOptions {
     #[serde(default, deserialize_with = "present")]
     #[schema(value_type = Option<u64>)]
     pub max_steps: Option<Option<u64>>,
+    /// Start again from the scene's first state once the motion has died down.
+    #[serde(default)]
+    pub loop_when_settled: Option<bool>,
 }
 
 /// Tells an explicit `null` (Some(None)) from an absent field (None, by `default`).
@@ -303,6 +312,7 @@ pub async fn create(
         pace: body.pace,
         publish_every,
         max_steps: body.max_steps,
+        loop_when_settled: body.loop_when_settled.unwrap_or(false),
     };
     // A bad recording request creates no session.
     let plan = body
@@ -502,6 +512,7 @@ pub async fn set_options(
         pace: body.pace.unwrap_or(current.pace),
         publish_every: check_publish_every(body.publish_every.unwrap_or(current.publish_every))?,
         max_steps: body.max_steps.unwrap_or(current.max_steps),
+        loop_when_settled: body.loop_when_settled.unwrap_or(current.loop_when_settled),
     };
     Ok(Json(
         session

@@ -15,6 +15,7 @@ use utoipa::ToSchema;
 use super::error::ApiError;
 use super::metrics::Metrics;
 use super::recordings::{RecordingView, ReplayView};
+use super::settle::SettleWatch;
 use crate::proto::{self, Encoding};
 use crate::record::{FrameIn, Recorder, RecorderStatus};
 use crate::sim::{Limits, Scene, SimParams, StepStats, World, WorldStatus};
@@ -66,6 +67,12 @@ pub struct RunOptions {
     pub publish_every: u32,
     /// Stop (finished) after this many steps; none by default.
     pub max_steps: Option<u64>,
+    /// Start again from the scene's first state (with the parameters in force) once the
+    /// motion has died down: the rms speed under 2 % of sqrt(g x spacing) for 3 simulated
+    /// seconds (`settle`). Not while a recording runs. Default false; on for the demo
+    /// sessions unless `--demo-loop false`.
+    #[serde(default)]
+    pub loop_when_settled: bool,
 }
 
 /// What GET shows of a session; the runner updates it after every step.
@@ -107,6 +114,8 @@ pub struct Snapshot {
     pub replay: Option<ReplayView>,
     /// The step batch in progress (`POST /step` answers 202 while it goes on); null when none.
     pub batch: Option<BatchProgress>,
+    /// Times the session has started again by itself after settling (`loop_when_settled`).
+    pub restarts: u64,
 }
 
 /// Where a step batch is.
@@ -324,6 +333,7 @@ impl Session {
             recording: None,
             replay: None,
             batch: None,
+            restarts: 0,
         }));
         let recording: RecordingCell = Arc::new(Mutex::new(None));
         let (commands, inbox) = mpsc::channel();
@@ -344,6 +354,8 @@ impl Session {
             recorder: None,
             recording: recording.clone(),
             batch: None,
+            settle: SettleWatch::default(),
+            restarts: 0,
         };
         let thread = std::thread::Builder::new()
             .name(format!("session-{id}"))
@@ -454,6 +466,10 @@ struct Runner {
     /// A step batch in progress (`POST /step`). It is stepped one step per turn of the loop,
     /// so commands are served between its steps.
     batch: Option<Batch>,
+    /// Watches for the motion to die down (`loop_when_settled`).
+    settle: SettleWatch,
+    /// Times the world started again after settling.
+    restarts: u64,
 }
 
 impl Runner {
@@ -520,11 +536,48 @@ impl Runner {
             if step.is_multiple_of(u64::from(self.options.publish_every.max(1))) {
                 self.frames.publish(&self.world, &mut self.speeds);
             }
+            if self.settled() {
+                self.restart_settled(&mut clock);
+            }
             let lag = match self.options.pace {
                 Pace::Realtime => clock.lag(self.world.time()),
                 Pace::Max => 0.0,
             };
             self.update_snapshot(rate.per_second(), lag);
+        }
+    }
+
+    /// Whether the world, stepping on its own, has settled and should start again: the
+    /// option is on, nothing records it, and the watch has seen it still long enough.
+    fn settled(&mut self) -> bool {
+        if !self.options.loop_when_settled
+            || self.state != SessionState::Running
+            || self.recorder.is_some()
+        {
+            self.settle.clear();
+            return false;
+        }
+        self.settle.observe(self.world.stats(), self.world.params())
+    }
+
+    /// Starts the world again from the scene's first state with the parameters in force. The
+    /// scene is the one the session holds (its particles are already reserved), so this
+    /// cannot fail on the limits; a build error only leaves the world as it is.
+    fn restart_settled(&mut self, clock: &mut Clock) {
+        self.settle.clear();
+        match World::new(
+            self.scene.clone(),
+            self.world.params().clone(),
+            &self.limits,
+        ) {
+            Ok(world) => {
+                self.world = world;
+                self.restarts += 1;
+                *clock = Clock::new(0.0);
+                self.frames.publish(&self.world, &mut self.speeds);
+                tracing::debug!(restarts = self.restarts, "a settled session started again");
+            }
+            Err(e) => tracing::warn!("a settled session could not start again: {e}"),
         }
     }
 
@@ -582,6 +635,7 @@ impl Runner {
         s.steps_per_s = steps_per_s;
         s.lag_s = lag_s;
         s.options = self.options;
+        s.restarts = self.restarts;
         s.batch = self.batch.as_ref().map(|b| BatchProgress {
             count: b.count,
             steps_left: b.left,
