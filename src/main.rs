@@ -436,15 +436,31 @@ fn load_params(base: SimParams, file: Option<&Path>) -> Result<SimParams> {
     overrides::apply(&base, &value).with_context(|| format!("in {}", file.display()))
 }
 
-fn run(args: RunArgs) -> Result<()> {
-    let (scene, preset_params) = load_scene(&args.scene, args.particles)?;
-    let base = match &args.material {
-        Some(name) => Material::from_name(name)
+/// The scene (a preset at `particles`, or a file) and its parameters: the preset's, then
+/// `material` over them, then the `params` file over both.
+fn load_scene_and_params(
+    name: &str,
+    particles: Option<usize>,
+    material: Option<&str>,
+    params: Option<&Path>,
+) -> Result<(Scene, SimParams)> {
+    let (scene, preset_params) = load_scene(name, particles)?;
+    let base = match material {
+        Some(material) => Material::from_name(material)
             .context("--material")?
             .apply(&preset_params),
         None => preset_params,
     };
-    let params = load_params(base, args.params.as_deref())?;
+    Ok((scene, load_params(base, params)?))
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let (scene, params) = load_scene_and_params(
+        &args.scene,
+        args.particles,
+        args.material.as_deref(),
+        args.params.as_deref(),
+    )?;
     let limits = Limits {
         max_particles: args.max_particles,
     };
@@ -732,17 +748,13 @@ fn bench_cmd(mut args: BenchArgs) -> Result<()> {
             println!("{}", serde_json::to_string(&report)?);
             continue;
         }
-        let stages: Vec<String> = report
-            .stages
-            .iter()
-            .map(|(name, ms)| format!("{name} {ms:.2}"))
-            .collect();
+        let stages = stage_list(&report.stages);
         println!(
             "{:>7} particles, {} threads: {:7.2} ms/sub-step (median; {}) {:.1} ns/particle/iteration, {:.0} neighbours",
             report.particles,
             report.threads,
             report.ms_per_substep,
-            stages.join(", "),
+            stages,
             report.ns_per_particle_iteration,
             report.mean_neighbours,
         );
@@ -811,6 +823,15 @@ fn with_spinner<T: Send, E: Into<anyhow::Error> + Send>(
     outcome.map_err(Into::into)
 }
 
+/// Stage medians as "name ms, name ms, ...".
+fn stage_list(stages: &std::collections::BTreeMap<String, f64>) -> String {
+    stages
+        .iter()
+        .map(|(name, ms)| format!("{name} {ms:.2}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 fn bench_scene(args: &BenchArgs, name: &str) -> Result<()> {
     let particles = match args.particles[..] {
         [] => None,
@@ -821,14 +842,12 @@ fn bench_scene(args: &BenchArgs, name: &str) -> Result<()> {
     if steps == 0 {
         bail!("--steps must be at least 1");
     }
-    let (scene, preset_params) = load_scene(name, particles)?;
-    let base = match &args.material {
-        Some(material) => Material::from_name(material)
-            .context("--material")?
-            .apply(&preset_params),
-        None => preset_params,
-    };
-    let params = load_params(base, args.params.as_deref())?;
+    let (scene, params) = load_scene_and_params(
+        name,
+        particles,
+        args.material.as_deref(),
+        args.params.as_deref(),
+    )?;
     // The scene's own size is the limit: a benchmark is not the place to refuse a big scene.
     let limits = Limits {
         max_particles: scene.max_particle_count(params.particle_spacing).max(1),
@@ -853,11 +872,7 @@ fn bench_scene(args: &BenchArgs, name: &str) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        let stages: Vec<String> = report
-            .stages
-            .iter()
-            .map(|(name, ms)| format!("{name} {ms:.2}"))
-            .collect();
+        let stages = stage_list(&report.stages);
         println!(
             "{}: {} particles, {} threads, {} sub-steps x {} iterations, steps {}..{}: \
              {:.2} ms/step, {:.2} steps/s, {:.3} x realtime (medians; {})",
@@ -871,7 +886,7 @@ fn bench_scene(args: &BenchArgs, name: &str) -> Result<()> {
             report.ms_per_step,
             report.steps_per_s,
             report.realtime_factor,
-            stages.join(", "),
+            stages,
         );
         println!(
             "    viscosity solve {:.2} ms and {:.1} CG iterations per sub-step (medians), \

@@ -92,25 +92,16 @@ pub fn run_size(
         world.step();
     }
     let mut totals = Vec::with_capacity(substeps);
-    let mut per_stage: Vec<Vec<f64>> = (0..StageTimes::default().named().len())
-        .map(|_| Vec::with_capacity(substeps))
-        .collect();
+    let mut per_stage = StageSeries::with_capacity(substeps);
     let mut neighbours = 0.0;
     for _ in 0..substeps.max(1) {
         let stats = world.step();
         totals.push(stats.stage_ms.total());
-        for (k, (_, ms)) in stats.stage_ms.named().iter().enumerate() {
-            per_stage[k].push(*ms);
-        }
+        per_stage.push(&stats.stage_ms);
         neighbours += stats.mean_neighbours;
     }
     let ms_per_substep = median(&mut totals);
-    let names = world.stats().stage_ms.named().map(|(name, _)| name);
-    let stages = names
-        .iter()
-        .zip(per_stage.iter_mut())
-        .map(|(name, values)| (name.to_string(), median(values)))
-        .collect();
+    let stages = per_stage.medians();
     let iterations = params.iterations;
 
     // (b) The fewest sub-steps per frame that keep the flow sane over the window.
@@ -203,6 +194,38 @@ fn frame_run(mut world: World, speed_limit: f64) -> FrameOutcome {
         format!("{} particles lost", outcome.lost)
     };
     outcome
+}
+
+/// Each stage's time over a series of steps, ms.
+pub(crate) struct StageSeries {
+    values: Vec<Vec<f64>>,
+}
+
+impl StageSeries {
+    /// Room for `steps` steps.
+    pub fn with_capacity(steps: usize) -> Self {
+        let stages = StageTimes::default().named().len();
+        Self {
+            values: (0..stages).map(|_| Vec::with_capacity(steps)).collect(),
+        }
+    }
+
+    /// Adds one step's stage times.
+    pub fn push(&mut self, times: &StageTimes) {
+        for (values, (_, ms)) in self.values.iter_mut().zip(times.named()) {
+            values.push(ms);
+        }
+    }
+
+    /// Each stage's median, by name.
+    pub fn medians(&mut self) -> std::collections::BTreeMap<String, f64> {
+        let names = StageTimes::default().named().map(|(name, _)| name);
+        names
+            .iter()
+            .zip(self.values.iter_mut())
+            .map(|(name, values)| (name.to_string(), median(values)))
+            .collect()
+    }
 }
 
 /// Median of `values` (sorted in place); 0 for none.

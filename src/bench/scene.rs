@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use super::median;
+use super::{median, StageSeries};
 use crate::sim::{Limits, Scene, SimError, SimParams, World, WorldStatus};
 
 /// What one scene's run measured. Times are wall clock around [`World::step`]; per-step
@@ -79,7 +79,7 @@ pub fn scene_cost(
         Vec::with_capacity(capacity),
         Vec::with_capacity(capacity),
     );
-    let mut per_stage: Vec<Vec<f64>> = (0..5).map(|_| Vec::with_capacity(capacity)).collect();
+    let mut per_stage = StageSeries::with_capacity(capacity);
     let (mut compression_sum, mut max_compression, mut max_speed, mut max_residual) =
         (0.0, 0.0f64, 0.0f64, 0.0f64);
     let mut timed = 0;
@@ -93,9 +93,7 @@ pub fn scene_cost(
             }
             timed += 1;
             totals.push(stats.stage_ms.total());
-            for (values, (_, ms)) in per_stage.iter_mut().zip(stats.stage_ms.named()) {
-                values.push(ms);
-            }
+            per_stage.push(&stats.stage_ms);
             solve.push(stats.stage_ms.viscosity / f64::from(substeps));
             cg.push(f64::from(stats.viscosity_iterations) / f64::from(substeps));
             compression_sum += stats.mean_compression;
@@ -105,12 +103,7 @@ pub fn scene_cost(
         }
     }
     let ms_per_step = median(&mut totals);
-    let names = world.stats().stage_ms.named().map(|(name, _)| name);
-    let stages = names
-        .iter()
-        .zip(per_stage.iter_mut())
-        .map(|(name, values)| (name.to_string(), median(values)))
-        .collect();
+    let stages = per_stage.medians();
     let steps_per_s = if ms_per_step > 0.0 {
         1e3 / ms_per_step
     } else {
