@@ -783,6 +783,8 @@ impl Runner {
                         self.stop_recording();
                         self.world = world;
                         self.scene = scene;
+                        // Time starts again at 0: what the watch saw is of another run.
+                        self.settle.clear();
                         *clock = Clock::new(0.0);
                         if matches!(self.state, SessionState::Finished | SessionState::Failed) {
                             self.set_state(SessionState::Running, None);
