@@ -22,7 +22,7 @@ export const browserPath = process.env.CHROMIUM ?? '/usr/bin/chromium';
 /** Where screenshots go, for a person to look at. */
 export const screenshotDir = join(root, 'target/browser');
 
-/** The flags that work on these machines (../shared/RESEARCH.md section 6): no sandbox as
+/** The flags that work on these machines (docs/facts.md, section 5): no sandbox as
  * root, no network beyond loopback, WebGL2 on SwiftShader without a GPU. */
 export const CHROMIUM_ARGS = [
   '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
