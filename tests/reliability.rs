@@ -32,20 +32,17 @@ async fn json_of(response: reqwest::Response) -> (StatusCode, Value) {
     )
 }
 
+/// Sends `request` and reads its status and JSON body.
+async fn send(request: reqwest::RequestBuilder) -> (StatusCode, Value) {
+    json_of(request.send().await.unwrap()).await
+}
+
 async fn post(server: &Binary, path: &str, body: Value) -> (StatusCode, Value) {
-    json_of(
-        client()
-            .post(server.api(path))
-            .json(&body)
-            .send()
-            .await
-            .unwrap(),
-    )
-    .await
+    send(client().post(server.api(path)).json(&body)).await
 }
 
 async fn get(server: &Binary, path: &str) -> (StatusCode, Value) {
-    json_of(client().get(server.api(path)).send().await.unwrap()).await
+    send(client().get(server.api(path))).await
 }
 
 /// `/healthz` answers within a second.
@@ -266,58 +263,52 @@ async fn other_sites_pages_and_foreign_host_names_are_refused() {
     let sessions = server.api("/sessions");
     let body = r#"{"scene": "report2018"}"#;
     // A page of another site: its "simple" request (text/plain, no preflight).
-    let response = client()
-        .post(&sessions)
-        .header("origin", "http://evil.example")
-        .header("content-type", "text/plain")
-        .body(body)
-        .send()
-        .await
-        .unwrap();
-    let (status, answer) = json_of(response).await;
+    let (status, answer) = send(
+        client()
+            .post(&sessions)
+            .header("origin", "http://evil.example")
+            .header("content-type", "text/plain")
+            .body(body),
+    )
+    .await;
     assert_eq!(status, StatusCode::FORBIDDEN, "{answer}");
     assert_eq!(answer["error"]["code"], "origin_not_allowed");
     // The same without an Origin (curl): the body must say it is JSON.
-    let response = client()
-        .post(&sessions)
-        .header("content-type", "text/plain")
-        .body(body)
-        .send()
-        .await
-        .unwrap();
-    let (status, answer) = json_of(response).await;
+    let (status, answer) = send(
+        client()
+            .post(&sessions)
+            .header("content-type", "text/plain")
+            .body(body),
+    )
+    .await;
     assert_eq!(status, StatusCode::UNSUPPORTED_MEDIA_TYPE, "{answer}");
     // A JSON array is not a body.
-    let (status, answer) = json_of(
+    let (status, answer) = send(
         client()
             .post(&sessions)
             .header("content-type", "application/json")
-            .body("[]")
-            .send()
-            .await
-            .unwrap(),
+            .body("[]"),
     )
     .await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{answer}");
     // DNS rebinding: a name of the attacker's that resolves to 127.0.0.1.
-    let response = client()
-        .get(server.api("/sessions"))
-        .header("host", "rebound.evil.example:80")
-        .send()
-        .await
-        .unwrap();
-    let (status, answer) = json_of(response).await;
+    let (status, answer) = send(
+        client()
+            .get(server.api("/sessions"))
+            .header("host", "rebound.evil.example:80"),
+    )
+    .await;
     assert_eq!(status, StatusCode::FORBIDDEN, "{answer}");
     assert_eq!(answer["error"]["code"], "host_not_allowed");
     // The server's own page, and localhost, still work; an integral float is an integer.
-    let own = client()
-        .post(&sessions)
-        .header("origin", &server.origin)
-        .json(&json!({"scene": "report2018", "publish_every": 2.0}))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(own.status(), StatusCode::CREATED);
+    let (status, own) = send(
+        client()
+            .post(&sessions)
+            .header("origin", &server.origin)
+            .json(&json!({"scene": "report2018", "publish_every": 2.0})),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{own}");
     let local = client()
         .get(server.api("/sessions"))
         .header("host", server.address.replace("127.0.0.1", "localhost"))
