@@ -44,7 +44,7 @@ fn grid_and_neighbour_lists(bencher: Bencher, particles: usize) {
     let mut lists = NeighbourLists::default();
     bencher.bench_local(|| {
         grid.build(&positions, h);
-        lists.build(&grid, &positions, h);
+        lists.build(&grid, &positions, h, world.simd());
     });
 }
 

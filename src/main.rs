@@ -16,6 +16,7 @@ use pbf_server::export::{Export, ExportRequest, What};
 use pbf_server::overrides;
 use pbf_server::record::{self, FrameIn, RecordOptions, Recorder, RecorderState, RecordingStart};
 use pbf_server::server::{self, ServerConfig, ServerLimits};
+use pbf_server::sim::Simd;
 use pbf_server::sim::{Limits, Material, Preset, Scene, SimError, SimParams, World, WorldStatus};
 use pbf_server::surface::SurfaceOverrides;
 use pbf_server::validation::coil::{self, CoilConfig};
@@ -348,6 +349,10 @@ fn main() -> ExitCode {
     if !matches!(cli.command, None | Some(Command::Serve(_))) {
         end_quietly_on_a_closed_pipe();
     }
+    if let Err(e) = choose_simd() {
+        eprintln!("error: {e:#}");
+        return ExitCode::from(2);
+    }
     let outcome = match cli.command {
         Some(Command::Run(args)) => run(args),
         Some(Command::Bench(args)) => bench_cmd(args),
@@ -365,6 +370,21 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `PBF_SIMD=scalar|sse2|avx2|avx512` forces the solver's SIMD path for every world of this
+/// process; unset (or empty), each uses the best this CPU runs (`Simd::best`).
+fn choose_simd() -> Result<()> {
+    let Some(name) = std::env::var_os("PBF_SIMD") else {
+        return Ok(());
+    };
+    let name = name.to_string_lossy();
+    if name.trim().is_empty() {
+        return Ok(());
+    }
+    let simd: Simd = name.parse().context("PBF_SIMD")?;
+    Simd::set_default(simd);
+    Ok(())
 }
 
 /// Rust ignores SIGPIPE, so a print to a closed pipe (`pbf-server bench | head`) panics. The
@@ -417,6 +437,11 @@ fn serve(args: ServeArgs) -> Result<()> {
             .with_context(|| format!("cannot listen on {}", args.bind))?;
         let address = listener.local_addr()?;
         println!("pbf-server listening: open http://{address}/");
+        tracing::info!(
+            "solver: {} threads, SIMD path {} (PBF_SIMD to choose)",
+            rayon::current_num_threads(),
+            Simd::default_path()
+        );
         server::serve(listener, config, server::shutdown_signal())
             .await
             .context("the server stopped with an error")
@@ -782,9 +807,10 @@ fn bench_cmd(mut args: BenchArgs) -> Result<()> {
         }
         let stages = stage_list(&report.stages);
         println!(
-            "{:>7} particles, {} threads: {:7.2} ms/sub-step (median; {}) {:.1} ns/particle/iteration, {:.0} neighbours",
+            "{:>7} particles, {} threads, {}: {:7.2} ms/sub-step (median; {}) {:.1} ns/particle/iteration, {:.0} neighbours",
             report.particles,
             report.threads,
+            report.simd,
             report.ms_per_substep,
             stages,
             report.ns_per_particle_iteration,
@@ -823,9 +849,10 @@ fn bench_cmd(mut args: BenchArgs) -> Result<()> {
             continue;
         }
         println!(
-            "{:>7} particles, {} threads, viscosity {} Pa·s: solve {:.2} ms/step, {} CG iterations/step (medians), step {:.2} ms against {:.2} ms without (+{:.0} %), largest residual {:.1e}",
+            "{:>7} particles, {} threads, {}, viscosity {} Pa·s: solve {:.2} ms/step, {} CG iterations/step (medians), step {:.2} ms against {:.2} ms without (+{:.0} %), largest residual {:.1e}",
             cost.particles,
             cost.threads,
+            cost.simd,
             cost.viscosity,
             cost.viscosity_ms_per_step,
             cost.cg_iterations_per_step,
@@ -906,11 +933,12 @@ fn bench_scene(args: &BenchArgs, name: &str) -> Result<()> {
     } else {
         let stages = stage_list(&report.stages);
         println!(
-            "{}: {} particles, {} threads, {} sub-steps x {} iterations, steps {}..{}: \
+            "{}: {} particles, {} threads, {}, {} sub-steps x {} iterations, steps {}..{}: \
              {:.2} ms/step, {:.2} steps/s, {:.3} x realtime (medians; {})",
             report.scene,
             report.particles,
             report.threads,
+            report.simd,
             report.substeps,
             report.iterations,
             report.warmup_steps,

@@ -725,3 +725,24 @@ fn validate_refuses_a_bad_configuration_in_one_line_before_running() {
     let line = fails(&["validate", "huppert", "--aspect", "5"]);
     assert_mentions(&line, &["aspect", "[0.05, 2]"]);
 }
+
+#[test]
+fn pbf_simd_chooses_the_path_and_an_unknown_one_is_refused() {
+    let with = |simd: &str| {
+        Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+            .args(["bench", "--scene", "report2018", "--steps", "2", "--json"])
+            .env("PBF_SIMD", simd)
+            .output()
+            .expect("the pbf-server binary runs")
+    };
+    let out = with("sse2");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let report = one_json_object(&text(&out.stdout));
+    assert_eq!(report["simd"], "sse2");
+
+    let out = with("neon");
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = text(&out.stderr);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert_mentions(&stderr, &["PBF_SIMD", "neon", "scalar, sse2, avx2, avx512"]);
+}

@@ -4,7 +4,7 @@
 use glam::Vec3A;
 use pbf_server::sim::kernels::Kernels;
 use pbf_server::sim::{
-    Container, FluidBlock, Limits, Preset, Scene, SimParams, StepStats, World, WorldStatus,
+    Container, FluidBlock, Limits, Preset, Scene, SimParams, Simd, StepStats, World, WorldStatus,
 };
 
 const LIMITS: Limits = Limits {
@@ -392,7 +392,10 @@ fn a_compressed_block_springs_back_to_rest_spacing() {
     };
     let mut world = World::with_particles(scene, params, positions, velocities, &LIMITS).unwrap();
     let packed_extent = extent(&world);
-    let stats = run(&mut world, 180);
+    // 4 s: the last of the spreading's slow sloshing decays slowly. The largest speed after
+    // 3 s was 0.085 to 0.100 m/s depending on the SIMD path's round-off, after 4 s 0.050 to
+    // 0.066 (after 5 s 0.034 to 0.038).
+    let stats = run(&mut world, 240);
     let rest_extent = (n - 1) as f32 * spacing;
     assert!((packed_extent - (n - 1) as f32 * packed).abs() < 1e-4);
     assert!(
@@ -434,7 +437,7 @@ fn the_report2018_block_comes_to_rest_inside_its_box() {
 
 // ---------------------------------------------------------------- determinism, divergence
 
-fn dam_break_positions(threads: usize, steps: usize) -> Vec<[u32; 3]> {
+fn dam_break_world(threads: usize, steps: usize, simd: Simd) -> World {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -447,22 +450,126 @@ fn dam_break_positions(threads: usize, steps: usize) -> Vec<[u32; 3]> {
             ..params
         };
         let mut world = World::new(scene, params, &LIMITS).unwrap();
+        world.set_simd(simd);
         run(&mut world, steps);
         world
-            .positions()
-            .iter()
-            .map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
-            .collect()
     })
 }
 
+fn honey_world(steps: usize, simd: Simd) -> World {
+    let (scene, params) = Preset::HoneyDrop.build(Some(3000)).unwrap();
+    let mut world = World::new(scene, params, &LIMITS).unwrap();
+    world.set_simd(simd);
+    run(&mut world, steps);
+    world
+}
+
+/// Positions by particle id (the world keeps them in grid order, which round-off can change).
+fn by_id(world: &World) -> Vec<Vec3A> {
+    let mut positions = vec![Vec3A::ZERO; world.positions().len()];
+    for (&id, &p) in world.ids().iter().zip(world.positions()) {
+        positions[id as usize] = p;
+    }
+    positions
+}
+
+fn bits(world: &World) -> Vec<[u32; 3]> {
+    world
+        .positions()
+        .iter()
+        .map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+        .collect()
+}
+
 #[test]
-fn positions_are_bit_identical_for_one_two_and_three_threads() {
-    let one = dam_break_positions(1, 100);
-    let two = dam_break_positions(2, 100);
-    let three = dam_break_positions(3, 100);
-    assert!(one == two, "1 and 2 threads differ");
-    assert!(one == three, "1 and 3 threads differ");
+fn positions_are_bit_identical_for_one_two_and_three_threads_on_every_simd_path() {
+    for simd in Simd::available() {
+        let one = bits(&dam_break_world(1, 100, simd));
+        assert!(
+            one == bits(&dam_break_world(2, 100, simd)),
+            "{simd}: 1 and 2 threads differ"
+        );
+        if simd == Simd::best() {
+            let three = bits(&dam_break_world(3, 100, simd));
+            assert!(one == three, "{simd}: 1 and 3 threads differ");
+        }
+    }
+}
+
+/// The wide paths fuse multiply-adds and sum their lanes in another order, so each differs
+/// from the reference in the last bits. Before anything collides (honey falling for ten steps,
+/// the viscosity solve included) that stays at round-off, and every particle is where the
+/// reference put it. Measured on AVX-512 hardware, the largest distance in spacings: 5.5e-6
+/// after one step and 4.5e-5 after ten on every path (one ULP of a coordinate near 1 m is
+/// 2.4e-6 spacing here); the bounds are four times that.
+#[test]
+fn every_simd_path_matches_the_reference_to_round_off_until_the_flow_amplifies_it() {
+    for (steps, bound) in [(1, 2e-5), (10, 2e-4)] {
+        let reference = honey_world(steps, Simd::REFERENCE);
+        let spacing = reference.params().particle_spacing;
+        for simd in Simd::available() {
+            let world = honey_world(steps, simd);
+            let largest = by_id(&world)
+                .iter()
+                .zip(by_id(&reference))
+                .map(|(a, b)| a.distance(b) / spacing)
+                .fold(0.0f32, f32::max);
+            assert!(
+                largest <= bound,
+                "{simd}, {steps} steps: a particle is {largest:.2e} spacings from the reference"
+            );
+        }
+    }
+}
+
+/// After the impact, round-off grows like any small difference in a splashing flow (by about
+/// ten times every two steps in the dam break; after 100 honey steps the median particle is a
+/// quarter spacing from the reference's), so paths are compared by what the flow does, not
+/// particle by particle: the centre of mass and the mean radius within 5 % of a spacing, the
+/// mean compression and the kinetic energy within 25 % (measured: 8 % and 9 % apart, the
+/// splash's own scatter).
+#[test]
+fn every_simd_path_gives_the_reference_flow_after_the_impact() {
+    let summary = |world: &World| {
+        let n = world.positions().len() as f32;
+        let centre = world.positions().iter().copied().sum::<Vec3A>() / n;
+        let spread = world
+            .positions()
+            .iter()
+            .map(|p| Vec3A::new(p.x - centre.x, 0.0, p.z - centre.z).length())
+            .sum::<f32>()
+            / n;
+        (centre.y, spread)
+    };
+    let mut reference = honey_world(100, Simd::REFERENCE);
+    let (height, spread) = summary(&reference);
+    let stats = run(&mut reference, 1);
+    for simd in Simd::available() {
+        let mut world = honey_world(100, simd);
+        let (h, s) = summary(&world);
+        let own = run(&mut world, 1);
+        let spacing = world.params().particle_spacing;
+        assert!(
+            (h - height).abs() <= 0.05 * spacing,
+            "{simd}: centre of mass at {h} m, reference {height} m"
+        );
+        assert!(
+            (s - spread).abs() <= 0.05 * spacing,
+            "{simd}: mean radius {s} m, reference {spread} m"
+        );
+        assert!(
+            (own.mean_compression - stats.mean_compression).abs() <= 0.25 * stats.mean_compression,
+            "{simd}: mean compression {} against {}",
+            own.mean_compression,
+            stats.mean_compression
+        );
+        assert!(
+            (own.kinetic_energy - stats.kinetic_energy).abs() <= 0.25 * stats.kinetic_energy,
+            "{simd}: kinetic energy {} J against {} J",
+            own.kinetic_energy,
+            stats.kinetic_energy
+        );
+    }
 }
 
 #[test]

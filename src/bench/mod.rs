@@ -10,7 +10,9 @@ mod scene;
 
 pub use scene::{scene_cost, SceneReport};
 
-use crate::sim::{Limits, Material, Preset, SimError, SimParams, StageTimes, World, WorldStatus};
+use crate::sim::{
+    Limits, Material, Preset, SimError, SimParams, Simd, StageTimes, World, WorldStatus,
+};
 
 /// Height of the dam-break column, m (the preset's).
 pub const COLUMN_HEIGHT: f64 = 1.0;
@@ -36,6 +38,8 @@ pub struct SizeReport {
     pub particles: usize,
     /// Threads of the rayon pool.
     pub threads: usize,
+    /// The SIMD path of the pair loops (`scalar`, `sse2`, `avx2`, `avx512`; `PBF_SIMD`).
+    pub simd: &'static str,
     /// Density iterations per sub-step.
     pub iterations: u32,
     /// (a) Median wall time of one sub-step, ms.
@@ -126,6 +130,7 @@ pub fn run_size(
     Ok(SizeReport {
         particles,
         threads,
+        simd: Simd::default_path().name(),
         iterations,
         ms_per_substep,
         stages,
@@ -251,6 +256,8 @@ pub struct ViscosityCost {
     pub viscosity: f32,
     /// Solver threads.
     pub threads: usize,
+    /// The SIMD path of the pair loops.
+    pub simd: &'static str,
     /// Median wall time of the viscosity solve per 1/60 s step (two sub-steps), ms.
     pub viscosity_ms_per_step: f64,
     /// Median wall time of the whole step with viscosity, ms.
@@ -313,6 +320,7 @@ pub fn viscosity_cost(
         particles,
         viscosity,
         threads: rayon::current_num_threads(),
+        simd: Simd::default_path().name(),
         viscosity_ms_per_step: median(&mut solve),
         ms_per_step: median(&mut total),
         ms_per_step_without: median(&mut without),

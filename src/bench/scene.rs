@@ -16,6 +16,8 @@ pub struct SceneReport {
     pub scene: String,
     /// Threads of the rayon pool.
     pub threads: usize,
+    /// The SIMD path of the pair loops (`scalar`, `sse2`, `avx2`, `avx512`; `PBF_SIMD`).
+    pub simd: &'static str,
     /// Particles at the end of the run (an emitter scene grows as it runs).
     pub particles: usize,
     /// Steps run before timing (not in the figures).
@@ -112,6 +114,7 @@ pub fn scene_cost(
     Ok(SceneReport {
         scene: name,
         threads: rayon::current_num_threads(),
+        simd: world.simd().name(),
         particles: world.particle_count(),
         warmup_steps: warmup,
         steps: timed,

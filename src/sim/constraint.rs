@@ -1,28 +1,41 @@
 //! The density constraint (eq. 1-11): one Jacobi iteration is a lambda pass (eq. 8) and a
-//! correction pass (eq. 11), both gather-only over the neighbour lists, four neighbours at a
-//! time (see `lanes`).
+//! correction pass (eq. 11), both gather-only over the neighbour lists, a lane's width of
+//! neighbours at a time (see `lanes`).
 //!
 //! The constraint is clamped to compression, C = max(rho / rho_0 - 1, 0): a particle with too
 //! few neighbours (a free surface, a splash) is not pulled toward others, which is what makes
 //! PBF clump; s_corr (eq. 10) still gives the surface its small cohesion.
 
-use glam::{Vec3A, Vec4};
+use glam::Vec3A;
 
 use super::context::Context;
-use super::lanes::LaneKernels;
+use super::lanes::{gather, Lane, LaneKernels};
 use super::neighbours::NeighbourLists;
-use super::parallel::map_particles;
+use super::parallel::{map_particles, ParticleKernel};
 
 /// Computes lambda (eq. 8) for every particle from the predicted positions.
 pub(crate) fn lambdas(ctx: &Context, predicted: &[Vec3A], lists: &NeighbourLists, out: &mut [f32]) {
-    let k = &ctx.kernels;
-    let lanes = LaneKernels::new(k);
-    let gradient_scale = Vec4::splat(ctx.mass / ctx.rest_density);
-    map_particles(out, lists, |i, neighbours| {
+    map_particles(ctx.simd, out, lists, &Lambdas { ctx, predicted });
+}
+
+struct Lambdas<'a> {
+    ctx: &'a Context<'a>,
+    predicted: &'a [Vec3A],
+}
+
+impl ParticleKernel for Lambdas<'_> {
+    type Value = f32;
+
+    #[inline(always)]
+    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> f32 {
+        let (ctx, predicted) = (self.ctx, self.predicted);
+        let k = &ctx.kernels;
+        let lanes = LaneKernels::<L>::new(k);
+        let gradient_scale = L::splat(ctx.mass / ctx.rest_density);
         let p = predicted[i];
-        let (mut density, mut sum_squares) = (Vec4::ZERO, Vec4::ZERO);
-        let (mut gx, mut gy, mut gz) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
-        for group in neighbours.chunks(4) {
+        let (mut density, mut sum_squares) = (L::ZERO, L::ZERO);
+        let (mut gx, mut gy, mut gz) = (L::ZERO, L::ZERO, L::ZERO);
+        for group in neighbours.chunks(L::WIDTH) {
             let r = lanes.offsets(p, predicted, group);
             density += lanes.poly6(r.r2);
             let f = lanes.spiky_grad_factor(r.r2) * gradient_scale;
@@ -30,7 +43,7 @@ pub(crate) fn lambdas(ctx: &Context, predicted: &[Vec3A], lists: &NeighbourLists
             gx += ax;
             gy += ay;
             gz += az;
-            sum_squares += ax * ax + ay * ay + az * az;
+            sum_squares += az.mul_add(az, ax.mul_add(ax, ay * ay));
         }
         let wall = ctx.walls.term(p, k, ctx.rest_density);
         let density = ctx.self_density + ctx.mass * density.element_sum() + wall.density;
@@ -39,7 +52,7 @@ pub(crate) fn lambdas(ctx: &Context, predicted: &[Vec3A], lists: &NeighbourLists
         let constraint = (density / ctx.rest_density - 1.0).max(0.0);
         let denominator = sum_squares.element_sum() + gradient_i.length_squared() + ctx.relaxation;
         -constraint / denominator
-    });
+    }
 }
 
 /// Computes the corrected positions (eq. 11), clamped to `max_correction` and into the
@@ -52,29 +65,49 @@ pub(crate) fn corrected_positions(
     lists: &NeighbourLists,
     out: &mut [Vec3A],
 ) {
-    let k = &ctx.kernels;
-    let lanes = LaneKernels::new(k);
-    let scale = ctx.mass / ctx.rest_density;
-    let s_corr_k = Vec4::splat(-ctx.s_corr_k);
-    let inverse_w_delta_q = Vec4::splat(ctx.inverse_w_delta_q);
-    let with_s_corr = ctx.s_corr_k > 0.0;
-    map_particles(out, lists, |i, neighbours| {
+    let kernel = Corrections {
+        ctx,
+        predicted,
+        lambdas,
+        ids,
+    };
+    map_particles(ctx.simd, out, lists, &kernel);
+}
+
+struct Corrections<'a> {
+    ctx: &'a Context<'a>,
+    predicted: &'a [Vec3A],
+    lambdas: &'a [f32],
+    ids: &'a [u32],
+}
+
+impl ParticleKernel for Corrections<'_> {
+    type Value = Vec3A;
+
+    #[inline(always)]
+    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> Vec3A {
+        let (ctx, predicted, lambdas) = (self.ctx, self.predicted, self.lambdas);
+        let k = &ctx.kernels;
+        let lanes = LaneKernels::<L>::new(k);
+        let scale = ctx.mass / ctx.rest_density;
+        let s_corr_k = L::splat(-ctx.s_corr_k);
+        let inverse_w_delta_q = L::splat(ctx.inverse_w_delta_q);
+        let with_s_corr = ctx.s_corr_k > 0.0;
         let p = predicted[i];
-        let lambda_i = Vec4::splat(lambdas[i]);
-        let (mut dx, mut dy, mut dz) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
-        for group in neighbours.chunks(4) {
+        let lambda_i = L::splat(lambdas[i]);
+        let (mut dx, mut dy, mut dz) = (L::ZERO, L::ZERO, L::ZERO);
+        for group in neighbours.chunks(L::WIDTH) {
             let r = lanes.offsets(p, predicted, group);
-            let lambda = |k: usize| group.get(k).map_or(0.0, |&j| lambdas[j as usize]);
-            let lambda_j = Vec4::new(lambda(0), lambda(1), lambda(2), lambda(3));
+            let lambda_j: L = gather(group, |j| lambdas[j]);
             let mut weight = lambda_i + lambda_j;
             if with_s_corr {
                 let ratio = lanes.poly6(r.r2) * inverse_w_delta_q;
-                weight += s_corr_k * powi_lanes(ratio, ctx.s_corr_n);
+                weight = s_corr_k.mul_add(powi_lanes(ratio, ctx.s_corr_n), weight);
             }
             let f = lanes.spiky_grad_factor(r.r2) * weight;
-            dx += r.x * f;
-            dy += r.y * f;
-            dz += r.z * f;
+            dx = r.x.mul_add(f, dx);
+            dy = r.y.mul_add(f, dy);
+            dz = r.z.mul_add(f, dz);
         }
         let mut delta = Vec3A::new(dx.element_sum(), dy.element_sum(), dz.element_sum()) * scale;
         // The walls carry no constraint of their own: only this particle's lambda acts. (A
@@ -88,14 +121,14 @@ pub(crate) fn corrected_positions(
         if length > ctx.max_correction {
             delta *= ctx.max_correction / length;
         }
-        ctx.walls.clamp(p + delta, ids[i])
-    });
+        ctx.walls.clamp(p + delta, self.ids[i])
+    }
 }
 
 /// x^n per lane for a small positive n, by repeated squaring.
 #[inline(always)]
-fn powi_lanes(x: Vec4, n: i32) -> Vec4 {
-    let (mut base, mut n, mut result) = (x, n, Vec4::ONE);
+fn powi_lanes<L: Lane>(x: L, n: i32) -> L {
+    let (mut base, mut n, mut result) = (x, n, L::ONE);
     while n > 0 {
         if n & 1 == 1 {
             result *= base;

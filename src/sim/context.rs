@@ -2,6 +2,7 @@
 
 use super::kernels::Kernels;
 use super::params::SimParams;
+use super::simd::Simd;
 use super::walls::Walls;
 
 /// Everything a per-particle pass needs besides the particle arrays.
@@ -40,6 +41,8 @@ pub(crate) struct Context<'a> {
     pub viscosity_max_iterations: u32,
     /// Sub-step length, s.
     pub dt: f32,
+    /// The vector instructions of the pair loops.
+    pub simd: Simd,
     /// Whether the step should stop: asked between iterations (`World::step_unless`).
     pub interrupted: &'a (dyn Fn() -> bool + Sync),
 }
@@ -50,10 +53,12 @@ pub(crate) struct Context<'a> {
 pub(crate) const MAX_CORRECTION_PER_SPACING: f32 = 0.5;
 
 impl<'a> Context<'a> {
-    /// The constants for `params` inside `walls`; `interrupted` says when to stop the step.
+    /// The constants for `params` inside `walls`, on the lanes of `simd`; `interrupted` says
+    /// when to stop the step.
     pub fn new(
         params: &SimParams,
         walls: &'a Walls,
+        simd: Simd,
         interrupted: &'a (dyn Fn() -> bool + Sync),
     ) -> Self {
         let kernels = Kernels::new(params.smoothing_radius);
@@ -82,6 +87,7 @@ impl<'a> Context<'a> {
             viscosity_tolerance: params.viscosity_tolerance,
             viscosity_max_iterations: params.viscosity_max_iterations,
             dt: params.substep_length(),
+            simd,
             interrupted,
         }
     }

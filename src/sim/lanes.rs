@@ -1,63 +1,389 @@
-//! Four neighbours at a time: the pair loops of the density constraint on `glam::Vec4` lanes
-//! (SSE2 on x86-64 and NEON on aarch64 without any runtime detection, plain scalar code
-//! elsewhere with the same IEEE results: only add, multiply, divide and square root, each
-//! correctly rounded, and no fused multiply-add).
+//! Several neighbours at a time: the pair loops of every pass on SIMD lanes of a width chosen
+//! at run time (`simd::Simd`).
 //!
-//! A pass walks a particle's neighbour list in groups of four; the last group is padded with a
-//! point far outside the kernel, whose every term is exactly zero.
+//! A pass is written once, generic in its [`Lane`] type, and walks a particle's neighbour list
+//! in groups of `L::WIDTH`; the last group is padded with a point far outside the kernel, whose
+//! every term is exactly zero. Two lane types exist:
+//! - `glam::Vec4`: four lanes on SSE2 (x86-64's baseline; NEON on aarch64, plain scalar code
+//!   elsewhere). Only add, multiply, divide and square root, each correctly rounded, and no
+//!   fused multiply-add: the reference path, the same bits on every machine.
+//! - `F8`: eight lanes of AVX2 with FMA, written with the intrinsics (`lanes/avx2.rs`).
+//! - `F16`: sixteen lanes of AVX-512 F (`lanes/avx512.rs`).
+//! - [`Wide<N>`]: N lanes as a plain array; `Wide<1>` is the scalar path. (As `Wide<8>` under
+//!   AVX2 the compiler made two SSE halves with spills, 1.5 times slower than SSE2: hence the
+//!   intrinsics.)
+//!
+//! The wide paths' `mul_add` is fused, and their lane sums run in another order, so they
+//! differ from the reference in the last bits; each is still bit-identical for any thread
+//! count.
 
-use glam::{Vec3A, Vec4};
+use std::ops::{Add, AddAssign, BitAnd, Div, Mul, MulAssign, Neg, Sub, SubAssign};
+
+use glam::{BVec4A, Vec3A, Vec4};
 
 use super::kernels::Kernels;
 
-/// Kernel constants splatted across the four lanes.
+/// `+ - * /` and their assignments for a lane type wrapping one vector register, each one
+/// intrinsic (the caller's module states why its `unsafe` is sound).
+#[cfg(target_arch = "x86_64")]
+macro_rules! intrinsic_ops {
+    ($lane:ident, $add:ident, $sub:ident, $mul:ident, $div:ident) => {
+        intrinsic_ops!(@one $lane, Add, add, AddAssign, add_assign, $add);
+        intrinsic_ops!(@one $lane, Sub, sub, SubAssign, sub_assign, $sub);
+        intrinsic_ops!(@one $lane, Mul, mul, MulAssign, mul_assign, $mul);
+        intrinsic_ops!(@one $lane, Div, div, DivAssign, div_assign, $div);
+    };
+    (@one $lane:ident, $trait:ident, $method:ident, $assign:ident, $assign_method:ident, $intrinsic:ident) => {
+        impl std::ops::$trait for $lane {
+            type Output = Self;
+            #[inline(always)]
+            fn $method(self, other: Self) -> Self {
+                // SAFETY: see the module documentation.
+                $lane(unsafe { $intrinsic(self.0, other.0) })
+            }
+        }
+        impl std::ops::$assign for $lane {
+            #[inline(always)]
+            fn $assign_method(&mut self, other: Self) {
+                *self = std::ops::$trait::$method(*self, other);
+            }
+        }
+    };
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+#[cfg(target_arch = "x86_64")]
+pub(crate) use avx2::F8;
+#[cfg(target_arch = "x86_64")]
+pub(crate) use avx512::F16;
+
+/// A vector of `WIDTH` f32 lanes with the operations the pair loops use.
+pub(crate) trait Lane:
+    Copy
+    + Send
+    + Sync
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+{
+    /// Lanes per vector: the size of a neighbour group.
+    const WIDTH: usize;
+    /// One boolean per lane.
+    type Mask: Copy + BitAnd<Output = Self::Mask>;
+    /// All lanes 0.
+    const ZERO: Self;
+    /// All lanes 1.
+    const ONE: Self;
+    /// `value` in every lane.
+    fn splat(value: f32) -> Self;
+    /// Lane k is `f(k)`.
+    fn from_fn(f: impl FnMut(usize) -> f32) -> Self;
+    /// The first `WIDTH` values of `values`.
+    fn load(values: &[f32]) -> Self;
+    /// Appends the lanes to `out`, in order.
+    fn append_to(self, out: &mut Vec<f32>);
+    /// Per lane maximum.
+    fn max(self, other: Self) -> Self;
+    /// Per lane square root (correctly rounded).
+    fn sqrt(self) -> Self;
+    /// `self * a + b`: fused (one rounding) on the wide paths, two roundings on `Vec4`.
+    fn mul_add(self, a: Self, b: Self) -> Self;
+    /// The sum of the lanes, in a fixed order.
+    fn element_sum(self) -> f32;
+    /// Per lane `self < other`.
+    fn cmplt(self, other: Self) -> Self::Mask;
+    /// Per lane `self > other`.
+    fn cmpgt(self, other: Self) -> Self::Mask;
+    /// Per lane `if mask { a } else { b }`.
+    fn select(mask: Self::Mask, a: Self, b: Self) -> Self;
+    /// Bit k set where lane k of `mask` is true.
+    fn bitmask(mask: Self::Mask) -> u32;
+    /// The x, y and z of the first `WIDTH` points, by coordinate.
+    #[inline(always)]
+    fn transpose(points: &[Vec3A; MAX_WIDTH]) -> [Self; 3] {
+        [
+            Self::from_fn(|k| points[k].x),
+            Self::from_fn(|k| points[k].y),
+            Self::from_fn(|k| points[k].z),
+        ]
+    }
+}
+
+impl Lane for Vec4 {
+    const WIDTH: usize = 4;
+    type Mask = BVec4A;
+    const ZERO: Self = Vec4::ZERO;
+    const ONE: Self = Vec4::ONE;
+
+    #[inline(always)]
+    fn splat(value: f32) -> Self {
+        Vec4::splat(value)
+    }
+
+    #[inline(always)]
+    fn from_fn(mut f: impl FnMut(usize) -> f32) -> Self {
+        Vec4::new(f(0), f(1), f(2), f(3))
+    }
+
+    #[inline(always)]
+    fn load(values: &[f32]) -> Self {
+        Vec4::from_slice(values)
+    }
+
+    #[inline(always)]
+    fn append_to(self, out: &mut Vec<f32>) {
+        out.extend_from_slice(&self.to_array());
+    }
+
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        Vec4::max(self, other)
+    }
+
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        sqrt(self)
+    }
+
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        self * a + b
+    }
+
+    #[inline(always)]
+    fn element_sum(self) -> f32 {
+        Vec4::element_sum(self)
+    }
+
+    #[inline(always)]
+    fn cmplt(self, other: Self) -> BVec4A {
+        Vec4::cmplt(self, other)
+    }
+
+    #[inline(always)]
+    fn cmpgt(self, other: Self) -> BVec4A {
+        Vec4::cmpgt(self, other)
+    }
+
+    #[inline(always)]
+    fn select(mask: BVec4A, a: Self, b: Self) -> Self {
+        Vec4::select(mask, a, b)
+    }
+
+    #[inline(always)]
+    fn bitmask(mask: BVec4A) -> u32 {
+        mask.bitmask()
+    }
+}
+
+/// N f32 lanes as an array; see the module documentation. Aligned so that a 16-lane vector is
+/// one AVX-512 register load.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub(crate) struct Wide<const N: usize>(pub [f32; N]);
+
+/// One boolean per lane of a [`Wide`].
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct WideMask<const N: usize>([bool; N]);
+
+impl<const N: usize> BitAnd for WideMask<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn bitand(self, other: Self) -> Self {
+        WideMask(std::array::from_fn(|k| self.0[k] & other.0[k]))
+    }
+}
+
+macro_rules! wide_binary {
+    ($trait:ident, $method:ident, $assign:ident, $assign_method:ident, $op:tt) => {
+        impl<const N: usize> $trait for Wide<N> {
+            type Output = Self;
+            #[inline(always)]
+            fn $method(self, other: Self) -> Self {
+                Wide(std::array::from_fn(|k| self.0[k] $op other.0[k]))
+            }
+        }
+        impl<const N: usize> $assign for Wide<N> {
+            #[inline(always)]
+            fn $assign_method(&mut self, other: Self) {
+                *self = *self $op other;
+            }
+        }
+    };
+}
+
+wide_binary!(Add, add, AddAssign, add_assign, +);
+wide_binary!(Sub, sub, SubAssign, sub_assign, -);
+wide_binary!(Mul, mul, MulAssign, mul_assign, *);
+
+impl<const N: usize> Div for Wide<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn div(self, other: Self) -> Self {
+        Wide(std::array::from_fn(|k| self.0[k] / other.0[k]))
+    }
+}
+
+impl<const N: usize> Neg for Wide<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        Wide(self.0.map(|x| -x))
+    }
+}
+
+impl<const N: usize> Lane for Wide<N> {
+    const WIDTH: usize = N;
+    type Mask = WideMask<N>;
+    const ZERO: Self = Wide([0.0; N]);
+    const ONE: Self = Wide([1.0; N]);
+
+    #[inline(always)]
+    fn splat(value: f32) -> Self {
+        Wide([value; N])
+    }
+
+    #[inline(always)]
+    fn from_fn(f: impl FnMut(usize) -> f32) -> Self {
+        Wide(std::array::from_fn(f))
+    }
+
+    #[inline(always)]
+    fn load(values: &[f32]) -> Self {
+        Wide(std::array::from_fn(|k| values[k]))
+    }
+
+    #[inline(always)]
+    fn append_to(self, out: &mut Vec<f32>) {
+        out.extend_from_slice(&self.0);
+    }
+
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        // Not f32::max: its NaN rules cost a compare more per lane. The kernels' operands
+        // are finite, where the two agree.
+        Wide(std::array::from_fn(|k| {
+            if self.0[k] > other.0[k] {
+                self.0[k]
+            } else {
+                other.0[k]
+            }
+        }))
+    }
+
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        Wide(self.0.map(f32::sqrt))
+    }
+
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        Wide(std::array::from_fn(|k| self.0[k].mul_add(a.0[k], b.0[k])))
+    }
+
+    #[inline(always)]
+    fn element_sum(self) -> f32 {
+        // Halving: the vector instructions' natural order, fixed for a given N.
+        let mut lanes = self.0;
+        let mut width = N;
+        while width > 1 {
+            let half = width / 2;
+            for k in 0..half {
+                lanes[k] += lanes[k + half];
+            }
+            if width % 2 == 1 {
+                lanes[0] += lanes[width - 1];
+            }
+            width = half;
+        }
+        lanes[0]
+    }
+
+    #[inline(always)]
+    fn cmplt(self, other: Self) -> WideMask<N> {
+        WideMask(std::array::from_fn(|k| self.0[k] < other.0[k]))
+    }
+
+    #[inline(always)]
+    fn cmpgt(self, other: Self) -> WideMask<N> {
+        WideMask(std::array::from_fn(|k| self.0[k] > other.0[k]))
+    }
+
+    #[inline(always)]
+    fn select(mask: WideMask<N>, a: Self, b: Self) -> Self {
+        Wide(std::array::from_fn(
+            |k| if mask.0[k] { a.0[k] } else { b.0[k] },
+        ))
+    }
+
+    #[inline(always)]
+    fn bitmask(mask: WideMask<N>) -> u32 {
+        (0..N).fold(0, |bits, k| bits | (u32::from(mask.0[k]) << k))
+    }
+}
+
+/// The widest lane type: AVX-512's 16 f32.
+const MAX_WIDTH: usize = 16;
+
+/// Kernel constants splatted across the lanes.
 #[derive(Clone, Copy)]
-pub(crate) struct LaneKernels {
-    h: Vec4,
-    h2: Vec4,
-    poly6_norm: Vec4,
-    spiky_grad_norm: Vec4,
+pub(crate) struct LaneKernels<L> {
+    h: L,
+    h2: L,
+    poly6_norm: L,
+    spiky_grad_norm: L,
     /// Offset of the padding point: outside the kernel on every axis.
     pad: Vec3A,
 }
 
-/// Offsets r = x_i - x_j of four neighbours, by coordinate, and their squared lengths.
+/// Offsets r = x_i - x_j of a group of neighbours, by coordinate, and their squared lengths.
 #[derive(Clone, Copy)]
-pub(crate) struct Offsets {
+pub(crate) struct Offsets<L> {
     /// x components, m.
-    pub x: Vec4,
+    pub x: L,
     /// y components, m.
-    pub y: Vec4,
+    pub y: L,
     /// z components, m.
-    pub z: Vec4,
+    pub z: L,
     /// Squared lengths, m².
-    pub r2: Vec4,
+    pub r2: L,
 }
 
-impl LaneKernels {
-    /// The constants of `k` on four lanes.
+impl<L: Lane> LaneKernels<L> {
+    /// The constants of `k` on the lanes.
+    #[inline(always)]
     pub fn new(k: &Kernels) -> Self {
         Self {
-            h: Vec4::splat(k.h),
-            h2: Vec4::splat(k.h2),
-            poly6_norm: Vec4::splat(k.poly6_norm()),
-            spiky_grad_norm: Vec4::splat(k.spiky_grad_norm()),
+            h: L::splat(k.h),
+            h2: L::splat(k.h2),
+            poly6_norm: L::splat(k.poly6_norm()),
+            spiky_grad_norm: L::splat(k.spiky_grad_norm()),
             pad: Vec3A::splat(2.0 * k.h),
         }
     }
 
-    /// The offsets from `p` to the neighbours `group` (1 to 4 indices) of `positions`.
+    /// The offsets from `p` to the neighbours `group` (1 to `L::WIDTH` indices) of `positions`.
     #[inline(always)]
-    pub fn offsets(&self, p: Vec3A, positions: &[Vec3A], group: &[u32]) -> Offsets {
+    pub fn offsets(&self, p: Vec3A, positions: &[Vec3A], group: &[u32]) -> Offsets<L> {
         let at = |k: usize| {
-            group
+            p - group
                 .get(k)
                 .map_or(p + self.pad, |&j| positions[j as usize])
         };
-        let (a, b, c, d) = (p - at(0), p - at(1), p - at(2), p - at(3));
-        let x = Vec4::new(a.x, b.x, c.x, d.x);
-        let y = Vec4::new(a.y, b.y, c.y, d.y);
-        let z = Vec4::new(a.z, b.z, c.z, d.z);
+        debug_assert!(L::WIDTH <= MAX_WIDTH);
+        let mut offsets = [Vec3A::ZERO; MAX_WIDTH];
+        for (k, slot) in offsets.iter_mut().enumerate().take(L::WIDTH) {
+            *slot = at(k);
+        }
+        let [x, y, z] = L::transpose(&offsets);
         Offsets {
             x,
             y,
@@ -66,54 +392,65 @@ impl LaneKernels {
         }
     }
 
-    /// poly6 of the four squared lengths; 0 at and beyond h.
+    /// poly6 of the squared lengths; 0 at and beyond h.
     #[inline(always)]
-    pub fn poly6(&self, r2: Vec4) -> Vec4 {
-        let d = (self.h2 - r2).max(Vec4::ZERO);
+    pub fn poly6(&self, r2: L) -> L {
+        let d = (self.h2 - r2).max(L::ZERO);
         self.poly6_norm * d * d * d
     }
 
-    /// The factor f with grad spiky = f * r, for the four offsets; 0 at r = 0 and beyond h.
+    /// The factor f with grad spiky = f * r, for the offsets; 0 at r = 0 and beyond h.
     #[inline(always)]
-    pub fn spiky_grad_factor(&self, r2: Vec4) -> Vec4 {
-        let len = sqrt(r2);
-        let inside = r2.cmplt(self.h2) & r2.cmpgt(Vec4::ZERO);
+    pub fn spiky_grad_factor(&self, r2: L) -> L {
+        let len = r2.sqrt();
+        let inside = r2.cmplt(self.h2) & r2.cmpgt(L::ZERO);
         let d = self.h - len;
         // Lanes outside the kernel divide by a harmless 1 and are then zeroed.
-        let safe_len = Vec4::select(inside, len, Vec4::ONE);
-        Vec4::select(inside, -self.spiky_grad_norm * d * d / safe_len, Vec4::ZERO)
+        let safe_len = L::select(inside, len, L::ONE);
+        L::select(inside, -self.spiky_grad_norm * d * d / safe_len, L::ZERO)
     }
 }
 
 /// v_i - v_j for the neighbours `group`, by component (0 in padding lanes).
-pub(crate) struct VelocityOffsets {
+pub(crate) struct VelocityOffsets<L> {
     /// x components, m/s.
-    pub x: Vec4,
+    pub x: L,
     /// y components, m/s.
-    pub y: Vec4,
+    pub y: L,
     /// z components, m/s.
-    pub z: Vec4,
+    pub z: L,
 }
 
+/// v_i - v_j for the neighbours `group` of a particle moving at `v`.
 #[inline(always)]
-pub(crate) fn velocity_offsets(v: Vec3A, velocity: &[Vec3A], group: &[u32]) -> VelocityOffsets {
+pub(crate) fn velocity_offsets<L: Lane>(
+    v: Vec3A,
+    velocity: &[Vec3A],
+    group: &[u32],
+) -> VelocityOffsets<L> {
     let at = |k: usize| {
         group
             .get(k)
             .map_or(Vec3A::ZERO, |&j| v - velocity[j as usize])
     };
-    let (a, b, c, d) = (at(0), at(1), at(2), at(3));
-    VelocityOffsets {
-        x: Vec4::new(a.x, b.x, c.x, d.x),
-        y: Vec4::new(a.y, b.y, c.y, d.y),
-        z: Vec4::new(a.z, b.z, c.z, d.z),
+    let mut offsets = [Vec3A::ZERO; MAX_WIDTH];
+    for (k, slot) in offsets.iter_mut().enumerate().take(L::WIDTH) {
+        *slot = at(k);
     }
+    let [x, y, z] = L::transpose(&offsets);
+    VelocityOffsets { x, y, z }
+}
+
+/// A lane per neighbour of `group`: `value(j)` for neighbour j, 0 in padding lanes.
+#[inline(always)]
+pub(crate) fn gather<L: Lane>(group: &[u32], value: impl Fn(usize) -> f32) -> L {
+    L::from_fn(|k| group.get(k).map_or(0.0, |&j| value(j as usize)))
 }
 
 /// Square root per lane (correctly rounded, as `f32::sqrt`).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub(crate) fn sqrt(x: Vec4) -> Vec4 {
+fn sqrt(x: Vec4) -> Vec4 {
     // SAFETY: SSE is part of the x86-64 baseline: every x86-64 CPU has `sqrtps`.
     Vec4::from(unsafe { std::arch::x86_64::_mm_sqrt_ps(x.into()) })
 }
@@ -121,39 +458,77 @@ pub(crate) fn sqrt(x: Vec4) -> Vec4 {
 /// Square root per lane (correctly rounded, as `f32::sqrt`).
 #[cfg(not(target_arch = "x86_64"))]
 #[inline(always)]
-pub(crate) fn sqrt(x: Vec4) -> Vec4 {
+fn sqrt(x: Vec4) -> Vec4 {
     Vec4::from_array(x.to_array().map(f32::sqrt))
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn lanes_agree_with_the_scalar_kernels_and_padding_is_zero() {
+    fn lanes_of<L: Lane>(x: L) -> Vec<f32> {
+        let mut out = Vec::new();
+        x.append_to(&mut out);
+        out
+    }
+
+    /// Every lane type against the scalar kernels, with full and padded groups, and its lane
+    /// sum and transpose against plain arithmetic.
+    fn check<L: Lane>() {
         let k = Kernels::new(0.1);
-        let lanes = LaneKernels::new(&k);
+        let lanes = LaneKernels::<L>::new(&k);
         let p = Vec3A::new(0.5, 0.5, 0.5);
-        let positions = [
-            Vec3A::new(0.52, 0.47, 0.51),
-            Vec3A::new(0.5, 0.5, 0.5),
-            Vec3A::new(0.58, 0.55, 0.5),
-            Vec3A::new(0.7, 0.5, 0.5),
-        ];
-        for group in [&[0u32, 1, 2, 3][..], &[2, 0][..]] {
+        let positions: Vec<Vec3A> = (0..L::WIDTH + 3)
+            .map(|j| match j % 4 {
+                0 => Vec3A::new(0.52, 0.47, 0.51 + 0.001 * j as f32),
+                1 => p,
+                2 => Vec3A::new(0.58, 0.55, 0.5),
+                _ => Vec3A::new(0.7, 0.5, 0.5),
+            })
+            .collect();
+        let all: Vec<u32> = (0..L::WIDTH as u32).collect();
+        let part: Vec<u32> = all
+            .iter()
+            .copied()
+            .rev()
+            .take(L::WIDTH.div_ceil(2))
+            .collect();
+        for group in [&all[..], &part[..]] {
             let r = lanes.offsets(p, &positions, group);
-            let w = lanes.poly6(r.r2).to_array();
-            let f = lanes.spiky_grad_factor(r.r2).to_array();
-            for lane in 0..4 {
+            let w = lanes_of(lanes.poly6(r.r2));
+            let f = lanes_of(lanes.spiky_grad_factor(r.r2));
+            let x = lanes_of(r.x);
+            for lane in 0..L::WIDTH {
                 let Some(&j) = group.get(lane) else {
                     assert_eq!((w[lane], f[lane]), (0.0, 0.0), "padding lane {lane}");
                     continue;
                 };
                 let offset = p - positions[j as usize];
-                assert_eq!(w[lane], k.poly6(offset.length_squared()));
+                assert_eq!(x[lane], offset.x, "lane {lane}");
+                let poly6 = k.poly6(offset.length_squared());
+                assert!((w[lane] - poly6).abs() <= 1e-6 * poly6.abs().max(1.0));
                 let grad = k.spiky_grad(offset, offset.length());
                 let lane_grad = offset * f[lane];
                 assert!((grad - lane_grad).length() <= 1e-6 * grad.length().max(1.0));
+            }
+        }
+        let values = L::from_fn(|k| k as f32 + 0.5);
+        let expected: f32 = (0..L::WIDTH).map(|k| k as f32 + 0.5).sum();
+        assert_eq!(values.element_sum(), expected);
+        let fused = L::splat(3.0).mul_add(L::splat(2.0), L::ONE);
+        assert_eq!(lanes_of(fused), vec![7.0; L::WIDTH]);
+    }
+
+    #[test]
+    fn every_lane_type_agrees_with_the_scalar_kernels_and_pads_with_zeros() {
+        check::<Vec4>();
+        check::<Wide<1>>();
+        #[cfg(target_arch = "x86_64")]
+        for simd in super::super::simd::Simd::available() {
+            // Outside their paths the intrinsics are called, not inlined: slow, still exact.
+            match simd.name() {
+                "avx2" => check::<F8>(),
+                "avx512" => check::<F16>(),
+                _ => {}
             }
         }
     }

@@ -11,6 +11,8 @@
 //! - [`world`]: [`World`], the step (Algorithm 1) and its statistics.
 //! - `grid`, `neighbours`: counting-sort grid and per-step neighbour lists.
 //! - `constraint`: the density constraint (eq. 1-11); `post`: velocity, vorticity, XSPH.
+//! - `lanes`, [`simd`], `parallel`: the pair loops' SIMD lanes, the path chosen at run time,
+//!   and the one parallel pattern that enters it.
 //! - `viscosity`: the implicit viscosity solve (Weiler et al. 2018); `wall_shear`: the walls'
 //!   share of it.
 //! - [`kernels`]: poly6, spiky and the wall density; `walls`: the container as the solver sees it.
@@ -33,6 +35,7 @@ mod pipe;
 mod post;
 pub mod presets;
 pub mod scene;
+pub mod simd;
 pub mod stats;
 mod viscosity;
 mod wall_shear;
@@ -45,5 +48,6 @@ pub use materials::Material;
 pub use params::SimParams;
 pub use presets::Preset;
 pub use scene::{Container, Emitter, FluidBlock, Region, Scene};
+pub use simd::{Simd, SimdError};
 pub use stats::{StageTimes, StepStats, WorldStatus};
 pub use world::{Limits, World};

@@ -5,10 +5,13 @@
 //! list. Fixed chunks make the work split independent of the thread count (determinism), need
 //! no global prefix sum, and keep each chunk's lists in its own reused buffer.
 
-use glam::{Vec3A, Vec4};
+use glam::Vec3A;
 use rayon::prelude::*;
 
 use super::grid::Grid;
+use super::lanes::Lane;
+use super::parallel::{for_each_chunk, ChunkKernel};
+use super::simd::Simd;
 
 /// Particles per chunk: the unit of parallel work of every per-particle pass.
 pub const CHUNK: usize = 256;
@@ -44,19 +47,21 @@ impl ChunkNeighbours {
 #[derive(Default, Debug)]
 pub struct NeighbourLists {
     chunks: Vec<ChunkNeighbours>,
-    /// The positions by coordinate, padded with four far points: a run of candidates is then
-    /// four plain loads per coordinate, with no shuffling.
+    /// The positions by coordinate, padded with far points: a run of candidates is then one
+    /// plain lane load per coordinate, with no shuffling.
     xs: Vec<f32>,
     ys: Vec<f32>,
     zs: Vec<f32>,
 }
 
-/// Coordinate columns read past the last particle by up to this many entries.
-const PADDING: usize = 4;
+/// Coordinate columns read past the last particle by up to this many entries: the widest
+/// lane type's width.
+const PADDING: usize = 16;
 
 impl NeighbourLists {
-    /// Finds, for every sorted particle, every other particle closer than `radius` (m).
-    pub fn build(&mut self, grid: &Grid, positions: &[Vec3A], radius: f32) {
+    /// Finds, for every sorted particle, every other particle closer than `radius` (m),
+    /// testing a lane's width of candidates at a time on the lanes of `simd`.
+    pub fn build(&mut self, grid: &Grid, positions: &[Vec3A], radius: f32, simd: Simd) {
         let n = positions.len();
         let chunk_count = n.div_ceil(CHUNK);
         self.chunks.resize_with(chunk_count, Default::default);
@@ -70,52 +75,15 @@ impl NeighbourLists {
             // Far beyond any kernel (f32::MAX squared is infinity: never a hit).
             column[n..].fill(f32::MAX);
         }
-        let (xs, ys, zs) = (&self.xs[..], &self.ys[..], &self.zs[..]);
-        let radius2 = Vec4::splat(radius * radius);
-        self.chunks
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(c, chunk)| {
-                let first = c * CHUNK;
-                let last = (first + CHUNK).min(n);
-                chunk.offsets.clear();
-                chunk.offsets.push(0);
-                let mut count = 0usize;
-                for (i, &p) in positions.iter().enumerate().take(last).skip(first) {
-                    let (px, py, pz) = (Vec4::splat(p.x), Vec4::splat(p.y), Vec4::splat(p.z));
-                    grid.for_each_neighbour_run(p, |start, end| {
-                        let need = count + (end - start) + PADDING;
-                        if chunk.indices.len() < need {
-                            chunk.indices.resize(need.next_power_of_two(), 0);
-                        }
-                        // Four candidates at a time: one distance test for the four, then
-                        // only the hits are visited (about one candidate in seven is one).
-                        let slots = &mut chunk.indices[count..need];
-                        let mut written = 0usize;
-                        let mut j = start;
-                        while j < end {
-                            let x = Vec4::from_slice(&xs[j..j + 4]) - px;
-                            let y = Vec4::from_slice(&ys[j..j + 4]) - py;
-                            let z = Vec4::from_slice(&zs[j..j + 4]) - pz;
-                            let mut hits = (x * x + y * y + z * z).cmplt(radius2).bitmask();
-                            // Only candidates of this run, and never the particle itself.
-                            let take = (end - j).min(4);
-                            hits &= (1 << take) - 1;
-                            if (j..j + take).contains(&i) {
-                                hits &= !(1 << (i - j));
-                            }
-                            while hits != 0 {
-                                slots[written] = (j + hits.trailing_zeros() as usize) as u32;
-                                written += 1;
-                                hits &= hits - 1;
-                            }
-                            j += take;
-                        }
-                        count += written;
-                    });
-                    chunk.offsets.push(count as u32);
-                }
-            });
+        let search = Search {
+            grid,
+            positions,
+            xs: &self.xs,
+            ys: &self.ys,
+            zs: &self.zs,
+            radius2: radius * radius,
+        };
+        for_each_chunk(simd, self.chunks.par_iter_mut(), &search);
     }
 
     /// The chunks, in order: chunk c holds sorted particles `c * CHUNK ..`.
@@ -126,5 +94,66 @@ impl NeighbourLists {
     /// Total neighbour entries (each pair counted twice).
     pub fn total(&self) -> usize {
         self.chunks.iter().map(ChunkNeighbours::len).sum()
+    }
+}
+
+/// The search of one chunk's lists.
+struct Search<'a> {
+    grid: &'a Grid,
+    positions: &'a [Vec3A],
+    /// The positions by coordinate, padded: see [`NeighbourLists`].
+    xs: &'a [f32],
+    ys: &'a [f32],
+    zs: &'a [f32],
+    /// The search radius squared, m².
+    radius2: f32,
+}
+
+impl<'a> ChunkKernel<&'a mut ChunkNeighbours> for Search<'_> {
+    #[inline(always)]
+    fn chunk<L: Lane>(&self, c: usize, chunk: &'a mut ChunkNeighbours) {
+        let (xs, ys, zs) = (self.xs, self.ys, self.zs);
+        let width = L::WIDTH;
+        let radius2 = L::splat(self.radius2);
+        let n = self.positions.len();
+        let first = c * CHUNK;
+        let last = (first + CHUNK).min(n);
+        chunk.offsets.clear();
+        chunk.offsets.push(0);
+        let mut count = 0usize;
+        for (i, &p) in self.positions.iter().enumerate().take(last).skip(first) {
+            let (px, py, pz) = (L::splat(p.x), L::splat(p.y), L::splat(p.z));
+            self.grid.for_each_neighbour_run(p, |start, end| {
+                let need = count + (end - start) + PADDING;
+                if chunk.indices.len() < need {
+                    chunk.indices.resize(need.next_power_of_two(), 0);
+                }
+                // A lane's width of candidates at a time: one distance test for all, then
+                // only the hits are visited (about one candidate in seven is one).
+                let slots = &mut chunk.indices[count..need];
+                let mut written = 0usize;
+                let mut j = start;
+                while j < end {
+                    let x = L::load(&xs[j..]) - px;
+                    let y = L::load(&ys[j..]) - py;
+                    let z = L::load(&zs[j..]) - pz;
+                    let mut hits = L::bitmask(z.mul_add(z, x.mul_add(x, y * y)).cmplt(radius2));
+                    // Only candidates of this run, and never the particle itself.
+                    let take = (end - j).min(width);
+                    hits &= ((1u64 << take) - 1) as u32;
+                    if (j..j + take).contains(&i) {
+                        hits &= !(1 << (i - j));
+                    }
+                    while hits != 0 {
+                        slots[written] = (j + hits.trailing_zeros() as usize) as u32;
+                        written += 1;
+                        hits &= hits - 1;
+                    }
+                    j += take;
+                }
+                count += written;
+            });
+            chunk.offsets.push(count as u32);
+        }
     }
 }

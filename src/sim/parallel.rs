@@ -1,25 +1,111 @@
-//! The one parallel pattern of the solver: every particle computes its own value from its
-//! neighbours (gather only). Work is split in the neighbour lists' fixed chunks, so the result
-//! is bit-identical for any number of threads.
+//! The one parallel pattern of the solver, and where the SIMD path is entered.
+//!
+//! Every particle computes its own value from its neighbours (gather only). Work is split in
+//! the neighbour lists' fixed chunks, so the result is bit-identical for any number of threads.
+//!
+//! A pass is a [`ChunkKernel`] (or a [`ParticleKernel`], one particle at a time), generic in
+//! its lane type; [`for_each_chunk`] instantiates it for the [`Simd`] path asked for. The wide
+//! paths run inside functions marked `#[target_feature]`: the closure that calls the kernel is
+//! written in them, so it inherits their features (closures do; functions they call do not,
+//! which is why every kernel and lane operation is `#[inline(always)]`).
 
 use rayon::prelude::*;
 
-use super::neighbours::{NeighbourLists, CHUNK};
+use super::lanes::{Lane, Wide as Scalar};
+#[cfg(target_arch = "x86_64")]
+use super::lanes::{F16, F8};
+use super::neighbours::{ChunkNeighbours, NeighbourLists, CHUNK};
+use super::simd::{Path, Simd};
+use glam::Vec4;
 
-/// `out[i] = value(i, neighbours of i)` for every particle, in parallel.
-#[inline]
-pub(crate) fn map_particles<T, F>(out: &mut [T], lists: &NeighbourLists, value: F)
+/// Work on one chunk of particles (chunk `c` holds sorted particles `c * CHUNK ..`), given
+/// the chunk's `Item`: its slices of the pass's outputs and inputs.
+pub(crate) trait ChunkKernel<Item>: Sync {
+    /// Does the chunk's work with lanes `L`. Implementations must be `#[inline(always)]`.
+    fn chunk<L: Lane>(&self, c: usize, item: Item);
+}
+
+/// One particle's value from its neighbours.
+pub(crate) trait ParticleKernel: Sync {
+    /// What each particle gets.
+    type Value: Send;
+    /// Particle `i`'s value. Implementations must be `#[inline(always)]`.
+    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> Self::Value;
+}
+
+/// Runs `kernel` on every chunk, in parallel, with `items` (one per chunk) on the lanes of
+/// `simd`.
+pub(crate) fn for_each_chunk<Item, I, K>(simd: Simd, items: I, kernel: &K)
 where
-    T: Send,
-    F: Fn(usize, &[u32]) -> T + Sync,
+    Item: Send,
+    I: IndexedParallelIterator<Item = Item>,
+    K: ChunkKernel<Item>,
 {
-    out.par_chunks_mut(CHUNK)
-        .zip(lists.chunks().par_iter())
+    match simd.path() {
+        Path::Scalar => items
+            .enumerate()
+            .for_each(|(c, item)| kernel.chunk::<Scalar<1>>(c, item)),
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a `Simd` of this path is only made once the CPU has said it has AVX2 and
+        // FMA (`simd::Path::is_available`).
+        Path::Avx2 => unsafe { avx2(items, kernel) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above, for AVX-512 F, AVX2 and FMA.
+        Path::Avx512 => unsafe { avx512(items, kernel) },
+        _ => items
+            .enumerate()
+            .for_each(|(c, item)| kernel.chunk::<Vec4>(c, item)),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn avx2<Item, I, K>(items: I, kernel: &K)
+where
+    Item: Send,
+    I: IndexedParallelIterator<Item = Item>,
+    K: ChunkKernel<Item>,
+{
+    items
         .enumerate()
-        .for_each(|(c, (slots, chunk))| {
-            let first = c * CHUNK;
-            for (k, slot) in slots.iter_mut().enumerate() {
-                *slot = value(first + k, chunk.of(k));
-            }
-        });
+        .for_each(|(c, item)| kernel.chunk::<F8>(c, item));
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn avx512<Item, I, K>(items: I, kernel: &K)
+where
+    Item: Send,
+    I: IndexedParallelIterator<Item = Item>,
+    K: ChunkKernel<Item>,
+{
+    items
+        .enumerate()
+        .for_each(|(c, item)| kernel.chunk::<F16>(c, item));
+}
+
+/// `out[i] = kernel.value(i, neighbours of i)` for every particle, in parallel.
+pub(crate) fn map_particles<K: ParticleKernel>(
+    simd: Simd,
+    out: &mut [K::Value],
+    lists: &NeighbourLists,
+    kernel: &K,
+) {
+    let items = out.par_chunks_mut(CHUNK).zip(lists.chunks().par_iter());
+    for_each_chunk(simd, items, &PerParticle(kernel));
+}
+
+/// A [`ParticleKernel`] as a [`ChunkKernel`]: the chunk's particles one after the other.
+struct PerParticle<'k, K>(&'k K);
+
+impl<'a, K: ParticleKernel> ChunkKernel<(&'a mut [K::Value], &'a ChunkNeighbours)>
+    for PerParticle<'_, K>
+{
+    #[inline(always)]
+    fn chunk<L: Lane>(&self, c: usize, (slots, chunk): (&'a mut [K::Value], &'a ChunkNeighbours)) {
+        let first = c * CHUNK;
+        for (k, slot) in slots.iter_mut().enumerate() {
+            *slot = self.0.value::<L>(first + k, chunk.of(k));
+        }
+    }
 }

@@ -5,13 +5,13 @@
 //! report's sums: with it XSPH's c is a dimensionless fraction and the vorticity is a real curl
 //! (1/s), the same at any particle spacing. (The report's literal sums assume a mass of 1.)
 
-use glam::{Vec3A, Vec4};
+use glam::Vec3A;
 use rayon::prelude::*;
 
 use super::context::Context;
-use super::lanes::{velocity_offsets, LaneKernels};
+use super::lanes::{gather, velocity_offsets, Lane, LaneKernels};
 use super::neighbours::NeighbourLists;
-use super::parallel::map_particles;
+use super::parallel::{map_particles, ParticleKernel};
 
 /// v = (x* - x) / dt, then wall friction and restitution. `velocity` holds the velocity the
 /// prediction used and is overwritten.
@@ -40,19 +40,38 @@ pub(crate) fn density_and_vorticity(
     lists: &NeighbourLists,
     out: &mut [(f32, Vec3A)],
 ) {
-    let k = &ctx.kernels;
-    let lanes = LaneKernels::new(k);
-    let want_vorticity = ctx.vorticity > 0.0;
-    map_particles(out, lists, |i, neighbours| {
+    let kernel = DensityAndVorticity {
+        ctx,
+        positions,
+        velocity,
+    };
+    map_particles(ctx.simd, out, lists, &kernel);
+}
+
+struct DensityAndVorticity<'a> {
+    ctx: &'a Context<'a>,
+    positions: &'a [Vec3A],
+    velocity: &'a [Vec3A],
+}
+
+impl ParticleKernel for DensityAndVorticity<'_> {
+    type Value = (f32, Vec3A);
+
+    #[inline(always)]
+    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> (f32, Vec3A) {
+        let (ctx, positions, velocity) = (self.ctx, self.positions, self.velocity);
+        let k = &ctx.kernels;
+        let lanes = LaneKernels::<L>::new(k);
+        let want_vorticity = ctx.vorticity > 0.0;
         let (p, v) = (positions[i], velocity[i]);
-        let mut density = Vec4::ZERO;
-        let (mut cx, mut cy, mut cz) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
-        for group in neighbours.chunks(4) {
+        let mut density = L::ZERO;
+        let (mut cx, mut cy, mut cz) = (L::ZERO, L::ZERO, L::ZERO);
+        for group in neighbours.chunks(L::WIDTH) {
             let r = lanes.offsets(p, positions, group);
             density += lanes.poly6(r.r2);
             if want_vorticity {
-                // (v_i - v_j) x grad_i W_ij, four at a time.
-                let dv = velocity_offsets(v, velocity, group);
+                // (v_i - v_j) x grad_i W_ij, a group at a time.
+                let dv = velocity_offsets::<L>(v, velocity, group);
                 let f = lanes.spiky_grad_factor(r.r2);
                 let (gx, gy, gz) = (r.x * f, r.y * f, r.z * f);
                 cx += dv.y * gz - dv.z * gy;
@@ -65,7 +84,7 @@ pub(crate) fn density_and_vorticity(
             + ctx.walls.term(p, k, ctx.rest_density).density;
         let curl = Vec3A::new(cx.element_sum(), cy.element_sum(), cz.element_sum());
         (density, curl * ctx.volume)
-    });
+    }
 }
 
 /// New velocities: vorticity confinement (eq. 13) and XSPH (eq. 14), both from the same
@@ -78,36 +97,52 @@ pub(crate) fn confine_and_smooth(
     lists: &NeighbourLists,
     out: &mut [Vec3A],
 ) {
-    let k = &ctx.kernels;
-    let lanes = LaneKernels::new(k);
-    let want_vorticity = ctx.vorticity > 0.0;
-    let want_xsph = ctx.xsph > 0.0;
-    map_particles(out, lists, |i, neighbours| {
+    let kernel = ConfineAndSmooth {
+        ctx,
+        positions,
+        velocity,
+        density_vorticity,
+    };
+    map_particles(ctx.simd, out, lists, &kernel);
+}
+
+struct ConfineAndSmooth<'a> {
+    ctx: &'a Context<'a>,
+    positions: &'a [Vec3A],
+    velocity: &'a [Vec3A],
+    density_vorticity: &'a [(f32, Vec3A)],
+}
+
+impl ParticleKernel for ConfineAndSmooth<'_> {
+    type Value = Vec3A;
+
+    #[inline(always)]
+    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> Vec3A {
+        let (ctx, positions, velocity) = (self.ctx, self.positions, self.velocity);
+        let density_vorticity = self.density_vorticity;
+        let lanes = LaneKernels::<L>::new(&ctx.kernels);
+        let want_vorticity = ctx.vorticity > 0.0;
+        let want_xsph = ctx.xsph > 0.0;
         let (p, v) = (positions[i], velocity[i]);
         if !want_vorticity && !want_xsph {
             return v;
         }
         let omega = density_vorticity[i].1;
-        let omega_len = Vec4::splat(omega.length());
-        let (mut ex, mut ey, mut ez) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
-        let (mut ax, mut ay, mut az) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
-        for group in neighbours.chunks(4) {
+        let omega_len = L::splat(omega.length());
+        let (mut ex, mut ey, mut ez) = (L::ZERO, L::ZERO, L::ZERO);
+        let (mut ax, mut ay, mut az) = (L::ZERO, L::ZERO, L::ZERO);
+        for group in neighbours.chunks(L::WIDTH) {
             let r = lanes.offsets(p, positions, group);
             if want_vorticity {
-                let other = |k: usize| {
-                    group
-                        .get(k)
-                        .map_or(0.0, |&j| density_vorticity[j as usize].1.length())
-                };
-                let difference = Vec4::new(other(0), other(1), other(2), other(3)) - omega_len;
-                let f = lanes.spiky_grad_factor(r.r2) * difference;
-                ex += r.x * f;
-                ey += r.y * f;
-                ez += r.z * f;
+                let other: L = gather(group, |j| density_vorticity[j].1.length());
+                let f = lanes.spiky_grad_factor(r.r2) * (other - omega_len);
+                ex = r.x.mul_add(f, ex);
+                ey = r.y.mul_add(f, ey);
+                ez = r.z.mul_add(f, ez);
             }
             if want_xsph {
                 // (v_j - v_i) W_ij; the padding lanes have W = 0.
-                let dv = velocity_offsets(v, velocity, group);
+                let dv = velocity_offsets::<L>(v, velocity, group);
                 let w = lanes.poly6(r.r2);
                 ax -= dv.x * w;
                 ay -= dv.y * w;
@@ -128,5 +163,5 @@ pub(crate) fn confine_and_smooth(
             next += average * (ctx.xsph * ctx.volume);
         }
         next
-    });
+    }
 }

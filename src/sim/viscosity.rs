@@ -32,13 +32,14 @@
 //! Every pass works on the neighbour lists' fixed chunks and every dot product is summed per
 //! chunk, then over chunks in order, so the solve is bit-identical for any thread count.
 
-use glam::{Mat3A, Vec3A, Vec4};
+use glam::{Mat3A, Vec3A};
 use rayon::prelude::*;
 
 use super::checkpoint::Interrupted;
 use super::context::Context;
-use super::lanes::{self, velocity_offsets, LaneKernels};
-use super::neighbours::{NeighbourLists, CHUNK};
+use super::lanes::{velocity_offsets, Lane, LaneKernels};
+use super::neighbours::{ChunkNeighbours, NeighbourLists, CHUNK};
+use super::parallel::{for_each_chunk, ChunkKernel};
 use super::wall_shear::LAPLACIAN_EPSILON;
 
 /// The Laplacian's factor 2 (d + 2) for d = 3 dimensions.
@@ -61,9 +62,10 @@ pub(crate) struct SolveReport {
 #[derive(Default)]
 pub(crate) struct ViscositySolver {
     /// Per neighbour chunk, in neighbour-list order, the pair vectors w_ij = sqrt(c_ij) x_ij
-    /// (c_ij >= 0), so that the pair term is (w_ij . v_ij) w_ij: per group of four neighbours
-    /// the four x, then the four y, then the four z components (three `Vec4` loads), each
-    /// particle's run padded with zeros to a multiple of four. Dimensionless. Stored once per
+    /// (c_ij >= 0), so that the pair term is (w_ij . v_ij) w_ij: per group of a lane's width
+    /// of neighbours (`lanes`) their x, then their y, then their z components (three lane
+    /// loads), each particle's run padded with zeros to a multiple of the width; the layout is
+    /// the SIMD path's, which a solve does not change. Dimensionless. Stored once per
     /// solve, they spare every CG iteration the gather of the neighbours' positions and the
     /// offsets' arithmetic.
     weights: Vec<Vec<f32>>,
@@ -149,7 +151,7 @@ impl ViscositySolver {
         let threshold = tolerance * tolerance * scale;
 
         // r = b - A x, z = P^-1 r, p = z.
-        self.multiply(lists, velocity, held, Operand::Guess);
+        self.multiply(ctx, lists, velocity, held, Operand::Guess);
         let (mut rz, mut rr) = self.precondition_residual();
         self.direction.copy_from_slice(&self.preconditioned);
         let mut iterations = 0;
@@ -160,7 +162,7 @@ impl ViscositySolver {
             }
             iterations += 1;
             let direction = std::mem::take(&mut self.direction);
-            let p_ap = self.multiply(lists, &direction, held, Operand::Direction);
+            let p_ap = self.multiply(ctx, lists, &direction, held, Operand::Direction);
             self.direction = direction;
             if p_ap <= 0.0 || !p_ap.is_finite() {
                 // Only round-off can do this (A is positive definite): stop where we are.
@@ -193,52 +195,22 @@ impl ViscositySolver {
 
     /// The pair coefficients c_ij, the walls' drag and the block-Jacobi preconditioner.
     fn assemble(&mut self, ctx: &Context, positions: &[Vec3A], lists: &NeighbourLists) {
-        let lanes = LaneKernels::new(&ctx.kernels);
         let h = ctx.kernels.h;
         let nu_dt = ctx.kinematic_viscosity * ctx.dt;
-        let correction = ctx.walls.laplacian_correction();
-        let pair_scale = Vec4::splat(-LAPLACIAN_FACTOR * nu_dt * ctx.volume * correction);
-        let wall_scale = LAPLACIAN_FACTOR * nu_dt / (h * h);
-        let epsilon = Vec4::splat(LAPLACIAN_EPSILON * h * h);
-        self.weights
+        let kernel = Assembly {
+            ctx,
+            positions,
+            pair_scale: -LAPLACIAN_FACTOR * nu_dt * ctx.volume * ctx.walls.laplacian_correction(),
+            wall_scale: LAPLACIAN_FACTOR * nu_dt / (h * h),
+            epsilon: LAPLACIAN_EPSILON * h * h,
+        };
+        let items = self
+            .weights
             .par_iter_mut()
             .zip(lists.chunks().par_iter())
             .zip(self.wall.par_chunks_mut(CHUNK))
-            .zip(self.preconditioner.par_chunks_mut(CHUNK))
-            .enumerate()
-            .for_each(|(c, (((weights, chunk), walls), blocks))| {
-                weights.clear();
-                let first = c * CHUNK;
-                for (k, (wall, block)) in walls.iter_mut().zip(blocks.iter_mut()).enumerate() {
-                    let p = positions[first + k];
-                    *wall = ctx.walls.shear(p, h) * wall_scale;
-                    // The diagonal block: I + diag(w) + sum_j c_ij x_ij x_ij^T.
-                    let (mut xx, mut yy, mut zz) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
-                    let (mut xy, mut xz, mut yz) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
-                    for group in chunk.of(k).chunks(4) {
-                        let r = lanes.offsets(p, positions, group);
-                        // Padding lanes: the factor is 0, so is the coefficient.
-                        let cij = pair_scale * lanes.spiky_grad_factor(r.r2) / (r.r2 + epsilon);
-                        let root = lanes::sqrt(cij.max(Vec4::ZERO));
-                        for component in [r.x, r.y, r.z] {
-                            weights.extend_from_slice(&(root * component).to_array());
-                        }
-                        xx += cij * r.x * r.x;
-                        yy += cij * r.y * r.y;
-                        zz += cij * r.z * r.z;
-                        xy += cij * r.x * r.y;
-                        xz += cij * r.x * r.z;
-                        yz += cij * r.y * r.z;
-                    }
-                    let (xy, xz, yz) = (xy.element_sum(), xz.element_sum(), yz.element_sum());
-                    let diagonal = Mat3A::from_cols(
-                        Vec3A::new(1.0 + wall.x + xx.element_sum(), xy, xz),
-                        Vec3A::new(xy, 1.0 + wall.y + yy.element_sum(), yz),
-                        Vec3A::new(xz, yz, 1.0 + wall.z + zz.element_sum()),
-                    );
-                    *block = diagonal.inverse();
-                }
-            });
+            .zip(self.preconditioner.par_chunks_mut(CHUNK));
+        for_each_chunk(ctx.simd, items, &kernel);
     }
 
     /// `A x` for `x` the current guess (then `residual = rhs - A x`, and the result is 0) or
@@ -246,6 +218,7 @@ impl ViscositySolver {
     /// (empty, or one entry per particle) are left out: zero.
     fn multiply(
         &mut self,
+        ctx: &Context,
         lists: &NeighbourLists,
         x: &[Vec3A],
         held: &[Option<Vec3A>],
@@ -255,53 +228,19 @@ impl ViscositySolver {
             Operand::Guess => &mut self.residual,
             Operand::Direction => &mut self.product,
         };
-        let rhs = &self.rhs;
-        out.par_chunks_mut(CHUNK)
+        let kernel = Product {
+            x,
+            held,
+            rhs: &self.rhs,
+            operand,
+        };
+        let items = out
+            .par_chunks_mut(CHUNK)
             .zip(lists.chunks().par_iter())
             .zip(self.weights.par_iter())
             .zip(self.wall.par_chunks(CHUNK))
-            .zip(self.partials.par_iter_mut())
-            .enumerate()
-            .for_each(|(c, ((((slots, chunk), weights), walls), partial))| {
-                let first = c * CHUNK;
-                let mut at = 0usize;
-                let mut dot = 0.0f64;
-                for (k, (slot, &wall)) in slots.iter_mut().zip(walls).enumerate() {
-                    let i = first + k;
-                    let v = x[i];
-                    let (mut ax, mut ay, mut az) = (Vec4::ZERO, Vec4::ZERO, Vec4::ZERO);
-                    for group in chunk.of(k).chunks(4) {
-                        let dv = velocity_offsets(v, x, group);
-                        let w = &weights[at..at + 12];
-                        let (wx, wy, wz) = (
-                            Vec4::from_slice(&w[0..4]),
-                            Vec4::from_slice(&w[4..8]),
-                            Vec4::from_slice(&w[8..12]),
-                        );
-                        at += 12;
-                        let s = wx * dv.x + wy * dv.y + wz * dv.z;
-                        ax += s * wx;
-                        ay += s * wy;
-                        az += s * wz;
-                    }
-                    let pairs = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());
-                    let product = v * (Vec3A::ONE + wall) + pairs;
-                    // A held row is not part of the system: no residual, no product (the
-                    // search directions are zero there, so `p . A p` loses nothing).
-                    if held.get(i).is_some_and(Option::is_some) {
-                        *slot = Vec3A::ZERO;
-                        continue;
-                    }
-                    *slot = match operand {
-                        Operand::Guess => rhs[i] - product,
-                        Operand::Direction => {
-                            dot += f64::from(v.dot(product));
-                            product
-                        }
-                    };
-                }
-                partial[0] = dot;
-            });
+            .zip(self.partials.par_iter_mut());
+        for_each_chunk(ctx.simd, items, &kernel);
         self.partials.iter().map(|p| p[0]).sum()
     }
 
@@ -338,6 +277,132 @@ impl ViscositySolver {
                 }
             });
         self.precondition_residual()
+    }
+}
+
+/// The assembly of one chunk: its pair weights, walls' drag and preconditioner blocks.
+struct Assembly<'a> {
+    ctx: &'a Context<'a>,
+    positions: &'a [Vec3A],
+    /// -10 dt nu V times the lattice correction: c_ij = pair_scale f(r) / (r² + eps h²).
+    pair_scale: f32,
+    /// The walls' drag factor 10 dt nu / h².
+    wall_scale: f32,
+    /// The Laplacian's regulariser eps h², m².
+    epsilon: f32,
+}
+
+type AssemblyItem<'a> = (
+    ((&'a mut Vec<f32>, &'a ChunkNeighbours), &'a mut [Vec3A]),
+    &'a mut [Mat3A],
+);
+
+impl<'a> ChunkKernel<AssemblyItem<'a>> for Assembly<'_> {
+    #[inline(always)]
+    fn chunk<L: Lane>(&self, c: usize, (((weights, chunk), walls), blocks): AssemblyItem<'a>) {
+        let (ctx, positions) = (self.ctx, self.positions);
+        let lanes = LaneKernels::<L>::new(&ctx.kernels);
+        let h = ctx.kernels.h;
+        let pair_scale = L::splat(self.pair_scale);
+        let epsilon = L::splat(self.epsilon);
+        weights.clear();
+        let first = c * CHUNK;
+        for (k, (wall, block)) in walls.iter_mut().zip(blocks.iter_mut()).enumerate() {
+            let p = positions[first + k];
+            *wall = ctx.walls.shear(p, h) * self.wall_scale;
+            // The diagonal block: I + diag(w) + sum_j c_ij x_ij x_ij^T.
+            let (mut xx, mut yy, mut zz) = (L::ZERO, L::ZERO, L::ZERO);
+            let (mut xy, mut xz, mut yz) = (L::ZERO, L::ZERO, L::ZERO);
+            for group in chunk.of(k).chunks(L::WIDTH) {
+                let r = lanes.offsets(p, positions, group);
+                // Padding lanes: the factor is 0, so is the coefficient.
+                let cij = pair_scale * lanes.spiky_grad_factor(r.r2) / (r.r2 + epsilon);
+                let root = cij.max(L::ZERO).sqrt();
+                for component in [r.x, r.y, r.z] {
+                    (root * component).append_to(weights);
+                }
+                let (cx, cy) = (cij * r.x, cij * r.y);
+                xx = cx.mul_add(r.x, xx);
+                yy = cy.mul_add(r.y, yy);
+                zz = (cij * r.z).mul_add(r.z, zz);
+                xy = cx.mul_add(r.y, xy);
+                xz = cx.mul_add(r.z, xz);
+                yz = cy.mul_add(r.z, yz);
+            }
+            let (xy, xz, yz) = (xy.element_sum(), xz.element_sum(), yz.element_sum());
+            let diagonal = Mat3A::from_cols(
+                Vec3A::new(1.0 + wall.x + xx.element_sum(), xy, xz),
+                Vec3A::new(xy, 1.0 + wall.y + yy.element_sum(), yz),
+                Vec3A::new(xz, yz, 1.0 + wall.z + zz.element_sum()),
+            );
+            *block = diagonal.inverse();
+        }
+    }
+}
+
+/// One chunk of `A x`: see [`ViscositySolver::multiply`].
+struct Product<'a> {
+    x: &'a [Vec3A],
+    held: &'a [Option<Vec3A>],
+    rhs: &'a [Vec3A],
+    operand: Operand,
+}
+
+type ProductItem<'a> = (
+    (
+        ((&'a mut [Vec3A], &'a ChunkNeighbours), &'a Vec<f32>),
+        &'a [Vec3A],
+    ),
+    &'a mut [f64; 2],
+);
+
+impl<'a> ChunkKernel<ProductItem<'a>> for Product<'_> {
+    #[inline(always)]
+    fn chunk<L: Lane>(
+        &self,
+        c: usize,
+        ((((slots, chunk), weights), walls), partial): ProductItem<'a>,
+    ) {
+        let (x, held, rhs) = (self.x, self.held, self.rhs);
+        let width = L::WIDTH;
+        let first = c * CHUNK;
+        let mut at = 0usize;
+        let mut dot = 0.0f64;
+        for (k, (slot, &wall)) in slots.iter_mut().zip(walls).enumerate() {
+            let i = first + k;
+            let v = x[i];
+            let (mut ax, mut ay, mut az) = (L::ZERO, L::ZERO, L::ZERO);
+            for group in chunk.of(k).chunks(width) {
+                let dv = velocity_offsets::<L>(v, x, group);
+                let w = &weights[at..at + 3 * width];
+                let (wx, wy, wz) = (
+                    L::load(&w[..width]),
+                    L::load(&w[width..2 * width]),
+                    L::load(&w[2 * width..]),
+                );
+                at += 3 * width;
+                let s = wz.mul_add(dv.z, wx.mul_add(dv.x, wy * dv.y));
+                ax = s.mul_add(wx, ax);
+                ay = s.mul_add(wy, ay);
+                az = s.mul_add(wz, az);
+            }
+            let pairs = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());
+            let product = v * (Vec3A::ONE + wall) + pairs;
+            // A held row is not part of the system: no residual, no product (the
+            // search directions are zero there, so `p . A p` loses nothing).
+            if held.get(i).is_some_and(Option::is_some) {
+                *slot = Vec3A::ZERO;
+                continue;
+            }
+            *slot = match self.operand {
+                Operand::Guess => rhs[i] - product,
+                Operand::Direction => {
+                    dot += f64::from(v.dot(product));
+                    product
+                }
+            };
+        }
+        partial[0] = dot;
     }
 }
 

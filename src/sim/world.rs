@@ -17,6 +17,7 @@ use super::params::SimParams;
 use super::pipe::Held;
 use super::post;
 use super::scene::Scene;
+use super::simd::Simd;
 use super::stats::{StageTimes, StepStats, WorldStatus};
 use super::viscosity::{SolveReport, ViscositySolver};
 use super::walls::Walls;
@@ -57,6 +58,8 @@ pub struct World {
     viscosity: ViscositySolver,
     /// The viscosity solves of the current step: iterations summed, largest residual.
     viscosity_report: SolveReport,
+    /// The vector instructions of the pair loops.
+    simd: Simd,
     next_id: u32,
     scratch: Scratch,
     grid: Grid,
@@ -178,6 +181,7 @@ impl World {
             viscous_change: Vec::new(),
             viscosity: ViscositySolver::default(),
             viscosity_report: SolveReport::default(),
+            simd: Simd::default_path(),
             scratch: Scratch::default(),
             grid: Grid::default(),
             neighbours: NeighbourLists::default(),
@@ -310,7 +314,7 @@ impl World {
         // New particles start without a warm start; switching viscosity off forgets it.
         self.viscous_change
             .resize(if viscous { n } else { 0 }, Vec3A::ZERO);
-        let ctx = Context::new(&self.params, &self.walls, interrupted);
+        let ctx = Context::new(&self.params, &self.walls, self.simd, interrupted);
         let gravity = Vec3A::from(self.params.gravity) * dt;
         let s = &mut self.scratch;
         s.predicted.resize(n, Vec3A::ZERO);
@@ -347,7 +351,8 @@ impl World {
         s.held.mark(&self.emitters, &self.position, dt);
         s.held.hold_velocities(&mut self.velocity);
         s.held.hold_positions(&self.position, &mut s.predicted, dt);
-        self.neighbours.build(&self.grid, &s.predicted, h);
+        self.neighbours
+            .build(&self.grid, &s.predicted, h, self.simd);
         times.neighbour_search += elapsed_ms(started);
 
         let started = Instant::now();
@@ -528,6 +533,17 @@ impl World {
         );
         self.params = params;
         Ok(())
+    }
+
+    /// The vector instructions the pair loops run on.
+    pub fn simd(&self) -> Simd {
+        self.simd
+    }
+
+    /// Runs the pair loops on `simd` from the next step on ([`Simd::default_path`] unless set).
+    /// The paths agree to round-off, not bit for bit (`lanes`); each is deterministic.
+    pub fn set_simd(&mut self, simd: Simd) {
+        self.simd = simd;
     }
 
     /// The parameters in force.

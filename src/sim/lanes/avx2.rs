@@ -1,0 +1,167 @@
+//! Eight lanes on AVX2 with FMA: one `__m256` per vector.
+//!
+//! These values exist only inside the AVX2 path (`parallel`), which is entered after the CPU
+//! said it has AVX2 and FMA (`simd`). That is the safety argument of every `unsafe` block
+//! here: each wraps one intrinsic of those features, on values held in registers.
+
+use std::arch::x86_64::*;
+use std::ops::{BitAnd, Neg};
+
+use glam::Vec3A;
+
+use super::{Lane, MAX_WIDTH};
+
+/// Eight f32 lanes.
+#[derive(Clone, Copy)]
+#[repr(transparent)]
+pub(crate) struct F8(__m256);
+
+/// One all-ones or all-zeros 32-bit pattern per lane.
+#[derive(Clone, Copy)]
+#[repr(transparent)]
+pub(crate) struct Mask8(__m256);
+
+intrinsic_ops!(
+    F8,
+    _mm256_add_ps,
+    _mm256_sub_ps,
+    _mm256_mul_ps,
+    _mm256_div_ps
+);
+
+impl Neg for F8 {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        // SAFETY: see the module documentation. Flips the sign bits, as f32 negation does.
+        F8(unsafe { _mm256_xor_ps(self.0, _mm256_set1_ps(-0.0)) })
+    }
+}
+
+impl BitAnd for Mask8 {
+    type Output = Self;
+    #[inline(always)]
+    fn bitand(self, other: Self) -> Self {
+        // SAFETY: see the module documentation.
+        Mask8(unsafe { _mm256_and_ps(self.0, other.0) })
+    }
+}
+
+/// `values` as a vector; a const, so no instruction runs.
+const fn from_array(values: [f32; 8]) -> F8 {
+    // SAFETY: `__m256` is eight f32 with no invalid bit patterns.
+    F8(unsafe { std::mem::transmute::<[f32; 8], __m256>(values) })
+}
+
+impl Lane for F8 {
+    const WIDTH: usize = 8;
+    type Mask = Mask8;
+    const ZERO: Self = from_array([0.0; 8]);
+    const ONE: Self = from_array([1.0; 8]);
+
+    #[inline(always)]
+    fn splat(value: f32) -> Self {
+        // SAFETY: see the module documentation.
+        F8(unsafe { _mm256_set1_ps(value) })
+    }
+
+    #[inline(always)]
+    fn from_fn(f: impl FnMut(usize) -> f32) -> Self {
+        let values: [f32; 8] = std::array::from_fn(f);
+        // SAFETY: see the module documentation; the pointer is to eight f32.
+        F8(unsafe { _mm256_loadu_ps(values.as_ptr()) })
+    }
+
+    #[inline(always)]
+    fn load(values: &[f32]) -> Self {
+        let values = &values[..8];
+        // SAFETY: see the module documentation; the slice holds eight f32.
+        F8(unsafe { _mm256_loadu_ps(values.as_ptr()) })
+    }
+
+    #[inline(always)]
+    fn append_to(self, out: &mut Vec<f32>) {
+        let mut values = [0.0f32; 8];
+        // SAFETY: see the module documentation; the pointer is to eight f32.
+        unsafe { _mm256_storeu_ps(values.as_mut_ptr(), self.0) };
+        out.extend_from_slice(&values);
+    }
+
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        // SAFETY: see the module documentation.
+        F8(unsafe { _mm256_max_ps(self.0, other.0) })
+    }
+
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        // SAFETY: see the module documentation.
+        F8(unsafe { _mm256_sqrt_ps(self.0) })
+    }
+
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        // SAFETY: see the module documentation.
+        F8(unsafe { _mm256_fmadd_ps(self.0, a.0, b.0) })
+    }
+
+    #[inline(always)]
+    fn element_sum(self) -> f32 {
+        // SAFETY: see the module documentation. The halves, then pairs, then the last two: a
+        // fixed order.
+        unsafe {
+            let half = _mm_add_ps(
+                _mm256_castps256_ps128(self.0),
+                _mm256_extractf128_ps::<1>(self.0),
+            );
+            let pairs = _mm_add_ps(half, _mm_movehl_ps(half, half));
+            _mm_cvtss_f32(_mm_add_ss(pairs, _mm_movehdup_ps(pairs)))
+        }
+    }
+
+    #[inline(always)]
+    fn cmplt(self, other: Self) -> Mask8 {
+        // SAFETY: see the module documentation.
+        Mask8(unsafe { _mm256_cmp_ps::<_CMP_LT_OQ>(self.0, other.0) })
+    }
+
+    #[inline(always)]
+    fn cmpgt(self, other: Self) -> Mask8 {
+        // SAFETY: see the module documentation.
+        Mask8(unsafe { _mm256_cmp_ps::<_CMP_GT_OQ>(self.0, other.0) })
+    }
+
+    #[inline(always)]
+    fn select(mask: Mask8, a: Self, b: Self) -> Self {
+        // SAFETY: see the module documentation.
+        F8(unsafe { _mm256_blendv_ps(b.0, a.0, mask.0) })
+    }
+
+    #[inline(always)]
+    fn bitmask(mask: Mask8) -> u32 {
+        // SAFETY: see the module documentation.
+        unsafe { _mm256_movemask_ps(mask.0) as u32 }
+    }
+
+    #[inline(always)]
+    fn transpose(points: &[Vec3A; MAX_WIDTH]) -> [Self; 3] {
+        let row = |k: usize| -> __m128 { points[k].into() };
+        // SAFETY: see the module documentation. Points k and k + 4 share a row; within each
+        // 128-bit half this is the 4 x 4 transpose, of which the w column is dropped.
+        unsafe {
+            let r0 = _mm256_set_m128(row(4), row(0));
+            let r1 = _mm256_set_m128(row(5), row(1));
+            let r2 = _mm256_set_m128(row(6), row(2));
+            let r3 = _mm256_set_m128(row(7), row(3));
+            let xy01 = _mm256_unpacklo_ps(r0, r1);
+            let xy23 = _mm256_unpacklo_ps(r2, r3);
+            let zw01 = _mm256_unpackhi_ps(r0, r1);
+            let zw23 = _mm256_unpackhi_ps(r2, r3);
+            [
+                F8(_mm256_shuffle_ps::<0x44>(xy01, xy23)),
+                F8(_mm256_shuffle_ps::<0xEE>(xy01, xy23)),
+                F8(_mm256_shuffle_ps::<0x44>(zw01, zw23)),
+            ]
+        }
+    }
+}
