@@ -60,8 +60,14 @@ const PADDING: usize = 16;
 
 impl NeighbourLists {
     /// Finds, for every sorted particle, every other particle closer than `radius` (m),
-    /// testing a lane's width of candidates at a time on the lanes of `simd`.
+    /// testing a lane's width of candidates at a time on the lanes of `simd` (or wider ones
+    /// that give the same lists: `Simd::for_search`).
     pub fn build(&mut self, grid: &Grid, positions: &[Vec3A], radius: f32, simd: Simd) {
+        self.build_on(grid, positions, radius, simd.for_search());
+    }
+
+    /// [`NeighbourLists::build`] on exactly the lanes of `simd`.
+    fn build_on(&mut self, grid: &Grid, positions: &[Vec3A], radius: f32, simd: Simd) {
         let n = positions.len();
         let chunk_count = n.div_ceil(CHUNK);
         self.chunks.resize_with(chunk_count, Default::default);
@@ -154,6 +160,61 @@ impl<'a> ChunkKernel<&'a mut ChunkNeighbours> for Search<'_> {
                 count += written;
             });
             chunk.offsets.push(count as u32);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every path finds exactly the pairs a brute-force search finds, in the same order:
+    /// which is what lets the search run on a wider path than the pair loops.
+    #[test]
+    fn every_simd_path_finds_the_brute_force_neighbours() {
+        // A jittered lattice (a fixed LCG: the same points every run), 2 spacings of search.
+        let mut state = 12345u32;
+        let mut jitter = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32 * 0.6 - 0.3
+        };
+        let mut positions = Vec::new();
+        for x in 0..14 {
+            for y in 0..14 {
+                for z in 0..14 {
+                    let lattice = Vec3A::new(x as f32, y as f32, z as f32);
+                    positions.push((lattice + Vec3A::new(jitter(), jitter(), jitter())) * 0.01);
+                }
+            }
+        }
+        let h = 0.02;
+        let mut grid = Grid::default();
+        grid.build(&positions, h);
+        let sorted: Vec<Vec3A> = grid
+            .order()
+            .iter()
+            .map(|&i| positions[i as usize])
+            .collect();
+        grid.build(&sorted, h);
+        let expected: Vec<Vec<u32>> = sorted
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let mut near: Vec<u32> = (0..sorted.len() as u32)
+                    .filter(|&j| j as usize != i && p.distance_squared(sorted[j as usize]) < h * h)
+                    .collect();
+                near.sort_unstable();
+                near
+            })
+            .collect();
+        for simd in Simd::available() {
+            let mut lists = NeighbourLists::default();
+            lists.build_on(&grid, &sorted, h, simd);
+            for (i, want) in expected.iter().enumerate() {
+                // In ascending order too: the runs come in cell order.
+                let got = lists.chunks()[i / CHUNK].of(i % CHUNK);
+                assert_eq!(got, &want[..], "{simd}: particle {i}");
+            }
         }
     }
 }

@@ -239,7 +239,7 @@ pub mod honey_pour {
             // first 120 steps (the whole pour), mean compression 1.14 % with 4 sub-steps of 8
             // iterations, 1.36 % with 4 of 6, 1.65 % with 3 of 10, 0.92 % with 6 of 4 and
             // 0.57 % with 8 of 4 (`bench --scene honey_pour --params FILE`). 6 is the fewest
-            // that keeps it under 1 %: 12.5 steps/s against 9.2 with 8, on 2 cores.
+            // that keeps it under 1 %: 12.5 steps/s against 9.2 with 8, on 2 cores (SSE2 path).
             substeps: 6,
             // The solve's stopping residual: 1e-2 takes 16 to 18 CG iterations per sub-step
             // where 1e-3 takes 28, with the same compression (0.57 % either way at 8 sub-steps)

@@ -115,6 +115,20 @@ impl Simd {
         self.0
     }
 
+    /// The path of the neighbour search when the pair loops run on `self`: AVX-512 where the
+    /// pair loops chose AVX2 and the CPU has both. Its candidates come in runs of about three
+    /// cells of eight particles, which fill 16 lanes (the pair loops' 30 to 40 neighbours do
+    /// not): honey_pour's search took 8.4 to 9.6 ms per step on AVX-512 against 10.3 to 12.2 on
+    /// AVX2. Both test the same fused distance per lane, so the lists, and every bit after
+    /// them, are the same as on AVX2 alone.
+    pub(crate) fn for_search(self) -> Simd {
+        if self.0 == Path::Avx2 && Path::Avx512.is_available() {
+            Simd(Path::Avx512)
+        } else {
+            self
+        }
+    }
+
     /// The path new worlds use: [`Simd::best`] unless [`Simd::set_default`] chose another.
     pub fn default_path() -> Simd {
         match DEFAULT.load(Ordering::Relaxed) {
