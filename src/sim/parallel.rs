@@ -58,31 +58,27 @@ where
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn avx2<Item, I, K>(items: I, kernel: &K)
-where
-    Item: Send,
-    I: IndexedParallelIterator<Item = Item>,
-    K: ChunkKernel<Item>,
-{
-    items
-        .enumerate()
-        .for_each(|(c, item)| kernel.chunk::<F8>(c, item));
+/// A wide path's entry: the closure that calls the kernel is written here, inside the
+/// feature-marked function, so it inherits the features (see the module documentation).
+macro_rules! wide_path {
+    ($name:ident, $features:literal, $lane:ty) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        unsafe fn $name<Item, I, K>(items: I, kernel: &K)
+        where
+            Item: Send,
+            I: IndexedParallelIterator<Item = Item>,
+            K: ChunkKernel<Item>,
+        {
+            items
+                .enumerate()
+                .for_each(|(c, item)| kernel.chunk::<$lane>(c, item));
+        }
+    };
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn avx512<Item, I, K>(items: I, kernel: &K)
-where
-    Item: Send,
-    I: IndexedParallelIterator<Item = Item>,
-    K: ChunkKernel<Item>,
-{
-    items
-        .enumerate()
-        .for_each(|(c, item)| kernel.chunk::<F16>(c, item));
-}
+wide_path!(avx2, "avx2,fma", F8);
+wide_path!(avx512, "avx512f,avx2,fma", F16);
 
 /// `out[i] = kernel.value(i, neighbours of i)` for every particle, in parallel.
 pub(crate) fn map_particles<K: ParticleKernel>(
