@@ -263,20 +263,30 @@ impl ViscositySolver {
         sum_pairs(&self.partials)
     }
 
-    /// x += alpha p, r -= alpha A p, z = P^-1 r; returns (r . z, r . r).
+    /// x += alpha p, r -= alpha A p, z = P^-1 r; returns (r . z, r . r). One pass: a solve
+    /// of some hundred iterations (honey_coil) pays each pass's start on every iteration.
     fn step(&mut self, velocity: &mut [Vec3A], alpha: f32) -> (f64, f64) {
         velocity
             .par_chunks_mut(CHUNK)
             .zip(self.residual.par_chunks_mut(CHUNK))
             .zip(self.direction.par_chunks(CHUNK))
             .zip(self.product.par_chunks(CHUNK))
-            .for_each(|(((vs, rs), ps), aps)| {
-                for (((v, r), &p), &ap) in vs.iter_mut().zip(rs).zip(ps).zip(aps) {
+            .zip(self.preconditioned.par_chunks_mut(CHUNK))
+            .zip(self.preconditioner.par_chunks(CHUNK))
+            .zip(self.partials.par_iter_mut())
+            .for_each(|((((((vs, rs), ps), aps), zs), blocks), partial)| {
+                let (mut rz, mut rr) = (0.0f64, 0.0f64);
+                let rows = vs.iter_mut().zip(rs).zip(ps).zip(aps).zip(zs).zip(blocks);
+                for (((((v, r), &p), &ap), z), block) in rows {
                     *v += p * alpha;
                     *r -= ap * alpha;
+                    *z = *block * *r;
+                    rz += f64::from(r.dot(*z));
+                    rr += f64::from(r.dot(*r));
                 }
+                *partial = [rz, rr];
             });
-        self.precondition_residual()
+        sum_pairs(&self.partials)
     }
 }
 
