@@ -11,8 +11,8 @@
 //! - [`world`]: [`World`], the step (Algorithm 1) and its statistics.
 //! - `grid`, `neighbours`: counting-sort grid and per-step neighbour lists.
 //! - `constraint`: the density constraint (eq. 1-11); `post`: velocity, vorticity, XSPH.
-//! - `lanes`, [`simd`], `parallel`: the pair loops' SIMD lanes, the path chosen at run time,
-//!   and the one parallel pattern that enters it.
+//! - `lanes`, [`simd`], `dispatch`: the pair loops' SIMD lanes, the path chosen at run time,
+//!   and where a pass enters it; `parallel`: the per-particle pattern on top.
 //! - `viscosity`: the implicit viscosity solve (Weiler et al. 2018); `wall_shear`: the walls'
 //!   share of it.
 //! - [`kernels`]: poly6, spiky and the wall density; `walls`: the container as the solver sees it.
@@ -22,6 +22,7 @@
 pub mod checkpoint;
 mod constraint;
 mod context;
+mod dispatch;
 mod emitter;
 pub mod error;
 pub mod grid;

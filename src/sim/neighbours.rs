@@ -8,9 +8,9 @@
 use glam::Vec3A;
 use rayon::prelude::*;
 
+use super::dispatch::{for_each_chunk, ChunkKernel};
 use super::grid::Grid;
 use super::lanes::Lane;
-use super::parallel::{for_each_chunk, ChunkKernel};
 use super::simd::Simd;
 
 /// Particles per chunk: the unit of parallel work of every per-particle pass.

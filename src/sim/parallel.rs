@@ -1,29 +1,16 @@
-//! The one parallel pattern of the solver, and where the SIMD path is entered.
+//! The one parallel pattern of the solver: every particle computes its own value from its
+//! neighbours (gather only). Work is split in the neighbour lists' fixed chunks, so the result
+//! is bit-identical for any number of threads.
 //!
-//! Every particle computes its own value from its neighbours (gather only). Work is split in
-//! the neighbour lists' fixed chunks, so the result is bit-identical for any number of threads.
-//!
-//! A pass is a [`ChunkKernel`] (or a [`ParticleKernel`], one particle at a time), generic in
-//! its lane type; [`for_each_chunk`] instantiates it for the [`Simd`] path asked for. The wide
-//! paths run inside functions marked `#[target_feature]`: the closure that calls the kernel is
-//! written in them, so it inherits their features (closures do; functions they call do not,
-//! which is why every kernel and lane operation is `#[inline(always)]`).
+//! A pass is a [`ParticleKernel`], generic in its lane type, run on the SIMD path of the
+//! caller's choice through `dispatch`.
 
 use rayon::prelude::*;
 
-use super::lanes::{Lane, Wide as Scalar};
-#[cfg(target_arch = "x86_64")]
-use super::lanes::{F16, F8};
+use super::dispatch::{for_each_chunk, ChunkKernel};
+use super::lanes::Lane;
 use super::neighbours::{ChunkNeighbours, NeighbourLists, CHUNK};
-use super::simd::{Path, Simd};
-use glam::Vec4;
-
-/// Work on one chunk of particles (chunk `c` holds sorted particles `c * CHUNK ..`), given
-/// the chunk's `Item`: its slices of the pass's outputs and inputs.
-pub(crate) trait ChunkKernel<Item>: Sync {
-    /// Does the chunk's work with lanes `L`. Implementations must be `#[inline(always)]`.
-    fn chunk<L: Lane>(&self, c: usize, item: Item);
-}
+use super::simd::Simd;
 
 /// One particle's value from its neighbours.
 pub(crate) trait ParticleKernel: Sync {
@@ -32,53 +19,6 @@ pub(crate) trait ParticleKernel: Sync {
     /// Particle `i`'s value. Implementations must be `#[inline(always)]`.
     fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> Self::Value;
 }
-
-/// Runs `kernel` on every chunk, in parallel, with `items` (one per chunk) on the lanes of
-/// `simd`.
-pub(crate) fn for_each_chunk<Item, I, K>(simd: Simd, items: I, kernel: &K)
-where
-    Item: Send,
-    I: IndexedParallelIterator<Item = Item>,
-    K: ChunkKernel<Item>,
-{
-    match simd.path() {
-        Path::Scalar => items
-            .enumerate()
-            .for_each(|(c, item)| kernel.chunk::<Scalar<1>>(c, item)),
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: a `Simd` of this path is only made once the CPU has said it has AVX2 and
-        // FMA (`simd::Path::is_available`).
-        Path::Avx2 => unsafe { avx2(items, kernel) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above, for AVX-512 F, AVX2 and FMA.
-        Path::Avx512 => unsafe { avx512(items, kernel) },
-        _ => items
-            .enumerate()
-            .for_each(|(c, item)| kernel.chunk::<Vec4>(c, item)),
-    }
-}
-
-/// A wide path's entry: the closure that calls the kernel is written here, inside the
-/// feature-marked function, so it inherits the features (see the module documentation).
-macro_rules! wide_path {
-    ($name:ident, $features:literal, $lane:ty) => {
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = $features)]
-        unsafe fn $name<Item, I, K>(items: I, kernel: &K)
-        where
-            Item: Send,
-            I: IndexedParallelIterator<Item = Item>,
-            K: ChunkKernel<Item>,
-        {
-            items
-                .enumerate()
-                .for_each(|(c, item)| kernel.chunk::<$lane>(c, item));
-        }
-    };
-}
-
-wide_path!(avx2, "avx2,fma", F8);
-wide_path!(avx512, "avx512f,avx2,fma", F16);
 
 /// `out[i] = kernel.value(i, neighbours of i)` for every particle, in parallel.
 pub(crate) fn map_particles<K: ParticleKernel>(

@@ -1,7 +1,7 @@
 //! Which vector instructions the pair loops run on, chosen at run time.
 //!
 //! One portable binary: the x86-64 baseline has SSE2 only, so the wider paths are compiled
-//! into functions marked `#[target_feature]` (see `parallel`) and entered only after the CPU
+//! into functions marked `#[target_feature]` (see `dispatch`) and entered only after the CPU
 //! was asked, here, whether it has them. A [`Simd`] can only be made by asking, so holding one
 //! is the proof that its instructions exist.
 

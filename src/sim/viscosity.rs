@@ -37,9 +37,9 @@ use rayon::prelude::*;
 
 use super::checkpoint::Interrupted;
 use super::context::Context;
+use super::dispatch::{for_each_chunk, ChunkKernel};
 use super::lanes::{velocity_offsets, Lane, LaneKernels};
 use super::neighbours::{ChunkNeighbours, NeighbourLists, CHUNK};
-use super::parallel::{for_each_chunk, ChunkKernel};
 use super::wall_shear::LAPLACIAN_EPSILON;
 
 /// The Laplacian's factor 2 (d + 2) for d = 3 dimensions.

@@ -1,6 +1,6 @@
 //! Eight lanes on AVX2 with FMA: one `__m256` per vector.
 //!
-//! These values exist only inside the AVX2 path (`parallel`), which is entered after the CPU
+//! These values exist only inside the AVX2 path (`dispatch`), which is entered after the CPU
 //! said it has AVX2 and FMA (`simd`). That is the safety argument of every `unsafe` block
 //! here: each wraps one intrinsic of those features, on values held in registers.
 

@@ -1,6 +1,6 @@
 //! Sixteen lanes on AVX-512 F: one `__m512` per vector, `__mmask16` masks.
 //!
-//! These values exist only inside the AVX-512 path (`parallel`), which is entered after the
+//! These values exist only inside the AVX-512 path (`dispatch`), which is entered after the
 //! CPU said it has AVX-512 F, AVX2 and FMA (`simd`). That is the safety argument of every
 //! `unsafe` block here: each wraps intrinsics of those features, on values held in registers.
 //! Only AVX-512 F is used (no DQ), so the sign flip and the upper half go through integer and
