@@ -3,13 +3,14 @@
 //!
 //! A pass is written once, generic in its [`Lane`] type, and walks a particle's neighbour list
 //! in groups of `L::WIDTH`; the last group is padded with a point far outside the kernel, whose
-//! every term is exactly zero. Two lane types exist:
+//! every term is exactly zero. The lane types:
 //! - `glam::Vec4`: four lanes on SSE2 (x86-64's baseline; NEON on aarch64, plain scalar code
 //!   elsewhere). Only add, multiply, divide and square root, each correctly rounded, and no
 //!   fused multiply-add: the reference path, the same bits on every machine.
 //! - `F8`: eight lanes of AVX2 with FMA, written with the intrinsics (`lanes/avx2.rs`).
 //! - `F16`: sixteen lanes of AVX-512 F (`lanes/avx512.rs`).
-//! - [`Wide<N>`]: N lanes as a plain array; `Wide<1>` is the scalar path. (As `Wide<8>` under
+//! - [`Wide<N>`]: N lanes as a plain array; `Wide<1>` is the scalar path (its `mul_add` fused
+//!   in software where the CPU has no FMA). (As `Wide<8>` under
 //!   AVX2 the compiler made two SSE halves with spills, 1.5 times slower than SSE2: hence the
 //!   intrinsics.)
 //!
