@@ -10,9 +10,8 @@
 //! - `F8`: eight lanes of AVX2 with FMA, written with the intrinsics (`lanes/avx2.rs`).
 //! - `F16`: sixteen lanes of AVX-512 F (`lanes/avx512.rs`).
 //! - [`Wide<N>`]: N lanes as a plain array; `Wide<1>` is the scalar path (its `mul_add` fused
-//!   in software where the CPU has no FMA). (As `Wide<8>` under
-//!   AVX2 the compiler made two SSE halves with spills, 1.5 times slower than SSE2: hence the
-//!   intrinsics.)
+//!   in software where the CPU has no FMA). As `Wide<8>` under AVX2 the compiler made two SSE
+//!   halves with spills, 1.5 times slower than SSE2: hence the intrinsics above.
 //!
 //! The wide paths' `mul_add` is fused, and their lane sums run in another order, so they
 //! differ from the reference in the last bits; each is still bit-identical for any thread
