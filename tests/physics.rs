@@ -1,6 +1,9 @@
 //! Physics checks of the solver: kernels, rest density, hydrostatics, spring-back, settling,
 //! and bitwise determinism across thread counts.
 
+mod common;
+
+use common::position_bits;
 use glam::Vec3A;
 use pbf_server::sim::kernels::Kernels;
 use pbf_server::sim::{
@@ -473,24 +476,16 @@ fn by_id(world: &World) -> Vec<Vec3A> {
     positions
 }
 
-fn bits(world: &World) -> Vec<[u32; 3]> {
-    world
-        .positions()
-        .iter()
-        .map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
-        .collect()
-}
-
 #[test]
 fn positions_are_bit_identical_for_one_two_and_three_threads_on_every_simd_path() {
     for simd in Simd::available() {
-        let one = bits(&dam_break_world(1, 100, simd));
+        let one = position_bits(&dam_break_world(1, 100, simd));
         assert!(
-            one == bits(&dam_break_world(2, 100, simd)),
+            one == position_bits(&dam_break_world(2, 100, simd)),
             "{simd}: 1 and 2 threads differ"
         );
         if simd == Simd::best() {
-            let three = bits(&dam_break_world(3, 100, simd));
+            let three = position_bits(&dam_break_world(3, 100, simd));
             assert!(one == three, "{simd}: 1 and 3 threads differ");
         }
     }

@@ -2,6 +2,9 @@
 //! `pbf-server validate huppert`), conservation, dissipation, stability at honey's viscosities
 //! and bitwise determinism across thread counts.
 
+mod common;
+
+use common::position_bits;
 use glam::Vec3A;
 use pbf_server::sim::{
     Container, Limits, Material, Preset, Scene, SimParams, StepStats, World, WorldStatus,
@@ -193,11 +196,7 @@ fn honey_positions(threads: usize, steps: usize) -> Vec<[u32; 3]> {
         let params = Material::Honey20C.apply(&params);
         let mut world = World::new(scene, params, &LIMITS).unwrap();
         run(&mut world, steps);
-        world
-            .positions()
-            .iter()
-            .map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
-            .collect()
+        position_bits(&world)
     })
 }
 

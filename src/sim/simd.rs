@@ -101,16 +101,6 @@ impl Simd {
         self.0.name()
     }
 
-    /// Lanes per vector: neighbours per group.
-    pub fn width(self) -> usize {
-        match self.0 {
-            Path::Scalar => 1,
-            Path::Sse2 => 4,
-            Path::Avx2 => 8,
-            Path::Avx512 => 16,
-        }
-    }
-
     pub(crate) fn path(self) -> Path {
         self.0
     }

@@ -254,9 +254,7 @@ impl ViscositySolver {
             .for_each(|(((zs, rs), blocks), partial)| {
                 let (mut rz, mut rr) = (0.0f64, 0.0f64);
                 for ((z, &r), block) in zs.iter_mut().zip(rs).zip(blocks) {
-                    *z = *block * r;
-                    rz += f64::from(r.dot(*z));
-                    rr += f64::from(r.dot(r));
+                    *z = precondition(block, r, &mut rz, &mut rr);
                 }
                 *partial = [rz, rr];
             });
@@ -280,14 +278,21 @@ impl ViscositySolver {
                 for (((((v, r), &p), &ap), z), block) in rows {
                     *v += p * alpha;
                     *r -= ap * alpha;
-                    *z = *block * *r;
-                    rz += f64::from(r.dot(*z));
-                    rr += f64::from(r.dot(*r));
+                    *z = precondition(block, *r, &mut rz, &mut rr);
                 }
                 *partial = [rz, rr];
             });
         sum_pairs(&self.partials)
     }
+}
+
+/// z = P^-1 r for one row, with its terms added to the running r . z and r . r.
+#[inline(always)]
+fn precondition(block: &Mat3A, r: Vec3A, rz: &mut f64, rr: &mut f64) -> Vec3A {
+    let z = *block * r;
+    *rz += f64::from(r.dot(z));
+    *rr += f64::from(r.dot(r));
+    z
 }
 
 /// The assembly of one chunk: its pair weights, walls' drag and preconditioner blocks.

@@ -170,3 +170,12 @@ impl Drop for Binary {
         let _ = self.child.wait();
     }
 }
+
+/// A world's positions as bits, in the world's order: for bitwise comparisons.
+pub fn position_bits(world: &pbf_server::sim::World) -> Vec<[u32; 3]> {
+    world
+        .positions()
+        .iter()
+        .map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+        .collect()
+}
