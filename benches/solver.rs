@@ -4,9 +4,9 @@
 //! `cargo bench --bench solver`. The headline figures come from `pbf-server bench`.
 
 use divan::Bencher;
-use pbf_server::sim::grid::Grid;
-use pbf_server::sim::neighbours::NeighbourLists;
-use pbf_server::sim::{Limits, Preset, SimParams, World};
+use pbf_sim::grid::Grid;
+use pbf_sim::neighbours::NeighbourLists;
+use pbf_sim::{Limits, Preset, SimParams, World};
 
 fn main() {
     divan::main();
@@ -53,13 +53,13 @@ fn encode_frame_128k(bencher: Bencher, variant: &str) {
     let world = dam_break(128_000);
     let speeds: Vec<f32> = world.velocities().iter().map(|v| v.length()).collect();
     let encoding = if variant.starts_with("q16") {
-        pbf_server::proto::Encoding::Q16
+        pbf_proto::Encoding::Q16
     } else {
-        pbf_server::proto::Encoding::F32
+        pbf_proto::Encoding::F32
     };
     let channel = variant.ends_with("speed").then_some(&speeds[..]);
     bencher.bench_local(|| {
-        pbf_server::proto::encode(
+        pbf_proto::encode(
             world.step_count(),
             world.time(),
             world.positions(),

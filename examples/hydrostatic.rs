@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release --example hydrostatic`
 
-use pbf_server::sim::{Container, FluidBlock, Limits, Preset, Scene, SimParams, World};
+use pbf_sim::{Container, FluidBlock, Limits, Preset, Scene, SimParams, World};
 
 fn main() {
     println!("sub-steps  iterations  mean compression  max compression  signed mean  top (m, lattice 1.475)  kinetic energy first/last 0.5 s (J)");

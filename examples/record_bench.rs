@@ -18,9 +18,9 @@
 use std::path::PathBuf;
 use std::time::{Instant, SystemTime};
 
-use pbf_server::bench::median;
-use pbf_server::record::{FrameIn, RecordOptions, Recorder, RecordingStart};
-use pbf_server::sim::{Limits, Preset, World};
+use pbf_record::{FrameIn, RecordOptions, Recorder, RecordingStart};
+use pbf_sim::{Limits, Preset, World};
+use pbf_validate::bench::median;
 
 #[derive(Clone, Copy, PartialEq)]
 enum Condition {

@@ -8,8 +8,8 @@
 //! It prints four tables:
 //! - (a) bytes per frame of each stream variant (f32, q16, each with and without the speed
 //!   channel) of a `dam_break` session of 128,000 particles at pace max, with the time this
-//!   process takes to encode (`proto::frame::encode`, what the runner calls once per step per
-//!   watched variant) and to decode (`proto::frame::decode`) the same frames;
+//!   process takes to encode (`pbf_proto::frame::encode`, what the runner calls once per step per
+//!   watched variant) and to decode (`pbf_proto::frame::decode`) the same frames;
 //! - (b) frames per second delivered to 1 and to 16 concurrent viewers (f32, and q16 for 16) of
 //!   a `dam_break` session of 32,000 particles at pace max publishing every step;
 //! - (c) the solver's steps per second over the same windows, with 0, 1 and 16 viewers, and the
@@ -29,8 +29,8 @@ use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
 use glam::Vec3A;
-use pbf_server::proto::{self, Encoding, FrameHeader};
-use pbf_server::server::{self, ServerConfig};
+use pbf_proto::{Encoding, FrameHeader};
+use pbf_server::ServerConfig;
 use serde_json::{json, Value};
 use tokio::net::TcpStream;
 use tokio::sync::{mpsc, oneshot, watch};
@@ -202,7 +202,7 @@ impl Server {
                         demo: false,
                         ..Default::default()
                     };
-                    server::serve(listener, config, async move {
+                    pbf_server::serve(listener, config, async move {
                         let _ = stopped.await;
                     })
                     .await
@@ -318,11 +318,11 @@ impl Client {
             format!("{}/sessions/{id}/stream{query}", self.ws_base).into_client_request()?;
         request
             .headers_mut()
-            .insert("Sec-WebSocket-Protocol", proto::SUBPROTOCOL.parse()?);
+            .insert("Sec-WebSocket-Protocol", pbf_proto::SUBPROTOCOL.parse()?);
         let (mut ws, response) =
             tokio::time::timeout(IO_TIMEOUT, tokio_tungstenite::connect_async(request)).await??;
         let protocol = response.headers().get("sec-websocket-protocol");
-        if protocol.and_then(|p| p.to_str().ok()) != Some(proto::SUBPROTOCOL) {
+        if protocol.and_then(|p| p.to_str().ok()) != Some(pbf_proto::SUBPROTOCOL) {
             return Err(format!("the server answered subprotocol {protocol:?}").into());
         }
         let deadline = Instant::now() + IO_TIMEOUT;
@@ -473,9 +473,9 @@ struct SizeRow {
     bytes: f64,
     /// PROTOCOL.md section 7's length for that count, bytes.
     expected: usize,
-    /// Median time of `proto::frame::encode` on the same data, here, ms.
+    /// Median time of `pbf_proto::frame::encode` on the same data, here, ms.
     encode_ms: f64,
-    /// Median time of `proto::frame::decode` of the received frames, here, ms.
+    /// Median time of `pbf_proto::frame::decode` of the received frames, here, ms.
     decode_ms: f64,
 }
 
@@ -514,7 +514,7 @@ async fn frame_sizes(client: &Client) -> Result<Vec<SizeRow>> {
         let mut last = None;
         for frame in frames {
             let started = Instant::now();
-            let decoded = proto::decode(frame)?;
+            let decoded = pbf_proto::decode(frame)?;
             decode_ms.push(ms(started.elapsed()));
             lengths.push(frame.len() as f64);
             last = Some(decoded);
@@ -534,7 +534,7 @@ async fn frame_sizes(client: &Client) -> Result<Vec<SizeRow>> {
             speed: *speed,
             particles,
             bytes: median(&lengths),
-            expected: proto::frame_len(particles, *encoding, *speed),
+            expected: pbf_proto::frame_len(particles, *encoding, *speed),
             encode_ms: 0.0,
             decode_ms: median(&decode_ms),
         });
@@ -547,7 +547,7 @@ async fn frame_sizes(client: &Client) -> Result<Vec<SizeRow>> {
         let mut times = Vec::new();
         for _ in 0..SIZE_FRAMES {
             let started = Instant::now();
-            let bytes = proto::encode(1, 0.0, &positions, channel, row.encoding);
+            let bytes = pbf_proto::encode(1, 0.0, &positions, channel, row.encoding);
             times.push(ms(started.elapsed()));
             std::hint::black_box(bytes);
         }
@@ -564,8 +564,8 @@ fn print_sizes(rows: &[SizeRow]) {
          median of {SIZE_FRAMES} frames per variant"
     );
     println!(
-        "    encode = proto::frame::encode on the same data in this process (the runner calls \
-         it once per step for each watched variant); decode = proto::frame::decode"
+        "    encode = pbf_proto::frame::encode on the same data in this process (the runner calls \
+         it once per step for each watched variant); decode = pbf_proto::frame::decode"
     );
     println!(
         "    {:<10} {:>9} {:>12} {:>9} {:>20} {:>10} {:>10}",
@@ -578,7 +578,7 @@ fn print_sizes(rows: &[SizeRow]) {
         "decode ms"
     );
     for r in rows {
-        let per = (r.bytes - proto::HEADER_LEN as f64) / r.particles.max(1) as f64;
+        let per = (r.bytes - pbf_proto::HEADER_LEN as f64) / r.particles.max(1) as f64;
         let check = if r.bytes as usize == r.expected {
             "= 64 + k n"
         } else {

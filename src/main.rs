@@ -11,16 +11,18 @@ use anyhow::{bail, Context as _, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use pbf_server::bench;
-use pbf_server::export::{Export, ExportRequest, What};
-use pbf_server::overrides;
-use pbf_server::record::{self, FrameIn, RecordOptions, Recorder, RecorderState, RecordingStart};
-use pbf_server::server::{self, ServerConfig, ServerLimits};
-use pbf_server::sim::Simd;
-use pbf_server::sim::{Limits, Material, Preset, Scene, SimError, SimParams, World, WorldStatus};
-use pbf_server::surface::SurfaceOverrides;
-use pbf_server::validation::coil::{self, CoilConfig};
-use pbf_server::validation::huppert::{self, HuppertConfig, HuppertReport};
+mod cli;
+
+use cli::export::{Export, ExportRequest, What};
+use pbf_proto::overrides;
+use pbf_record::{FrameIn, RecordOptions, Recorder, RecorderState, RecordingStart};
+use pbf_server::{ServerConfig, ServerLimits};
+use pbf_sim::Simd;
+use pbf_sim::{Limits, Material, Preset, Scene, SimError, SimParams, World, WorldStatus};
+use pbf_surface::SurfaceOverrides;
+use pbf_validate::bench;
+use pbf_validate::coil::{self, CoilConfig};
+use pbf_validate::huppert::{self, HuppertConfig, HuppertReport};
 
 #[derive(Parser)]
 #[command(
@@ -223,7 +225,7 @@ struct ServeArgs {
     #[arg(long = "cors-origin", env = "PBF_CORS_ORIGINS", value_delimiter = ',')]
     cors_origins: Vec<String>,
     /// Where recordings are written and replayed from (created at the first recording).
-    #[arg(long, env = "PBF_DATA_DIR", default_value = server::config::DEFAULT_DATA_DIR)]
+    #[arg(long, env = "PBF_DATA_DIR", default_value = pbf_server::config::DEFAULT_DATA_DIR)]
     data_dir: PathBuf,
     /// Replays at once.
     #[arg(long, env = "PBF_MAX_REPLAYS", default_value_t = ServerLimits::default().max_replays)]
@@ -424,7 +426,7 @@ fn serve(args: ServeArgs) -> Result<()> {
         cors_origins: args.cors_origins.clone(),
         data_dir: args.data_dir.clone(),
         allowed_hosts: if args.allowed_hosts.is_empty() {
-            server::config::default_allowed_hosts(args.bind)
+            pbf_server::config::default_allowed_hosts(args.bind)
         } else {
             args.allowed_hosts.clone()
         },
@@ -442,7 +444,7 @@ fn serve(args: ServeArgs) -> Result<()> {
             rayon::current_num_threads(),
             Simd::default_path()
         );
-        server::serve(listener, config, server::shutdown_signal())
+        pbf_server::serve(listener, config, pbf_server::shutdown_signal())
             .await
             .context("the server stopped with an error")
     })?;
@@ -656,7 +658,7 @@ fn run(args: RunArgs) -> Result<()> {
 }
 
 fn recover(args: RecoverArgs) -> Result<()> {
-    let report = record::recover::recover(&args.broken, &args.fixed).with_context(|| {
+    let report = pbf_record::recover::recover(&args.broken, &args.fixed).with_context(|| {
         format!(
             "cannot recover {} into {}",
             args.broken.display(),

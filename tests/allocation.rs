@@ -18,7 +18,7 @@ use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use pbf_server::sim::{Limits, Preset, World, WorldStatus};
+use pbf_sim::{Limits, Preset, World, WorldStatus};
 
 // ---------------------------------------------------------------------------------------------
 // The counting allocator
@@ -145,7 +145,7 @@ fn a_warmed_up_step_allocates_nothing() {
         .expect("the preset builds");
     // With the viscosity solve on, so its buffers (pair coefficients, CG vectors, warm start)
     // are covered too; without it the step runs a subset of the same code.
-    let params = pbf_server::sim::SimParams {
+    let params = pbf_sim::SimParams {
         viscosity: 19.0,
         ..params
     };

@@ -589,17 +589,17 @@ fn export_refuses_bad_input_with_one_line_and_writes_nothing() {
 
     // A recording without frames: started and finished before any step.
     let empty = dir.join("empty.mcap");
-    let (scene, params) = pbf_server::sim::Preset::DamBreak.build(Some(100)).unwrap();
-    let recorder = pbf_server::record::Recorder::create(
+    let (scene, params) = pbf_sim::Preset::DamBreak.build(Some(100)).unwrap();
+    let recorder = pbf_record::Recorder::create(
         &empty,
         "empty",
-        pbf_server::record::RecordingStart {
+        pbf_record::RecordingStart {
             session: "test".into(),
             scene,
             params,
             started: std::time::SystemTime::now(),
         },
-        pbf_server::record::RecordOptions::default(),
+        pbf_record::RecordOptions::default(),
     )
     .unwrap();
     recorder.finish();

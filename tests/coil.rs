@@ -4,9 +4,9 @@
 //! turns fastest (about 30 s on 2 cores).
 
 use glam::Vec3A;
-use pbf_server::sim::presets::honey_coil;
-use pbf_server::sim::{Emitter, Limits, Preset, Scene, World, WorldStatus};
-use pbf_server::validation::coil::{self, CoilConfig};
+use pbf_sim::presets::honey_coil;
+use pbf_sim::{Emitter, Limits, Preset, Scene, World, WorldStatus};
+use pbf_validate::coil::{self, CoilConfig};
 
 #[test]
 fn a_thin_honey_thread_coils_and_is_laid_down_at_its_own_speed() {

@@ -4,8 +4,8 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use pbf_server::server::{self, ServerConfig, ServerLimits};
-use pbf_server::sim::{StepStats, WorldStatus};
+use pbf_server::{ServerConfig, ServerLimits};
+use pbf_sim::{StepStats, WorldStatus};
 use reqwest::{Method, StatusCode};
 use serde_json::{json, Value};
 use tokio::sync::oneshot;
@@ -24,7 +24,7 @@ impl TestServer {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let address = listener.local_addr().unwrap();
         let (stop, stopped) = oneshot::channel::<()>();
-        let done = tokio::spawn(server::serve(listener, config, async move {
+        let done = tokio::spawn(pbf_server::serve(listener, config, async move {
             let _ = stopped.await;
         }));
         TestServer {
@@ -135,12 +135,12 @@ async fn the_served_document_is_the_committed_one() {
          `{REGENERATE}` and commit it. First differences:\n  {}",
         diffs.join("\n  ")
     );
-    assert_eq!(served, pbf_server::server::openapi::document());
+    assert_eq!(served, pbf_server::openapi::document());
 }
 
 #[test]
 fn the_document_is_openapi_3_1_of_this_package() {
-    let doc = pbf_server::server::openapi::document();
+    let doc = pbf_server::openapi::document();
     assert_eq!(doc["openapi"], "3.1.0");
     assert_eq!(doc["info"]["title"], "pbf-server");
     assert_eq!(doc["info"]["version"], env!("CARGO_PKG_VERSION"));
@@ -178,7 +178,7 @@ fn expected_routes() -> BTreeMap<&'static str, BTreeSet<&'static str>> {
 
 #[test]
 fn every_route_has_its_methods() {
-    let doc = pbf_server::server::openapi::document();
+    let doc = pbf_server::openapi::document();
     let mut found: BTreeMap<&str, BTreeSet<&str>> = BTreeMap::new();
     let all = operations(&doc);
     for (path, method) in all.keys() {
@@ -202,7 +202,7 @@ const PLAIN_TEXT_ERRORS: [(&str, &str); 2] = [
 
 #[test]
 fn error_responses_reference_the_error_schema() {
-    let doc = pbf_server::server::openapi::document();
+    let doc = pbf_server::openapi::document();
     let error_body = &doc["components"]["schemas"]["ErrorBody"];
     assert_eq!(error_body["required"], json!(["error"]));
     let detail = resolve(&doc, &error_body["properties"]["error"]);
@@ -298,7 +298,7 @@ fn every_reference_resolves() {
             _ => {}
         }
     }
-    let doc = pbf_server::server::openapi::document();
+    let doc = pbf_server::openapi::document();
     let mut count = 0;
     walk(&doc, &doc, &mut count);
     assert!(count > 20, "only {count} references");
@@ -436,7 +436,7 @@ impl Api<'_> {
 
 #[tokio::test]
 async fn the_server_answers_what_the_document_says() {
-    let doc = pbf_server::server::openapi::document();
+    let doc = pbf_server::openapi::document();
     let server = TestServer::start(ServerConfig::default()).await;
     let api = Api {
         server: &server,
@@ -593,7 +593,7 @@ async fn the_server_answers_what_the_document_says() {
 
 #[tokio::test]
 async fn limits_and_tokens_answer_what_the_document_says() {
-    let doc = pbf_server::server::openapi::document();
+    let doc = pbf_server::openapi::document();
     let config = ServerConfig {
         limits: ServerLimits {
             max_sessions: 1,
@@ -659,7 +659,7 @@ async fn limits_and_tokens_answer_what_the_document_says() {
 fn the_statistics_mirror_matches_the_solver() {
     // `StepStats` has no JSON Schema of its own: the document mirrors it. Real statistics,
     // running and diverged, must fit the mirror exactly (closed-world).
-    let doc = pbf_server::server::openapi::document();
+    let doc = pbf_server::openapi::document();
     let schema = json!({"$ref": "#/components/schemas/StepStats"});
     let running = StepStats::default();
     let diverged = StepStats {
@@ -689,11 +689,11 @@ fn the_statistics_mirror_matches_the_solver() {
 
 #[test]
 fn bounds_in_the_document_are_the_code_s() {
-    let doc = pbf_server::server::openapi::document();
+    let doc = pbf_server::openapi::document();
     let count = &doc["components"]["schemas"]["StepSession"]["properties"]["count"];
     assert_eq!(
         count["maximum"].as_u64(),
-        Some(pbf_server::server::routes::MAX_STEP_COUNT)
+        Some(pbf_server::routes::MAX_STEP_COUNT)
     );
     let encoding = operations(&doc)[&(
         "/api/v1/sessions/{id}/stream".to_string(),
@@ -716,16 +716,13 @@ fn bounds_in_the_document_are_the_code_s() {
         .find(|p| p["name"] == "format")
         .cloned()
         .expect("a format parameter");
-    let names: Vec<&str> = pbf_server::surface::MeshFormat::ALL
+    let names: Vec<&str> = pbf_surface::MeshFormat::ALL
         .iter()
         .map(|f| f.name())
         .collect();
     assert_eq!(format["schema"]["enum"], json!(names));
     let presets = &doc["components"]["schemas"]["CreateSession"]["properties"]["scene"]["oneOf"][0];
-    let names: Vec<&str> = pbf_server::sim::Preset::ALL
-        .iter()
-        .map(|p| p.name())
-        .collect();
+    let names: Vec<&str> = pbf_sim::Preset::ALL.iter().map(|p| p.name()).collect();
     assert_eq!(presets["enum"], json!(names));
 }
 
@@ -733,14 +730,11 @@ fn bounds_in_the_document_are_the_code_s() {
 fn request_params_are_sim_params_plus_a_material() {
     // The bodies that take parameters document `material` beside the SimParams fields; the
     // answers (Snapshot, presets) carry plain SimParams.
-    let doc = pbf_server::server::openapi::document();
+    let doc = pbf_server::openapi::document();
     let schemas = &doc["components"]["schemas"];
     let document = &schemas["ParamsDocument"];
     let sim = &schemas["SimParams"];
-    let names: Vec<&str> = pbf_server::sim::Material::ALL
-        .iter()
-        .map(|m| m.name())
-        .collect();
+    let names: Vec<&str> = pbf_sim::Material::ALL.iter().map(|m| m.name()).collect();
     assert_eq!(document["properties"]["material"]["type"], "string");
     assert_eq!(document["properties"]["material"]["enum"], json!(names));
     let mut without = document["properties"].as_object().unwrap().clone();
@@ -761,7 +755,7 @@ fn request_params_are_sim_params_plus_a_material() {
 
 #[test]
 fn self_check_the_validator_refuses_misfits() {
-    let doc = pbf_server::server::openapi::document();
+    let doc = pbf_server::openapi::document();
     let error = json!({"$ref": "#/components/schemas/ErrorBody"});
     let fits = json!({"error": {"code": "not_found", "message": "no session \"x\""}});
     assert_eq!(check(&doc, &error, &fits, ""), Ok(()));

@@ -5,8 +5,8 @@ mod common;
 
 use common::position_bits;
 use glam::Vec3A;
-use pbf_server::sim::kernels::Kernels;
-use pbf_server::sim::{
+use pbf_sim::kernels::Kernels;
+use pbf_sim::{
     Container, FluidBlock, Limits, Preset, Scene, SimParams, Simd, StepStats, World, WorldStatus,
 };
 

@@ -5,8 +5,8 @@
 //! Reduced counts keep the file fast: `build(Some(n))` keeps the geometry and pours less.
 
 use glam::Vec3A;
-use pbf_server::sim::presets::honey_pour;
-use pbf_server::sim::{Limits, Material, Preset, SimParams, World, WorldStatus};
+use pbf_sim::presets::honey_pour;
+use pbf_sim::{Limits, Material, Preset, SimParams, World, WorldStatus};
 
 const LIMITS: Limits = Limits {
     max_particles: 1_000_000,

@@ -4,11 +4,11 @@
 //! crafted input, empty and degenerate frames, frame sizes, and the JSON messages' `type` tags.
 
 use glam::Vec3A;
-use pbf_server::proto::frame::{
+use pbf_proto::frame::{
     decode, encode, frame_len, Encoding, FrameError, FrameHeader, ParseEncodingError, HEADER_LEN,
 };
-use pbf_server::proto::messages::{Message, StageMs, PROTOCOL_VERSION, SUBPROTOCOL};
-use pbf_server::sim::{Container, Region, SimParams, StageTimes, StepStats};
+use pbf_proto::messages::{Message, StageMs, PROTOCOL_VERSION, SUBPROTOCOL};
+use pbf_sim::{Container, Region, SimParams, StageTimes, StepStats};
 use serde_json::{json, Value};
 
 // ---------------------------------------------------------------------------------------------

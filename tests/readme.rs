@@ -1,6 +1,6 @@
 //! The README's examples work: its scene document builds a world that steps.
 
-use pbf_server::sim::{Limits, Scene, SimParams, World, WorldStatus};
+use pbf_sim::{Limits, Scene, SimParams, World, WorldStatus};
 
 #[test]
 fn the_readme_scene_example_builds_and_steps() {

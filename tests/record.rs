@@ -9,10 +9,10 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
-use pbf_server::proto::frame;
-use pbf_server::record::reader::Topic;
-use pbf_server::record::{Entry, Recording};
-use pbf_server::server::{self, ServerConfig, ServerLimits};
+use pbf_proto::frame;
+use pbf_record::reader::Topic;
+use pbf_record::{Entry, Recording};
+use pbf_server::{ServerConfig, ServerLimits};
 use reqwest::StatusCode;
 use serde_json::{json, Value};
 use tokio::sync::oneshot;
@@ -60,7 +60,7 @@ impl TestServer {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let address = listener.local_addr().unwrap();
         let (stop, stopped) = oneshot::channel::<()>();
-        let done = tokio::spawn(server::serve(listener, config, async move {
+        let done = tokio::spawn(pbf_server::serve(listener, config, async move {
             let _ = stopped.await;
         }));
         TestServer {

@@ -27,12 +27,10 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant, SystemTime};
 
 use glam::Vec3A;
-use pbf_server::record::bounded::{MAX_RECORD_BYTES, MIN_CHUNK_ALLOWANCE};
-use pbf_server::record::{
-    catalog, pointcloud, recover, FrameIn, RecordOptions, Recorder, RecordingStart,
-};
-use pbf_server::record::{RecordError, Recording};
-use pbf_server::sim::{Preset, StepStats};
+use pbf_record::bounded::{MAX_RECORD_BYTES, MIN_CHUNK_ALLOWANCE};
+use pbf_record::{catalog, pointcloud, recover, FrameIn, RecordOptions, Recorder, RecordingStart};
+use pbf_record::{RecordError, Recording};
+use pbf_sim::{Preset, StepStats};
 
 // ---------------------------------------------------------------------------------------------
 // A counting allocator: live and peak bytes of this thread

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use pbf_server::record::Recording;
+use pbf_record::Recording;
 use serde_json::{json, Value};
 
 struct Served {

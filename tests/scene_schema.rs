@@ -12,8 +12,8 @@
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
-use pbf_server::overrides::{self, OverrideError};
-use pbf_server::sim::{Limits, Preset, Scene, SimError, SimParams, World, WorldStatus};
+use pbf_proto::overrides::{self, OverrideError};
+use pbf_sim::{Limits, Preset, Scene, SimError, SimParams, World, WorldStatus};
 use serde_json::{json, Map, Value};
 
 const DRAFT_2020_12: &str = "https://json-schema.org/draft/2020-12/schema";

@@ -4,8 +4,8 @@
 use std::time::{Duration, Instant};
 
 use futures_util::{SinkExt, StreamExt};
-use pbf_server::proto::frame;
-use pbf_server::server::{self, ServerConfig, ServerLimits};
+use pbf_proto::frame;
+use pbf_server::{ServerConfig, ServerLimits};
 use reqwest::StatusCode;
 use serde_json::{json, Value};
 use tokio::sync::oneshot;
@@ -27,7 +27,7 @@ impl TestServer {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let address = listener.local_addr().unwrap();
         let (stop, stopped) = oneshot::channel::<()>();
-        let done = tokio::spawn(server::serve(listener, config, async move {
+        let done = tokio::spawn(pbf_server::serve(listener, config, async move {
             let _ = stopped.await;
         }));
         TestServer {
@@ -688,7 +688,7 @@ async fn the_viewer_is_served_from_the_binary_with_a_same_origin_policy() {
     let html = page.text().await.unwrap();
     assert!(html.contains(r#"<script type="module" src="/js/main.js">"#));
     // Every embedded file is served with its type; the page's modules are among them.
-    for asset in server::web::ASSETS {
+    for asset in pbf_server::web::ASSETS {
         let response = server
             .http
             .get(format!("{origin}/{}", asset.path))

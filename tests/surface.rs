@@ -6,10 +6,10 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use glam::Vec3A;
-use pbf_server::bench;
-use pbf_server::sim::{Container, FluidBlock, Limits, Material, Preset, Scene, SimParams, World};
-use pbf_server::surface::formats::{write_mesh, write_particles};
-use pbf_server::surface::{reconstruct, Mesh, MeshFormat, ParticleFormat, SurfaceParams};
+use pbf_sim::{Container, FluidBlock, Limits, Material, Preset, Scene, SimParams, World};
+use pbf_surface::formats::{write_mesh, write_particles};
+use pbf_surface::{reconstruct, Mesh, MeshFormat, ParticleFormat, SurfaceParams};
+use pbf_validate::bench;
 
 mod common;
 

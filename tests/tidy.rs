@@ -919,7 +919,7 @@ fn every_viewer_file_is_embedded() {
     let mut on_disk = Vec::new();
     collect(&web, &mut on_disk, &web);
     on_disk.sort();
-    let mut embedded: Vec<String> = pbf_server::server::web::ASSETS
+    let mut embedded: Vec<String> = pbf_server::web::ASSETS
         .iter()
         .map(|a| a.path.to_string())
         .collect();

@@ -4,10 +4,8 @@
 //!
 //! Each parameter rule has its own test so that a failure names the rule that broke.
 
-use pbf_server::overrides::{self, OverrideError};
-use pbf_server::sim::{
-    Container, Emitter, FluidBlock, Limits, Preset, Scene, SimError, SimParams, World,
-};
+use pbf_proto::overrides::{self, OverrideError};
+use pbf_sim::{Container, Emitter, FluidBlock, Limits, Preset, Scene, SimError, SimParams, World};
 use serde_json::json;
 
 // ---------------------------------------------------------------------------------------------

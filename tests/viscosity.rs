@@ -6,10 +6,10 @@ mod common;
 
 use common::position_bits;
 use glam::Vec3A;
-use pbf_server::sim::{
+use pbf_sim::{
     Container, Limits, Material, Preset, Scene, SimParams, StepStats, World, WorldStatus,
 };
-use pbf_server::validation::huppert::{self, HuppertConfig};
+use pbf_validate::huppert::{self, HuppertConfig};
 
 const LIMITS: Limits = Limits {
     max_particles: 1_000_000,

@@ -7,9 +7,9 @@ use axum::Json;
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use crate::overrides::OverrideError;
-use crate::record::RecordError;
-use crate::sim::SimError;
+use pbf_proto::overrides::OverrideError;
+use pbf_record::RecordError;
+use pbf_sim::SimError;
 
 /// An error answered to a client.
 #[derive(Debug, Clone, PartialEq)]

@@ -9,7 +9,7 @@ use super::error::ApiError;
 use super::metrics::Metrics;
 use super::replay::{self, ReplayOptions};
 use super::session::{Command, RunOptions, Session, SessionKind, Snapshot};
-use crate::sim::{Limits, Scene, SimParams};
+use pbf_sim::{Limits, Scene, SimParams};
 
 /// Every live session, with the limits that bound them.
 pub struct SessionManager {

@@ -6,7 +6,7 @@ use axum::Json;
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use crate::sim::Material;
+use pbf_sim::Material;
 
 /// One material as the API lists it.
 #[derive(Debug, Serialize, ToSchema)]

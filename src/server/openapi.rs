@@ -17,7 +17,7 @@
 //!   `#/$defs/X` references become `#/components/schemas/X`. Those files are what
 //!   `tests/scene_schema.rs` checks against serde, so the document says what they say.
 //! - A parameter document in a request (`POST /sessions` `params`, reset `params`, the PATCH
-//!   of params) is `SimParams` plus `material` (see `crate::overrides`): the `ParamsDocument`
+//!   of params) is `SimParams` plus `material` (see `pbf_proto::overrides`): the `ParamsDocument`
 //!   component, built here from the embedded `SimParams` with a `material` property whose enum
 //!   is [`Material::ALL`]'s names. `material` is not a `SimParams` field, so it stays out of
 //!   `proto/params.schema.json`.
@@ -39,9 +39,9 @@ use utoipa::{Modify, OpenApi};
 
 use super::error::ErrorBody;
 use super::{materials, presets, recordings, routes, surface};
-use crate::overrides::MATERIAL_KEY;
-use crate::proto::Encoding;
-use crate::sim::{Material, Preset};
+use pbf_proto::overrides::MATERIAL_KEY;
+use pbf_proto::Encoding;
+use pbf_sim::{Material, Preset};
 
 /// The normative parameter schema, embedded as the `SimParams` component.
 const PARAMS_SCHEMA: &str = include_str!("../../proto/params.schema.json");

@@ -5,7 +5,7 @@ use axum::Json;
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use crate::sim::{Preset, SimParams};
+use pbf_sim::{Preset, SimParams};
 
 /// One preset as the API lists it.
 #[derive(Debug, Serialize, ToSchema)]

@@ -21,7 +21,7 @@ use super::error::{ApiError, ErrorBody};
 use super::routes::JsonBody;
 use super::session::{Command, SeekTo, Session, SessionKind, Snapshot};
 use super::AppState;
-use crate::record::{self, catalog, names, RecordOptions, Recorder, RecorderState, RecorderStatus};
+use pbf_record::{catalog, names, RecordOptions, Recorder, RecorderState, RecorderStatus};
 
 /// The largest `every` of a recording: one frame per this many steps.
 pub const MAX_EVERY: u32 = 1000;
@@ -263,7 +263,7 @@ impl RecordingPlan {
         let name = body.name.as_deref().map(names::file_name).transpose()?;
         if let Some(name) = &name {
             if state.config.data_dir.join(name).exists() {
-                return Err(record::RecordError::Exists(name.clone()).into());
+                return Err(pbf_record::RecordError::Exists(name.clone()).into());
             }
         }
         Ok(RecordingPlan {
@@ -297,7 +297,7 @@ pub(crate) async fn start_on(
     let dir = state.config.data_dir.clone();
     let snapshot = session.snapshot();
     let scene = super::session::lock(&session.scene).clone();
-    let start = record::RecordingStart {
+    let start = pbf_record::RecordingStart {
         session: session.id.clone(),
         scene,
         params: snapshot.params,
@@ -305,7 +305,7 @@ pub(crate) async fn start_on(
     };
     let id = session.id.clone();
     let (recorder, path) = tokio::task::spawn_blocking(move || {
-        std::fs::create_dir_all(&dir).map_err(|e| record::RecordError::io(&dir, e))?;
+        std::fs::create_dir_all(&dir).map_err(|e| pbf_record::RecordError::io(&dir, e))?;
         let name = match plan.name {
             Some(name) => name,
             None => names::generated(&id, start.started, |n| dir.join(n).exists()),
@@ -314,7 +314,7 @@ pub(crate) async fn start_on(
         match Recorder::create(&path, &name, start, plan.options) {
             Ok(recorder) => Ok((recorder, path)),
             // Someone else's file: never touched.
-            Err(e @ record::RecordError::Exists(_)) => Err(e),
+            Err(e @ pbf_record::RecordError::Exists(_)) => Err(e),
             Err(e) => {
                 // Created, then the first write failed (a full disk): the empty file would
                 // hold the name and make the retry a 409.
@@ -470,7 +470,7 @@ fn recording_path(state: &AppState, name: &str) -> Result<(String, PathBuf), Api
     // directory are recordings.
     let plain = std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_file());
     if !plain {
-        return Err(record::RecordError::NotFound(file).into());
+        return Err(pbf_record::RecordError::NotFound(file).into());
     }
     Ok((file, path))
 }
@@ -499,11 +499,11 @@ pub async fn download(
     let (file_name, path) = recording_path(&state, &name)?;
     let file = tokio::fs::File::open(&path)
         .await
-        .map_err(|e| ApiError::from(record::RecordError::io(&path, e)))?;
+        .map_err(|e| ApiError::from(pbf_record::RecordError::io(&path, e)))?;
     let length = file
         .metadata()
         .await
-        .map_err(|e| ApiError::from(record::RecordError::io(&path, e)))?
+        .map_err(|e| ApiError::from(pbf_record::RecordError::io(&path, e)))?
         .len();
     // Exactly the bytes there are now, even if a recorder is still appending.
     let reader = file.take(length);
@@ -567,7 +567,7 @@ pub async fn delete(
         )));
     }
     tokio::task::spawn_blocking(move || {
-        std::fs::remove_file(&path).map_err(|e| record::RecordError::io(&path, e))
+        std::fs::remove_file(&path).map_err(|e| pbf_record::RecordError::io(&path, e))
     })
     .await
     .map_err(|_| ApiError::conflict("the file could not be deleted"))??;

@@ -21,9 +21,9 @@ use super::session::{
     lock, transition, Command, Event, FrameCopy, Frames, Pace, Rate, Reply, RunOptions, SeekTo,
     Session, SessionKind, SessionState, Snapshot,
 };
-use crate::record::reader::{Messages, RawMessage, Topic};
-use crate::record::{Entry, Recording};
-use crate::sim::{SimParams, StepStats};
+use pbf_record::reader::{Messages, RawMessage, Topic};
+use pbf_record::{Entry, Recording};
+use pbf_sim::{SimParams, StepStats};
 
 /// How a replay starts.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -54,7 +54,7 @@ pub fn start(
 ) -> Result<Arc<Session>, ApiError> {
     let recording = Recording::open(path)?;
     if recording.frames == 0 {
-        return Err(crate::record::RecordError::NotARecording {
+        return Err(pbf_record::RecordError::NotARecording {
             path: name.to_string(),
             why: "it holds no frame".into(),
         }
@@ -181,7 +181,7 @@ type Shown = (u64, f64, Vec<Vec3A>, Option<Vec<f32>>);
 /// How often a waiting replay looks for viewers who joined and lack the frame shown.
 const REFRESH: Duration = Duration::from_millis(50);
 
-fn failed(e: crate::record::RecordError) -> ApiError {
+fn failed(e: pbf_record::RecordError) -> ApiError {
     ApiError::from(e)
 }
 
@@ -511,7 +511,7 @@ impl ReplayRunner {
                 if time < start - 1e-9 || time > end + 1e-9 {
                     return Err(out_of_recording("time", time, r));
                 }
-                crate::record::writer::time_ns(time).clamp(r.first_time_ns, r.last_time_ns)
+                pbf_record::writer::time_ns(time).clamp(r.first_time_ns, r.last_time_ns)
             }
         };
         self.seek_ns(time_ns)

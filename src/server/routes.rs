@@ -14,8 +14,8 @@ use utoipa::ToSchema;
 use super::error::{ApiError, ErrorBody};
 use super::session::{Command, Pace, RunOptions, Session, Snapshot};
 use super::AppState;
-use crate::overrides;
-use crate::sim::{Preset, Scene, SimParams};
+use pbf_proto::overrides;
+use pbf_sim::{Preset, Scene, SimParams};
 
 /// A JSON body whose every failure is an [`ApiError`]: 413 too large, 400 not JSON, 422 the
 /// wrong fields.

@@ -17,9 +17,9 @@ use super::interrupts::Interrupts;
 use super::metrics::Metrics;
 use super::recordings::{RecordingView, ReplayView};
 use super::settle::SettleWatch;
-use crate::proto::{self, Encoding};
-use crate::record::{FrameIn, Recorder, RecorderStatus};
-use crate::sim::{Interrupted, Limits, Scene, SimParams, StepStats, World, WorldStatus};
+use pbf_proto::Encoding;
+use pbf_record::{FrameIn, Recorder, RecorderStatus};
+use pbf_sim::{Interrupted, Limits, Scene, SimParams, StepStats, World, WorldStatus};
 
 /// Whether a session computes or plays a recording back.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
@@ -244,7 +244,7 @@ impl Frames {
                     continue;
                 }
                 let channel = if speed { speeds } else { None };
-                let bytes = proto::frame::encode(step, time, positions, channel, encoding);
+                let bytes = pbf_proto::frame::encode(step, time, positions, channel, encoding);
                 cell.send_replace(Bytes::from(bytes));
                 fresh[index] = true;
             }
@@ -423,7 +423,7 @@ impl Session {
     pub fn recording_now(&self) -> Option<String> {
         let cell = lock(&self.recording).clone()?;
         let status = lock(&cell);
-        (status.state == crate::record::RecorderState::Recording).then(|| status.name.clone())
+        (status.state == pbf_record::RecorderState::Recording).then(|| status.name.clone())
     }
 
     /// Sends a command and waits for the runner's answer.

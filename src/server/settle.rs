@@ -8,7 +8,7 @@
 //! 2.8 m/s rms at 0.5 s, spreads at 6 cm/s at 2 s, and holds a floor of 0.87 cm/s (1.2 % of
 //! sqrt(g s)) from 8 s on (`run --scene honey_drop --record`, the /stats topic).
 
-use crate::sim::{SimParams, StepStats};
+use pbf_sim::{SimParams, StepStats};
 
 /// The rms speed below which a world counts as still, as a fraction of sqrt(g x spacing):
 /// 2 %, above the settled honey drop's floor of 1.2 %, below its spreading (9 % at 2 s).

@@ -17,8 +17,8 @@ use serde::Deserialize;
 use super::error::ApiError;
 use super::session::{Event, Session};
 use super::AppState;
-use crate::proto::messages::Message as Wire;
-use crate::proto::{self, Encoding};
+use pbf_proto::messages::Message as Wire;
+use pbf_proto::Encoding;
 
 /// The largest message (and frame) a viewer may send, bytes. Viewers have nothing to say (the
 /// stream takes no messages), so anything larger than a short text is refused by the library
@@ -82,7 +82,7 @@ pub async fn stream(
     Ok(upgrade
         .max_message_size(MAX_VIEWER_MESSAGE)
         .max_frame_size(MAX_VIEWER_MESSAGE)
-        .protocols([proto::SUBPROTOCOL])
+        .protocols([pbf_proto::SUBPROTOCOL])
         .on_failed_upgrade({
             let session = session.clone();
             move |_| {
@@ -112,7 +112,7 @@ async fn serve_viewer(
         (scene.container.clone(), scene.focus)
     };
     let hello = Wire::Hello {
-        protocol: proto::PROTOCOL_VERSION,
+        protocol: pbf_proto::PROTOCOL_VERSION,
         session: session.id.clone(),
         particles: snapshot.particles,
         params: snapshot.params.clone(),
@@ -157,7 +157,7 @@ async fn serve_viewer(
                 if bytes.is_empty() {
                     continue;
                 }
-                let step = proto::FrameHeader::parse(&bytes).map(|h| h.step).ok();
+                let step = pbf_proto::FrameHeader::parse(&bytes).map(|h| h.step).ok();
                 // Frames published between the last one sent and this one were skipped.
                 let skipped = match (last_frame_step, step) {
                     (Some(last), Some(now)) if now > last => ((now - last) / publish_every).saturating_sub(1),

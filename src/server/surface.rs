@@ -1,5 +1,5 @@
 //! `GET /api/v1/sessions/{id}/surface`: the surface mesh of the frame a session shows now,
-//! reconstructed by marching cubes (`crate::surface`), as a PLY, OBJ or VTK file.
+//! reconstructed by marching cubes (`pbf_surface`), as a PLY, OBJ or VTK file.
 //!
 //! The runner only copies its positions (a memcpy between two steps); the reconstruction runs
 //! on a blocking thread with the rayon pool, never on a tokio worker, and at most
@@ -11,8 +11,8 @@ use axum::response::{IntoResponse, Response};
 
 use super::error::{ApiError, ErrorBody};
 use super::AppState;
-use crate::surface::formats::write_mesh;
-use crate::surface::{reconstruct, MeshFormat, SurfaceError, SurfaceOverrides, SurfaceParams};
+use pbf_surface::formats::write_mesh;
+use pbf_surface::{reconstruct, MeshFormat, SurfaceError, SurfaceOverrides, SurfaceParams};
 
 /// The `format` query parameter in the document: the names of [`MeshFormat::ALL`].
 struct FormatName;

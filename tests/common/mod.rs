@@ -172,7 +172,7 @@ impl Drop for Binary {
 }
 
 /// A world's positions as bits, in the world's order: for bitwise comparisons.
-pub fn position_bits(world: &pbf_server::sim::World) -> Vec<[u32; 3]> {
+pub fn position_bits(world: &pbf_sim::World) -> Vec<[u32; 3]> {
     world
         .positions()
         .iter()

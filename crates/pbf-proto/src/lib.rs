@@ -1,0 +1,23 @@
+//! The wire types of a session's WebSocket stream: binary particle frames and JSON text
+//! messages. Pure encoding and decoding, no I/O: the server sends what this module writes, and
+//! the same frame bytes go to every viewer and to the recorder.
+//!
+//! The normative specification is `proto/PROTOCOL.md`; the tests in `tests/proto_frames.rs`
+//! check its worked example byte for byte.
+//!
+//! # Layout
+//! - [`frame`]: the binary frame: [`encode`], [`decode`], [`FrameHeader`], [`Encoding`],
+//!   [`FrameError`].
+//! - [`messages`]: the JSON messages, [`Message`], and the protocol's version and
+//!   subprotocol name.
+//! - [`overrides`]: parameters given as a JSON subset over a base set (REST bodies, CLI files).
+
+pub mod frame;
+pub mod messages;
+pub mod overrides;
+
+pub use frame::{
+    decode, encode, frame_len, DecodedFrame, Encoding, FrameError, FrameHeader, ParseEncodingError,
+    HEADER_LEN,
+};
+pub use messages::{Message, StageMs, PROTOCOL_VERSION, SUBPROTOCOL};

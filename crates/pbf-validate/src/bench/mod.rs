@@ -1,0 +1,417 @@
+//! The solver benchmark behind `pbf-server bench`: the dam break at several sizes, timed as
+//! (a) equal work per sub-step and (b) the cost of a physically sane 1/60 s frame.
+//!
+//! Timing is wall clock around [`World::step`]; the figures are medians. This module only
+//! computes; the CLI prints.
+
+use serde::Serialize;
+
+mod scene;
+
+pub use scene::{scene_cost, SceneReport};
+
+use pbf_sim::{
+    Limits, Material, Preset, SimError, SimParams, Simd, StageTimes, World, WorldStatus,
+};
+
+/// Height of the dam-break column, m (the preset's).
+pub const COLUMN_HEIGHT: f64 = 1.0;
+/// Simulated time over which a frame setting must stay sane, s.
+pub const SANE_WINDOW: f64 = 2.0;
+/// Mean compression, averaged over the window, a sane run stays under (a fraction).
+pub const SANE_MEAN_COMPRESSION: f64 = 0.01;
+/// Frame length of the frame figure, s.
+pub const FRAME: f32 = 1.0 / 60.0;
+/// Sub-steps per frame tried, in order, for the frame figure.
+pub const SUBSTEP_CANDIDATES: [u32; 9] = [1, 2, 3, 4, 5, 6, 8, 10, 12];
+
+/// The largest speed a sane dam break shows: 2 sqrt(2 g H) (the ideal front moves at
+/// 1.41 sqrt(2 g H); impact jets a little faster).
+pub fn sane_max_speed() -> f64 {
+    2.0 * (2.0 * 9.81 * COLUMN_HEIGHT).sqrt()
+}
+
+/// What one size measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct SizeReport {
+    /// Particles in the dam break.
+    pub particles: usize,
+    /// Threads of the rayon pool.
+    pub threads: usize,
+    /// The SIMD path of the pair loops (`scalar`, `sse2`, `avx2`, `avx512`; `PBF_SIMD`).
+    pub simd: &'static str,
+    /// Density iterations per sub-step.
+    pub iterations: u32,
+    /// (a) Median wall time of one sub-step, ms.
+    pub ms_per_substep: f64,
+    /// (a) Median time per stage of one sub-step, ms.
+    pub stages: std::collections::BTreeMap<String, f64>,
+    /// (a) Particle sub-steps per second at the median.
+    pub particle_steps_per_s: f64,
+    /// (a) Nanoseconds per particle per density iteration (the sub-step's median over
+    /// particles x iterations; includes the non-iteration stages).
+    pub ns_per_particle_iteration: f64,
+    /// Mean neighbours per particle during (a).
+    pub mean_neighbours: f64,
+    /// (b) Sub-steps per 1/60 s frame of the sane setting (0 when none was sane).
+    pub substeps_per_frame: u32,
+    /// (b) Median wall time of one frame at that setting, ms.
+    pub ms_per_frame: f64,
+    /// (b) Largest speed seen over the window, m/s.
+    pub max_speed: f64,
+    /// (b) Limit on it, m/s.
+    pub max_speed_limit: f64,
+    /// (b) Mean compression averaged over the window's frames, a fraction.
+    pub mean_compression: f64,
+    /// (b) Particles ever outside the container.
+    pub lost: usize,
+    /// (b) Whether the setting met every criterion.
+    pub sane: bool,
+    /// (b) The settings tried before it, and why they failed.
+    pub rejected: Vec<String>,
+}
+
+/// One size's benchmark: `substeps` timed sub-steps for (a), then the frame search for (b).
+/// `progress` is told what runs, for people watching.
+pub fn run_size(
+    particles: usize,
+    substeps: usize,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SizeReport, SimError> {
+    let (scene, params) = Preset::DamBreak.build(Some(particles))?;
+    let limits = Limits {
+        max_particles: particles.max(1),
+    };
+    let threads = rayon::current_num_threads();
+
+    // (a) Equal work: single sub-steps of 1/120 s from the start of the flow.
+    progress("sub-step timing");
+    let substep_params = SimParams {
+        time_step: FRAME / 2.0,
+        substeps: 1,
+        ..params.clone()
+    };
+    let mut world = World::new(scene.clone(), substep_params.clone(), &limits)?;
+    for _ in 0..3 {
+        world.step();
+    }
+    let mut totals = Vec::with_capacity(substeps);
+    let mut per_stage = StageSeries::with_capacity(substeps);
+    let mut neighbours = 0.0;
+    for _ in 0..substeps.max(1) {
+        let stats = world.step();
+        totals.push(stats.stage_ms.total());
+        per_stage.push(&stats.stage_ms);
+        neighbours += stats.mean_neighbours;
+    }
+    let ms_per_substep = median(&mut totals);
+    let stages = per_stage.medians();
+    let iterations = params.iterations;
+
+    // (b) The fewest sub-steps per frame that keep the flow sane over the window.
+    let limit = sane_max_speed();
+    let mut rejected = Vec::new();
+    let mut chosen = None;
+    for k in SUBSTEP_CANDIDATES {
+        progress(&format!("frame search: {k} sub-steps per frame"));
+        let frame_params = SimParams {
+            time_step: FRAME,
+            substeps: k,
+            ..params.clone()
+        };
+        let outcome = frame_run(World::new(scene.clone(), frame_params, &limits)?, limit);
+        if outcome.sane {
+            chosen = Some((k, outcome));
+            break;
+        }
+        rejected.push(format!("{k} sub-steps: {}", outcome.verdict));
+    }
+    let (substeps_per_frame, outcome) = chosen.unwrap_or((0, FrameOutcome::default()));
+    Ok(SizeReport {
+        particles,
+        threads,
+        simd: Simd::default_path().name(),
+        iterations,
+        ms_per_substep,
+        stages,
+        particle_steps_per_s: particles as f64 / (ms_per_substep * 1e-3),
+        ns_per_particle_iteration: ms_per_substep * 1e6
+            / (particles as f64 * f64::from(iterations)),
+        mean_neighbours: neighbours / substeps.max(1) as f64,
+        substeps_per_frame,
+        ms_per_frame: outcome.ms_per_frame,
+        max_speed: outcome.max_speed,
+        max_speed_limit: limit,
+        mean_compression: outcome.mean_compression,
+        lost: outcome.lost,
+        sane: outcome.sane,
+        rejected,
+    })
+}
+
+#[derive(Default)]
+struct FrameOutcome {
+    sane: bool,
+    verdict: String,
+    ms_per_frame: f64,
+    max_speed: f64,
+    mean_compression: f64,
+    lost: usize,
+}
+
+/// Runs frames over the sanity window, stopping early once a criterion is broken for good.
+fn frame_run(mut world: World, speed_limit: f64) -> FrameOutcome {
+    let frames = (SANE_WINDOW / f64::from(FRAME)).round() as usize;
+    let mut times = Vec::with_capacity(frames);
+    let mut compression_sum = 0.0;
+    let mut outcome = FrameOutcome::default();
+    for frame in 0..frames {
+        let stats = world.step();
+        times.push(stats.stage_ms.total());
+        outcome.max_speed = outcome.max_speed.max(stats.max_speed);
+        outcome.lost = outcome.lost.max(stats.outside);
+        compression_sum += stats.mean_compression;
+        if let WorldStatus::Diverged { reason, .. } = &stats.status {
+            outcome.verdict = format!("diverged at frame {frame}: {reason}");
+            return outcome;
+        }
+        if outcome.max_speed > speed_limit {
+            outcome.verdict = format!(
+                "max speed {:.2} m/s over the limit {:.2} at frame {frame}",
+                outcome.max_speed, speed_limit
+            );
+            return outcome;
+        }
+        if compression_sum / frames as f64 > SANE_MEAN_COMPRESSION {
+            outcome.verdict = format!(
+                "mean compression over the window already above {} % at frame {frame}",
+                SANE_MEAN_COMPRESSION * 100.0
+            );
+            return outcome;
+        }
+    }
+    outcome.mean_compression = compression_sum / frames as f64;
+    outcome.ms_per_frame = median(&mut times);
+    outcome.sane = outcome.lost == 0;
+    outcome.verdict = if outcome.sane {
+        "sane".into()
+    } else {
+        format!("{} particles lost", outcome.lost)
+    };
+    outcome
+}
+
+/// Each stage's time over a series of steps, ms.
+pub(crate) struct StageSeries {
+    values: Vec<Vec<f64>>,
+}
+
+impl StageSeries {
+    /// Room for `steps` steps.
+    pub fn with_capacity(steps: usize) -> Self {
+        let stages = StageTimes::default().named().len();
+        Self {
+            values: (0..stages).map(|_| Vec::with_capacity(steps)).collect(),
+        }
+    }
+
+    /// Adds one step's stage times.
+    pub fn push(&mut self, times: &StageTimes) {
+        for (values, (_, ms)) in self.values.iter_mut().zip(times.named()) {
+            values.push(ms);
+        }
+    }
+
+    /// Each stage's median, by name.
+    pub fn medians(&mut self) -> std::collections::BTreeMap<String, f64> {
+        let names = StageTimes::default().named().map(|(name, _)| name);
+        names
+            .iter()
+            .zip(self.values.iter_mut())
+            .map(|(name, values)| (name.to_string(), median(values)))
+            .collect()
+    }
+}
+
+/// Median of `values` (sorted in place); 0 for none.
+pub fn median(values: &mut [f64]) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(f64::total_cmp);
+    let mid = values.len() / 2;
+    if values.len() % 2 == 1 {
+        values[mid]
+    } else {
+        0.5 * (values[mid - 1] + values[mid])
+    }
+}
+
+/// What the viscosity solve costs on the dam break at one size.
+#[derive(Clone, Debug, Serialize)]
+pub struct ViscosityCost {
+    /// Particles.
+    pub particles: usize,
+    /// Dynamic viscosity, Pa·s.
+    pub viscosity: f32,
+    /// Solver threads.
+    pub threads: usize,
+    /// The SIMD path of the pair loops.
+    pub simd: &'static str,
+    /// Median wall time of the viscosity solve per 1/60 s step (two sub-steps), ms.
+    pub viscosity_ms_per_step: f64,
+    /// Median wall time of the whole step with viscosity, ms.
+    pub ms_per_step: f64,
+    /// Median wall time of the same steps with viscosity 0, ms.
+    pub ms_per_step_without: f64,
+    /// Median conjugate-gradient iterations per step (both sub-steps together).
+    pub cg_iterations_per_step: f64,
+    /// Largest final relative residual seen.
+    pub max_residual: f64,
+}
+
+/// Times `steps` steps of the dam break at `particles` with `viscosity` (Pa·s) and honey's
+/// density, against the same steps without viscosity. Both start from the same state after
+/// three steps of warm-up, so the flow (hence the work) is comparable.
+pub fn viscosity_cost(
+    particles: usize,
+    viscosity: f32,
+    steps: usize,
+    progress: &mut dyn FnMut(&str),
+) -> Result<ViscosityCost, SimError> {
+    let (scene, params) = Preset::DamBreak.build(Some(particles))?;
+    let limits = Limits {
+        max_particles: particles.max(1),
+    };
+    let honey = SimParams {
+        viscosity,
+        ..Material::Honey20C.apply(&params)
+    };
+    // Per step: total ms, solve ms, CG iterations; and the largest residual.
+    type Series = (Vec<f64>, Vec<f64>, Vec<f64>, f64);
+    let mut measure = |viscosity: f32| -> Result<Series, SimError> {
+        progress(if viscosity > 0.0 {
+            "with viscosity"
+        } else {
+            "without viscosity"
+        });
+        let params = SimParams {
+            viscosity,
+            ..honey.clone()
+        };
+        let mut world = World::new(scene.clone(), params, &limits)?;
+        for _ in 0..3 {
+            world.step();
+        }
+        let (mut total, mut solve, mut iterations, mut residual) =
+            (Vec::new(), Vec::new(), Vec::new(), 0.0f64);
+        for _ in 0..steps.max(1) {
+            let stats = world.step();
+            total.push(stats.stage_ms.total());
+            solve.push(stats.stage_ms.viscosity);
+            iterations.push(f64::from(stats.viscosity_iterations));
+            residual = residual.max(stats.viscosity_residual);
+        }
+        Ok((total, solve, iterations, residual))
+    };
+    let (mut total, mut solve, mut iterations, max_residual) = measure(viscosity)?;
+    let (mut without, _, _, _) = measure(0.0)?;
+    Ok(ViscosityCost {
+        particles,
+        viscosity,
+        threads: rayon::current_num_threads(),
+        simd: Simd::default_path().name(),
+        viscosity_ms_per_step: median(&mut solve),
+        ms_per_step: median(&mut total),
+        ms_per_step_without: median(&mut without),
+        cg_iterations_per_step: median(&mut iterations),
+        max_residual,
+    })
+}
+
+/// Simulated time of the dam-break frame that `bench --mesh` reconstructs, s: the column has
+/// collapsed into a wave running along the floor, with a thin front and splashes.
+pub const MESH_FRAME_TIME: f32 = 0.5;
+
+/// The dam break at `particles` after `seconds` of flow at 2 sub-steps per 1/60 s frame:
+/// its positions (m) and parameters. What the mesh benchmark and the mesh tests reconstruct.
+pub fn dam_break_frame(
+    particles: usize,
+    seconds: f32,
+) -> Result<(Vec<glam::Vec3A>, SimParams), SimError> {
+    let (scene, params) = Preset::DamBreak.build(Some(particles))?;
+    let params = SimParams {
+        time_step: FRAME,
+        substeps: 2,
+        ..params
+    };
+    let limits = Limits {
+        max_particles: particles.max(1),
+    };
+    let mut world = World::new(scene, params, &limits)?;
+    let frames = (seconds / FRAME).round() as usize;
+    for _ in 0..frames {
+        world.step();
+    }
+    Ok((world.positions().to_vec(), world.params().clone()))
+}
+
+/// What reconstructing one dam-break frame costs.
+#[derive(Clone, Debug, Serialize)]
+pub struct MeshCost {
+    /// Particles in the frame.
+    pub particles: usize,
+    /// Threads of the rayon pool.
+    pub threads: usize,
+    /// Simulated time of the frame, s.
+    pub frame_time: f32,
+    /// The reconstruction's parameters (defaults from the dam break's).
+    pub surface: pbf_surface::SurfaceParams,
+    /// Median wall time of one reconstruction (normals included), ms.
+    pub ms: f64,
+    /// Fastest reconstruction, ms.
+    pub min_ms: f64,
+    /// Triangles of the mesh.
+    pub triangles: usize,
+    /// Vertices of the mesh.
+    pub vertices: usize,
+    /// The mesh's volume over N x spacing³ (1 is the fluid's own volume).
+    pub volume_ratio: f64,
+}
+
+/// Times `rounds` reconstructions of the dam break at `particles`, [`MESH_FRAME_TIME`] into
+/// the flow, with the default surface parameters.
+pub fn mesh_cost(
+    particles: usize,
+    rounds: usize,
+    progress: &mut dyn FnMut(&str),
+) -> Result<MeshCost, pbf_surface::SurfaceError> {
+    progress("simulating the frame");
+    let (positions, params) = dam_break_frame(particles, MESH_FRAME_TIME)
+        .map_err(|e| pbf_surface::SurfaceError::Reconstruction(e.to_string()))?;
+    let surface = pbf_surface::SurfaceParams::for_fluid(&params);
+    let mut times = Vec::with_capacity(rounds);
+    let mut mesh = pbf_surface::Mesh::default();
+    for round in 0..rounds.max(1) {
+        progress(&format!(
+            "reconstruction {} of {}",
+            round + 1,
+            rounds.max(1)
+        ));
+        let started = std::time::Instant::now();
+        mesh = pbf_surface::reconstruct(&positions, &surface)?;
+        times.push(started.elapsed().as_secs_f64() * 1e3);
+    }
+    let fluid_volume = positions.len() as f64 * f64::from(params.particle_spacing).powi(3);
+    Ok(MeshCost {
+        particles: positions.len(),
+        threads: rayon::current_num_threads(),
+        frame_time: MESH_FRAME_TIME,
+        surface,
+        min_ms: times.iter().copied().fold(f64::INFINITY, f64::min),
+        ms: median(&mut times),
+        triangles: mesh.triangles.len(),
+        vertices: mesh.vertices.len(),
+        volume_ratio: mesh.signed_volume() / fluid_volume,
+    })
+}

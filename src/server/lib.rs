@@ -1,0 +1,212 @@
+//! The server: an axum app that owns simulation sessions. Only this module knows HTTP,
+//! WebSocket and async; each session's solver runs on its own OS thread (`session`), never on
+//! a tokio worker.
+//!
+//! # Layout
+//! - `config`: limits and token. `manager`: sessions by id. `session`: the runner thread, its
+//!   commands and its published frames. `routes`: REST. `stream`: the WebSocket. `error`: the
+//!   one JSON error shape. `presets`: the scene presets. `materials`: the named fluids. `web`:
+//!   the embedded browser viewer. `surface`: a session's frame as a surface mesh.
+//!   `recordings`: recording, the data directory and replays over REST; `replay`: the replay
+//!   runner thread. `listener`: the accept loop (connection cap, header deadline).
+//!   `interrupts`: how a command reaches a runner in the middle of a long step.
+
+pub mod config;
+pub mod cors;
+pub mod error;
+pub mod guard;
+mod interrupts;
+pub mod listener;
+pub mod manager;
+pub mod materials;
+pub mod metrics;
+pub mod openapi;
+pub mod presets;
+pub mod recordings;
+pub mod replay;
+pub mod routes;
+pub mod session;
+pub mod settle;
+pub mod stream;
+pub mod surface;
+pub mod web;
+
+use std::future::Future;
+use std::sync::Arc;
+
+use axum::extract::DefaultBodyLimit;
+use axum::routing::{get, patch, post};
+use axum::Router;
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+use tracing::{info, warn};
+
+pub use config::{ServerConfig, ServerLimits};
+pub use manager::SessionManager;
+use session::{Pace, RunOptions};
+
+use pbf_sim::Preset;
+
+/// What every handler shares.
+#[derive(Clone)]
+pub struct AppState {
+    /// The sessions.
+    pub manager: Arc<SessionManager>,
+    /// The configuration.
+    pub config: Arc<ServerConfig>,
+    /// Turns true when the server shuts down (viewers close).
+    pub shutdown: watch::Receiver<bool>,
+    /// The counters behind `/metrics`.
+    pub metrics: Arc<metrics::Metrics>,
+    /// Permits for surface reconstructions at once (`--max-surface-jobs`).
+    pub surface_jobs: Arc<tokio::sync::Semaphore>,
+}
+
+/// The routes, with the state.
+pub fn app(state: AppState) -> Router {
+    let body_limit = state.config.limits.max_body_bytes;
+    let api = Router::new()
+        .route("/sessions", post(routes::create).get(routes::list))
+        .route("/sessions/{id}", get(routes::get).delete(routes::delete))
+        .route("/sessions/{id}/params", patch(routes::patch_params))
+        .route("/sessions/{id}/options", patch(routes::set_options))
+        .route("/sessions/{id}/pause", post(routes::pause))
+        .route("/sessions/{id}/resume", post(routes::resume))
+        .route("/sessions/{id}/step", post(routes::step))
+        .route("/sessions/{id}/reset", post(routes::reset))
+        .route("/sessions/{id}/stream", get(stream::stream))
+        .route("/sessions/{id}/surface", get(surface::surface))
+        .route("/presets", get(presets::list))
+        .route("/materials", get(materials::list))
+        .route(
+            "/sessions/{id}/recording",
+            post(recordings::start).delete(recordings::stop),
+        )
+        .route("/recordings", get(recordings::list))
+        .route(
+            "/recordings/{name}",
+            get(recordings::download).delete(recordings::delete),
+        )
+        .route("/replays", post(recordings::create_replay))
+        .route("/replays/{id}", patch(recordings::patch_replay))
+        .route("/replays/{id}/seek", post(recordings::seek))
+        .route("/openapi.json", get(openapi::serve))
+        .route("/healthz", get(routes::healthz));
+    Router::new()
+        .nest("/api/v1", api)
+        .route("/healthz", get(routes::healthz))
+        .route("/metrics", get(metrics::serve))
+        .route("/", get(web::index))
+        .fallback(web::file_or_not_found)
+        .layer(DefaultBodyLimit::max(body_limit))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            cors::layer,
+        ))
+        // Outermost: host, origin and token are checked before anything else runs.
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            guard::layer,
+        ))
+        .with_state(state)
+}
+
+/// Serves on `listener` until `shutdown` resolves; then closes every viewer with a close
+/// frame, stops every runner and returns.
+pub async fn serve(
+    listener: TcpListener,
+    config: ServerConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let manager = Arc::new(SessionManager::new(config.limits));
+    let (stop_tx, stop_rx) = watch::channel(false);
+    // Recordings a crash left unfinished are finished (summary, index) before anything else.
+    let dir = config.data_dir.clone();
+    let recovered =
+        tokio::task::spawn_blocking(move || pbf_record::catalog::recover_unfinished(&dir))
+            .await
+            .map_err(std::io::Error::other)?;
+    for (name, outcome) in recovered {
+        match outcome {
+            Ok(report) => info!(
+                "recovered the unfinished recording {name}: {} frames up to its last flush",
+                report.frames
+            ),
+            Err(e) => warn!("cannot read or recover the recording {name}, left as it is: {e}"),
+        }
+    }
+    if config.demo {
+        start_demos(&manager, config.demo_loop).await?;
+    }
+    let state = AppState {
+        surface_jobs: Arc::new(tokio::sync::Semaphore::new(config.limits.max_surface_jobs)),
+        metrics: manager.metrics.clone(),
+        manager: manager.clone(),
+        config: Arc::new(config),
+        shutdown: stop_rx,
+    };
+    let graceful = async move {
+        shutdown.await;
+        // Viewers close first, so the graceful shutdown does not wait on their sockets.
+        let _ = stop_tx.send(true);
+    };
+    let connections = listener::ConnectionLimits {
+        max_connections: state.config.limits.max_connections,
+        header_timeout: std::time::Duration::from_secs(state.config.limits.header_timeout_s),
+    };
+    listener::serve(listener, app(state), connections, graceful).await?;
+    for session in manager.drain() {
+        routes::stop(session).await;
+    }
+    Ok(())
+}
+
+/// The demo sessions: `honey_drop` running, and `honey_pour` paused at step 0 (two demos
+/// stepping at once would share the cores and both lag; the viewer's Play starts the second).
+async fn start_demos(manager: &Arc<SessionManager>, demo_loop: bool) -> std::io::Result<()> {
+    let demo = RunOptions {
+        pace: Pace::Realtime,
+        publish_every: 1,
+        max_steps: None,
+        loop_when_settled: demo_loop,
+    };
+    for (preset, paused) in [(Preset::HoneyDrop, false), (Preset::HoneyPour, true)] {
+        let (scene, params) = preset.build(None).expect("the demo presets are valid");
+        let (manager, options) = (manager.clone(), demo);
+        let session = tokio::task::spawn_blocking(move || {
+            manager.create_with(scene, params, options, paused)
+        })
+        .await
+        .map_err(std::io::Error::other)?
+        .map_err(|e| std::io::Error::other(e.message))?;
+        let state = if paused {
+            "paused at step 0 (Play starts it)"
+        } else {
+            "running"
+        };
+        info!("demo session {} ({}): {state}", session.id, preset.name());
+    }
+    Ok(())
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    let interrupt = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut signal) => {
+                signal.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        _ = interrupt => {}
+        _ = terminate => {}
+    }
+}
