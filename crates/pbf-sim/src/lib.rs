@@ -13,8 +13,8 @@
 //! - `constraint`: the density constraint (eq. 1-11); `post`: velocity, vorticity, XSPH.
 //! - `lanes`, [`simd`], `dispatch`: the pair loops' SIMD lanes, the path chosen at run time,
 //!   and where a pass enters it; `parallel`: the per-particle pattern on top.
-//! - `viscosity`: the implicit viscosity solve (Weiler et al. 2018); `wall_shear`: the walls'
-//!   share of it.
+//! - `viscosity`: the implicit viscosity solve (Weiler et al. 2018); `laplacian`: its operator's
+//!   constants and lattice sums (a leaf); `wall_shear`: the walls' share of it.
 //! - [`kernels`]: poly6, spiky and the wall density; `walls`: the container as the solver sees it.
 //! - [`stats`]: per-step statistics and divergence.
 //! - [`checkpoint`]: what an interrupted step puts back ([`World::step_unless`]).
@@ -28,6 +28,7 @@ pub mod error;
 pub mod grid;
 pub mod kernels;
 mod lanes;
+mod laplacian;
 pub mod materials;
 pub mod neighbours;
 mod parallel;

@@ -2,7 +2,7 @@
 //! the fluid at rest behind a planar wall, integrated once over the half-space and tabulated.
 //!
 //! The solve's Laplacian (Weiler et al. 2018) couples particles i and j through the 3 x 3 block
-//! `-10 V f(r) / (r² + 0.01 h²) r r^T`, where `grad W_ij = f(r) r` (spiky). A wall is treated as
+//! `-10 V f(r) / (r² + 0.01 h²) r r^T` (`laplacian`), where `grad W_ij = f(r) r` (spiky). A wall is treated as
 //! a half-space of fluid at rest spacing moving with the wall (here: not moving), as the density
 //! wall term treats it. Summed over that half-space, the block is diagonal in the wall's frame:
 //! one value for the two directions along the wall (shear: this is the no-slip drag) and one
@@ -11,10 +11,7 @@
 
 use std::sync::OnceLock;
 
-use super::viscosity::layer_couplings;
-
-/// The regulariser 0.01 h² of the Laplacian's denominator, in units of h².
-pub(crate) const LAPLACIAN_EPSILON: f32 = 0.01;
+use super::laplacian::{layer_couplings, LAPLACIAN_EPSILON, LAPLACIAN_FACTOR};
 
 /// Table entries over distances [0, h].
 const ENTRIES: usize = 129;
@@ -115,7 +112,7 @@ pub(crate) fn no_slip_offset(spacing: f32, h: f32, lattice_correction: f32) -> f
         let mut b = vec![0.0f64; n];
         for k in 0..n {
             let wall = wall_shear(((height(k) + offset) / ratio) as f32).along;
-            a[k][k] += 10.0 * f64::from(wall) / (ratio * ratio);
+            a[k][k] += f64::from(LAPLACIAN_FACTOR) * f64::from(wall) / (ratio * ratio);
             for (index, &c) in coupling.iter().enumerate() {
                 let m = k as i64 + index as i64 - i64::from(reach);
                 if m < 0 || m as usize == k {

@@ -6,7 +6,7 @@ use glam::Vec3A;
 
 use super::kernels::Kernels;
 use super::scene::Container;
-use super::viscosity::lattice_correction;
+use super::laplacian::lattice_correction;
 use super::wall_shear::{no_slip_offset, wall_shear};
 
 /// One wall: the plane `coordinate[axis] = position`, with the fluid on the side of `inward`.
@@ -34,7 +34,7 @@ pub struct Walls {
     /// The same for the viscosity solve, metres: where its no-slip plane is the wall plane
     /// (`wall_shear::no_slip_offset`).
     shear_offset: f32,
-    /// The viscosity solve's lattice correction of its pair sum (`viscosity::lattice_correction`),
+    /// The viscosity solve's lattice correction of its pair sum (`laplacian::lattice_correction`),
     /// kept here because it depends on the spacing and h only, as the walls do, and the
     /// no-slip calibration needs it too.
     laplacian_correction: f32,
@@ -139,7 +139,7 @@ impl Walls {
     }
 
     /// The factor the viscosity solve scales its pair coefficients by (about 1.53 at h = 2
-    /// spacings): see `viscosity::lattice_correction`.
+    /// spacings): see `laplacian::lattice_correction`.
     #[inline]
     pub(crate) fn laplacian_correction(&self) -> f32 {
         self.laplacian_correction
