@@ -12,6 +12,10 @@
 //!   subprotocol name.
 //! - [`overrides`]: parameters given as a JSON subset over a base set (REST bodies, CLI files).
 
+// Every public item carries a doc comment (with units and defaults where it has them); the
+// compiler checks it, clippy's -D warnings makes it an error.
+#![warn(missing_docs)]
+
 pub mod frame;
 pub mod messages;
 pub mod overrides;

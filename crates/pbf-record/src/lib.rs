@@ -23,6 +23,10 @@
 //! - [`bounded`]: reading any bytes with bounded memory and time, never a panic: the limits
 //!   every length in a file is checked against, the summary and linear reads built on them.
 
+// Every public item carries a doc comment (with units and defaults where it has them); the
+// compiler checks it, clippy's -D warnings makes it an error.
+#![warn(missing_docs)]
+
 pub mod bounded;
 pub mod catalog;
 pub mod error;

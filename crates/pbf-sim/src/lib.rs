@@ -19,6 +19,10 @@
 //! - [`stats`]: per-step statistics and divergence.
 //! - [`checkpoint`]: what an interrupted step puts back ([`World::step_unless`]).
 
+// Every public item carries a doc comment (with units and defaults where it has them); the
+// compiler checks it, clippy's -D warnings makes it an error.
+#![warn(missing_docs)]
+
 pub mod checkpoint;
 mod constraint;
 mod context;

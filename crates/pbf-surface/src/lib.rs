@@ -6,6 +6,10 @@
 //! [`formats`] writes a mesh or a particle cloud into any `io::Write`. Files, recordings and
 //! HTTP are the callers' business (the `pbf-server` binary's `export` command, the server).
 
+// Every public item carries a doc comment (with units and defaults where it has them); the
+// compiler checks it, clippy's -D warnings makes it an error.
+#![warn(missing_docs)]
+
 pub mod error;
 pub mod formats;
 pub mod mesh;

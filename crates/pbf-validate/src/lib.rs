@@ -9,6 +9,10 @@
 //!   and the gravitational regime's frequency scale over a sweep of the flow rate.
 //! - [`fit`]: least-squares fits of power laws.
 
+// Every public item carries a doc comment (with units and defaults where it has them); the
+// compiler checks it, clippy's -D warnings makes it an error.
+#![warn(missing_docs)]
+
 pub mod bench;
 pub mod coil;
 pub mod fit;
