@@ -1,4 +1,4 @@
-//! Damaged and hostile files in the data directory: every reader of `src/record` ends in `Ok`
+//! Damaged and hostile files in the data directory: every reader of `crates/pbf-record` ends in `Ok`
 //! or a `RecordError` for any bytes, with bounded memory and time, never a panic or an abort.
 //!
 //! - The reproductions of the hostile test: a 17-byte file whose first record claims 2⁶⁰
