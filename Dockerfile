@@ -11,24 +11,32 @@ ARG RUST_VERSION=1.95
 FROM rust:${RUST_VERSION}-bookworm AS build
 WORKDIR /src
 
-# Dependencies first, in a layer that changes only with Cargo.toml or Cargo.lock: build them
-# against stub sources (the [[bench]] target must exist for the manifest to load).
+# Dependencies first, in a layer that changes only with the manifests or Cargo.lock: build
+# them against stub sources (every crate's root must exist, and the [[bench]] target, for the
+# workspace to load).
 COPY Cargo.toml Cargo.lock ./
-RUN mkdir -p src benches \
+COPY crates/pbf-sim/Cargo.toml crates/pbf-sim/
+COPY crates/pbf-proto/Cargo.toml crates/pbf-proto/
+COPY crates/pbf-record/Cargo.toml crates/pbf-record/
+COPY crates/pbf-surface/Cargo.toml crates/pbf-surface/
+COPY crates/pbf-validate/Cargo.toml crates/pbf-validate/
+RUN mkdir -p src/server benches \
+    && for c in crates/*/; do mkdir -p "$c/src" && touch "$c/src/lib.rs"; done \
     && echo 'fn main() {}' > src/main.rs \
-    && touch src/lib.rs \
+    && touch src/server/lib.rs \
     && echo 'fn main() {}' > benches/solver.rs \
     && cargo build --release --locked \
-    && rm -rf src benches
+    && rm -rf src benches crates/*/src
 
 # The real sources, proto/ whose schemas and web/ whose viewer the server embeds. COPY keeps the
 # files' own modification times, which may be older than the stubs' build: touch the crate
-# roots so that cargo rebuilds the package instead of shipping the stub.
+# roots so that cargo rebuilds the workspace instead of shipping the stubs.
 COPY src ./src
+COPY crates ./crates
 COPY benches ./benches
 COPY proto ./proto
 COPY web ./web
-RUN touch src/main.rs src/lib.rs \
+RUN touch src/main.rs src/server/lib.rs crates/*/src/lib.rs \
     && cargo build --release --locked --bin pbf-server \
     && cp target/release/pbf-server /usr/local/bin/pbf-server
 
