@@ -49,6 +49,9 @@ impl Default for ServerLimits {
     }
 }
 
+/// The `--allowed-host` that accepts any host (what `guard.rs` checks against).
+pub const ANY_HOST: &str = "*";
+
 /// The default data directory: `./recordings`.
 pub const DEFAULT_DATA_DIR: &str = "recordings";
 
@@ -86,7 +89,7 @@ pub struct ServerConfig {
 /// else the bound address and the loopback names.
 pub fn default_allowed_hosts(bind: std::net::SocketAddr) -> Vec<String> {
     if bind.ip().is_unspecified() {
-        return vec![super::guard::ANY_HOST.to_string()];
+        return vec![ANY_HOST.to_string()];
     }
     let mut hosts = vec![bind.ip().to_string()];
     for name in ["localhost", "127.0.0.1", "::1"] {

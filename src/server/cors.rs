@@ -7,7 +7,7 @@ use axum::http::{header, HeaderValue, Method, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
-use super::AppState;
+use super::state::AppState;
 
 /// Answers preflights and marks responses for a configured origin; passes everything else.
 pub async fn layer(State(state): State<AppState>, request: Request, next: Next) -> Response {

@@ -17,11 +17,9 @@ use axum::http::{header, Method, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
-use super::error::ApiError;
-use super::AppState;
-
-/// Accepts any host.
-pub const ANY_HOST: &str = "*";
+pub use super::config::ANY_HOST;
+use super::error::{ApiError, ErrorCode};
+use super::state::AppState;
 
 /// The host part of a `Host` header, lowercase, without its port or IPv6 brackets.
 fn host_name(host: &str) -> String {
@@ -105,7 +103,7 @@ pub async fn layer(State(state): State<AppState>, request: Request, next: Next) 
     if !host_allowed(&state.config.allowed_hosts, &host) {
         return ApiError::new(
             StatusCode::FORBIDDEN,
-            "host_not_allowed",
+            ErrorCode::HostNotAllowed,
             format!(
                 "this server does not answer to the host {:?}: allowed are {} (--allowed-host)",
                 host_name(&host),
@@ -121,7 +119,7 @@ pub async fn layer(State(state): State<AppState>, request: Request, next: Next) 
         if !origin.eq_ignore_ascii_case(&own) && !configured {
             return ApiError::new(
                 StatusCode::FORBIDDEN,
-                "origin_not_allowed",
+                ErrorCode::OriginNotAllowed,
                 format!(
                     "requests from pages of {origin:?} are refused: only this server's own \
                      pages and --cors-origin may call it"
@@ -136,7 +134,7 @@ pub async fn layer(State(state): State<AppState>, request: Request, next: Next) 
         if !given.as_deref().is_some_and(|g| same_secret(g, expected)) {
             return ApiError::new(
                 StatusCode::UNAUTHORIZED,
-                "unauthorized",
+                ErrorCode::Unauthorized,
                 "this server requires its token: Authorization: Bearer <token> (or ?token= on \
                  a GET)",
             )

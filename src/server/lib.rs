@@ -2,34 +2,57 @@
 //! WebSocket and async; each session's solver runs on its own OS thread (`session`), never on
 //! a tokio worker.
 //!
-//! # Layout
-//! - `config`: limits and token. `manager`: sessions by id. `session`: the runner thread, its
-//!   commands and its published frames. `routes`: REST. `stream`: the WebSocket. `error`: the
-//!   one JSON error shape. `presets`: the scene presets. `materials`: the named fluids. `web`:
-//!   the embedded browser viewer. `surface`: a session's frame as a surface mesh.
-//!   `recordings`: recording, the data directory and replays over REST; `replay`: the replay
-//!   runner thread. `listener`: the accept loop (connection cap, header deadline).
-//!   `interrupts`: how a command reaches a runner in the middle of a long step.
+//! # Layout, from the bottom up
+//! Each layer imports only the layers below it (`farm-studio look src/server` finds no circle).
+//! - Foundations: `config` (limits and token), `error` (the one JSON error shape and its
+//!   `ErrorCode`s; every other error becomes an `ApiError` there), `schemas` (the schema
+//!   helpers the types point at), `metrics` (the counters), `interrupts` (how a command reaches a runner in
+//!   the middle of a long step), `settle`, `listener` (the accept loop: connection cap, header
+//!   deadline).
+//! - The session core, which knows no HTTP: `session` (the live runner thread, its commands
+//!   and its published frames), `session_views` (what a snapshot shows of a recording and a
+//!   replay), `session_error` (what a runner refuses), `replay_runner` (the replay runner
+//!   thread), `manager` (sessions by id, and the limits).
+//! - Shared by the handlers: `state` (`AppState`), `extract` (the JSON body reader),
+//!   `recording_plan` (checking and starting a recording, locating a recording file).
+//! - Handlers, one resource each: `sessions`, `recordings`, `replays`, `stream` (the
+//!   WebSocket), `surface` (a session's frame as a surface mesh), `presets`, `materials`,
+//!   `web` (the embedded browser viewer), `metrics_page` (`GET /metrics`); `openapi`
+//!   assembles their document.
+//! - Middleware: `guard` (host, origin, token), `cors`.
+//! - This file: the routes, `serve` and the shutdown.
 
 pub mod config;
 pub mod cors;
 pub mod error;
+pub mod extract;
 pub mod guard;
 mod interrupts;
 pub mod listener;
 pub mod manager;
 pub mod materials;
 pub mod metrics;
+pub mod metrics_page;
 pub mod openapi;
 pub mod presets;
+pub mod recording_plan;
 pub mod recordings;
-pub mod replay;
-pub mod routes;
+pub mod replay_runner;
+pub mod replays;
+pub mod schemas;
 pub mod session;
+pub mod session_error;
+pub mod session_views;
+pub mod sessions;
 pub mod settle;
+pub mod state;
 pub mod stream;
 pub mod surface;
 pub mod web;
+
+/// The session handlers under their former module name, for callers that name
+/// `routes::MAX_STEP_COUNT` (`tests/openapi.rs`).
+pub use sessions as routes;
 
 use std::future::Future;
 use std::sync::Arc;
@@ -44,36 +67,25 @@ use tracing::{info, warn};
 pub use config::{ServerConfig, ServerLimits};
 pub use manager::SessionManager;
 use session::{Pace, RunOptions};
+pub use state::AppState;
 
 use pbf_sim::Preset;
-
-/// What every handler shares.
-#[derive(Clone)]
-pub struct AppState {
-    /// The sessions.
-    pub manager: Arc<SessionManager>,
-    /// The configuration.
-    pub config: Arc<ServerConfig>,
-    /// Turns true when the server shuts down (viewers close).
-    pub shutdown: watch::Receiver<bool>,
-    /// The counters behind `/metrics`.
-    pub metrics: Arc<metrics::Metrics>,
-    /// Permits for surface reconstructions at once (`--max-surface-jobs`).
-    pub surface_jobs: Arc<tokio::sync::Semaphore>,
-}
 
 /// The routes, with the state.
 pub fn app(state: AppState) -> Router {
     let body_limit = state.config.limits.max_body_bytes;
     let api = Router::new()
-        .route("/sessions", post(routes::create).get(routes::list))
-        .route("/sessions/{id}", get(routes::get).delete(routes::delete))
-        .route("/sessions/{id}/params", patch(routes::patch_params))
-        .route("/sessions/{id}/options", patch(routes::set_options))
-        .route("/sessions/{id}/pause", post(routes::pause))
-        .route("/sessions/{id}/resume", post(routes::resume))
-        .route("/sessions/{id}/step", post(routes::step))
-        .route("/sessions/{id}/reset", post(routes::reset))
+        .route("/sessions", post(sessions::create).get(sessions::list))
+        .route(
+            "/sessions/{id}",
+            get(sessions::get).delete(sessions::delete),
+        )
+        .route("/sessions/{id}/params", patch(sessions::patch_params))
+        .route("/sessions/{id}/options", patch(sessions::set_options))
+        .route("/sessions/{id}/pause", post(sessions::pause))
+        .route("/sessions/{id}/resume", post(sessions::resume))
+        .route("/sessions/{id}/step", post(sessions::step))
+        .route("/sessions/{id}/reset", post(sessions::reset))
         .route("/sessions/{id}/stream", get(stream::stream))
         .route("/sessions/{id}/surface", get(surface::surface))
         .route("/presets", get(presets::list))
@@ -87,15 +99,15 @@ pub fn app(state: AppState) -> Router {
             "/recordings/{name}",
             get(recordings::download).delete(recordings::delete),
         )
-        .route("/replays", post(recordings::create_replay))
-        .route("/replays/{id}", patch(recordings::patch_replay))
-        .route("/replays/{id}/seek", post(recordings::seek))
+        .route("/replays", post(replays::create_replay))
+        .route("/replays/{id}", patch(replays::patch_replay))
+        .route("/replays/{id}/seek", post(replays::seek))
         .route("/openapi.json", get(openapi::serve))
-        .route("/healthz", get(routes::healthz));
+        .route("/healthz", get(sessions::healthz));
     Router::new()
         .nest("/api/v1", api)
-        .route("/healthz", get(routes::healthz))
-        .route("/metrics", get(metrics::serve))
+        .route("/healthz", get(sessions::healthz))
+        .route("/metrics", get(metrics_page::serve))
         .route("/", get(web::index))
         .fallback(web::file_or_not_found)
         .layer(DefaultBodyLimit::max(body_limit))
@@ -156,7 +168,7 @@ pub async fn serve(
     };
     listener::serve(listener, app(state), connections, graceful).await?;
     for session in manager.drain() {
-        routes::stop(session).await;
+        session.stop().await;
     }
     Ok(())
 }

@@ -7,8 +7,9 @@ use std::sync::{Arc, RwLock};
 use super::config::ServerLimits;
 use super::error::ApiError;
 use super::metrics::Metrics;
-use super::replay::{self, ReplayOptions};
+use super::replay_runner::{self, ReplayOptions};
 use super::session::{Command, RunOptions, Session, SessionKind, Snapshot};
+use super::session_error::SessionError;
 use pbf_sim::{Limits, Scene, SimParams};
 
 /// Every live session, with the limits that bound them.
@@ -122,7 +123,7 @@ impl SessionManager {
         }
         let id = format!("s{}", self.next_id.fetch_add(1, Ordering::Relaxed));
         // Opening may read the whole file: not under the table's lock.
-        let started = replay::start(id.clone(), name, path, options);
+        let started = replay_runner::start(id.clone(), name, path, options);
         let mut sessions = self.sessions.write().unwrap_or_else(|p| p.into_inner());
         self.replays_opening.fetch_sub(1, Ordering::SeqCst);
         let session = started?;
@@ -165,7 +166,7 @@ impl SessionManager {
         session.send(Command::Reset(replacement, limits, reply))?;
         let mut snapshot = answer
             .blocking_recv()
-            .map_err(|_| ApiError::conflict("the session has stopped"))??;
+            .map_err(|_| SessionError::Stopped)??;
         session.decorate(&mut snapshot);
         Ok(snapshot)
     }

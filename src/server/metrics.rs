@@ -1,16 +1,11 @@
-//! `GET /metrics`: counters in the Prometheus text format (version 0.0.4).
+//! The server's counters, and their Prometheus text format (version 0.0.4) that
+//! `GET /metrics` (`metrics_page.rs`) answers with.
 //!
 //! Plain atomics, no registry crate: the handful of series below is all the server has, and
 //! the text format is a few lines to write.
 
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicU64, Ordering};
-
-use axum::extract::State;
-use axum::http::header;
-use axum::response::IntoResponse;
-
-use super::AppState;
 
 /// Upper bounds of the step-time histogram buckets, milliseconds.
 pub const STEP_MS_BUCKETS: [f64; 12] = [
@@ -55,85 +50,69 @@ impl Metrics {
         self.bytes_sent.fetch_add(bytes as u64, Ordering::Relaxed);
         self.frames_skipped.fetch_add(skipped, Ordering::Relaxed);
     }
-}
 
-/// The metrics page.
-pub async fn serve(State(state): State<AppState>) -> impl IntoResponse {
-    let m = &state.metrics;
-    let sessions = state.manager.all();
-    let viewers: u64 = sessions
-        .iter()
-        .map(|s| s.viewers.load(Ordering::Relaxed) as u64)
-        .sum();
-    let mut out = String::new();
-    let mut series = |name: &str, kind: &str, help: &str, value: u64| {
+    /// The counters in the Prometheus text format, with the gauges of the moment: `sessions`
+    /// (live and replays) and `viewers` (streams open).
+    pub fn prometheus_text(&self, sessions: u64, viewers: u64) -> String {
+        let mut out = String::new();
+        let mut series = |name: &str, kind: &str, help: &str, value: u64| {
+            let _ = writeln!(
+                out,
+                "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}"
+            );
+        };
+        series("pbf_sessions", "gauge", "Sessions now.", sessions);
+        series("pbf_viewers", "gauge", "Stream viewers now.", viewers);
+        series(
+            "pbf_steps_total",
+            "counter",
+            "Steps taken by all sessions.",
+            self.steps.load(Ordering::Relaxed),
+        );
+        series(
+            "pbf_steps_undone_total",
+            "counter",
+            "Steps undone part-way to serve a command at once, then taken again.",
+            self.steps_undone.load(Ordering::Relaxed),
+        );
+        series(
+            "pbf_frames_sent_total",
+            "counter",
+            "Binary frames sent to viewers.",
+            self.frames_sent.load(Ordering::Relaxed),
+        );
+        series(
+            "pbf_frames_skipped_total",
+            "counter",
+            "Published frames a slow viewer skipped.",
+            self.frames_skipped.load(Ordering::Relaxed),
+        );
+        series(
+            "pbf_bytes_sent_total",
+            "counter",
+            "Bytes of binary frames sent.",
+            self.bytes_sent.load(Ordering::Relaxed),
+        );
         let _ = writeln!(
             out,
-            "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}"
+            "# HELP pbf_step_seconds Wall time of one step.\n# TYPE pbf_step_seconds histogram"
         );
-    };
-    series(
-        "pbf_sessions",
-        "gauge",
-        "Sessions now.",
-        sessions.len() as u64,
-    );
-    series("pbf_viewers", "gauge", "Stream viewers now.", viewers);
-    series(
-        "pbf_steps_total",
-        "counter",
-        "Steps taken by all sessions.",
-        m.steps.load(Ordering::Relaxed),
-    );
-    series(
-        "pbf_steps_undone_total",
-        "counter",
-        "Steps undone part-way to serve a command at once, then taken again.",
-        m.steps_undone.load(Ordering::Relaxed),
-    );
-    series(
-        "pbf_frames_sent_total",
-        "counter",
-        "Binary frames sent to viewers.",
-        m.frames_sent.load(Ordering::Relaxed),
-    );
-    series(
-        "pbf_frames_skipped_total",
-        "counter",
-        "Published frames a slow viewer skipped.",
-        m.frames_skipped.load(Ordering::Relaxed),
-    );
-    series(
-        "pbf_bytes_sent_total",
-        "counter",
-        "Bytes of binary frames sent.",
-        m.bytes_sent.load(Ordering::Relaxed),
-    );
-    let _ = writeln!(
-        out,
-        "# HELP pbf_step_seconds Wall time of one step.\n# TYPE pbf_step_seconds histogram"
-    );
-    for (bucket, bound) in m.step_buckets.iter().zip(STEP_MS_BUCKETS) {
+        for (bucket, bound) in self.step_buckets.iter().zip(STEP_MS_BUCKETS) {
+            let _ = writeln!(
+                out,
+                "pbf_step_seconds_bucket{{le=\"{}\"}} {}",
+                bound / 1e3,
+                bucket.load(Ordering::Relaxed)
+            );
+        }
+        let count = self.steps.load(Ordering::Relaxed);
+        let _ = writeln!(out, "pbf_step_seconds_bucket{{le=\"+Inf\"}} {count}");
         let _ = writeln!(
             out,
-            "pbf_step_seconds_bucket{{le=\"{}\"}} {}",
-            bound / 1e3,
-            bucket.load(Ordering::Relaxed)
+            "pbf_step_seconds_sum {}",
+            self.step_micros.load(Ordering::Relaxed) as f64 / 1e6
         );
+        let _ = writeln!(out, "pbf_step_seconds_count {count}");
+        out
     }
-    let count = m.steps.load(Ordering::Relaxed);
-    let _ = writeln!(out, "pbf_step_seconds_bucket{{le=\"+Inf\"}} {count}");
-    let _ = writeln!(
-        out,
-        "pbf_step_seconds_sum {}",
-        m.step_micros.load(Ordering::Relaxed) as f64 / 1e6
-    );
-    let _ = writeln!(out, "pbf_step_seconds_count {count}");
-    (
-        [(
-            header::CONTENT_TYPE,
-            "text/plain; version=0.0.4; charset=utf-8",
-        )],
-        out,
-    )
 }

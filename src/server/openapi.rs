@@ -1,47 +1,51 @@
 //! The OpenAPI 3.1 document of the REST API, served at `GET /api/v1/openapi.json` and committed
-//! as `proto/openapi.json`.
+//! as `proto/openapi.json`. This file only assembles it: the list of operations, the
+//! responses every operation shares, the security schemes and the embedded JSON Schemas; the
+//! schema helpers the types point at are in `schemas.rs`.
 //!
-//! It is generated from the code, so it cannot drift: every handler in `routes.rs` carries a
-//! `#[utoipa::path]` attribute (method, path, body, every status it can answer), and the
-//! server's own types (`Snapshot`, `RunOptions`, the request bodies, `ErrorBody`) derive
-//! `utoipa::ToSchema`. `tests/openapi.rs` compares the served document with the committed one;
-//! regenerate the file with `cargo run --release --example openapi > proto/openapi.json`.
+//! It is generated from the code, so it cannot drift: every handler (`sessions.rs`,
+//! `recordings.rs`, `replays.rs`, `surface.rs`, `presets.rs`, `materials.rs`) carries a
+//! `#[utoipa::path]` attribute (method, path, body, the statuses only it answers), and the
+//! server's own types (`Snapshot`, `RunOptions`, the request bodies, `ErrorBody` with its
+//! `ErrorCode`) derive `utoipa::ToSchema`. `tests/openapi.rs` compares the served document
+//! with the committed one; regenerate the file with
+//! `cargo run --release --example openapi > proto/openapi.json`.
 //!
 //! # The solver's types
 //!
-//! `src/sim` depends on nothing but std, glam, rayon and serde (`tests/tidy.rs`), so no sim type
-//! derives `ToSchema`. Instead:
+//! `pbf_sim` depends on nothing but std, glam, rayon and serde (`tests/tidy.rs`), so no sim
+//! type derives `ToSchema`. Instead:
 //! - `SimParams` and `Scene` (with its `Point`, `Container`, `FluidBlock` and `Emitter`) are the
 //!   normative JSON Schemas `proto/params.schema.json` and `proto/scene.schema.json`, embedded
 //!   as components when the document is built: their `$defs` become components of their own and
 //!   `#/$defs/X` references become `#/components/schemas/X`. Those files are what
 //!   `tests/scene_schema.rs` checks against serde, so the document says what they say.
 //! - A parameter document in a request (`POST /sessions` `params`, reset `params`, the PATCH
-//!   of params) is `SimParams` plus `material` (see `pbf_proto::overrides`): the `ParamsDocument`
-//!   component, built here from the embedded `SimParams` with a `material` property whose enum
-//!   is [`Material::ALL`]'s names. `material` is not a `SimParams` field, so it stays out of
-//!   `proto/params.schema.json`.
+//!   of params) is `SimParams` plus `material` (see `pbf_proto::overrides`): the
+//!   `ParamsDocument` component, built by `schemas::params_document` from the embedded
+//!   `SimParams` with a `material` property whose enum is `Material::ALL`'s names. `material`
+//!   is not a `SimParams` field, so it stays out of `proto/params.schema.json`.
 //! - `StepStats` (with `StageTimes` and `WorldStatus`) has no JSON Schema; it is mirrored in
-//!   `sim` below, field for field, and `tests/openapi.rs` checks real serialized statistics
+//!   `schemas::sim`, field for field, and `tests/openapi.rs` checks real serialized statistics
 //!   (a running and a diverged world) against the mirror, so a field added to the solver's
-//!   statistics and not here fails a test.
+//!   statistics and not there fails a test.
 //! - The stream (`GET /api/v1/sessions/{id}/stream`, a WebSocket upgrade in `stream.rs`) and the
 //!   health check's second mount are described by doc-only functions here.
 
 use std::sync::OnceLock;
 
 use axum::Json;
-use serde_json::{json, Map, Value};
-use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, Schema, Type};
-use utoipa::openapi::security::{ApiKey, ApiKeyValue, HttpAuthScheme, HttpBuilder, SecurityScheme};
-use utoipa::openapi::{Ref, RefOr};
+use serde_json::{Map, Value};
+use utoipa::openapi::path::Operation;
+use utoipa::openapi::security::{
+    ApiKey, ApiKeyValue, HttpAuthScheme, HttpBuilder, SecurityRequirement, SecurityScheme,
+};
+use utoipa::openapi::{Content, Ref, RefOr, Required, Response};
 use utoipa::{Modify, OpenApi};
 
 use super::error::ErrorBody;
-use super::{materials, presets, recordings, routes, surface};
-use pbf_proto::overrides::MATERIAL_KEY;
-use pbf_proto::Encoding;
-use pbf_sim::{Material, Preset};
+use super::schemas::{self, PARAMS_DOCUMENT};
+use super::{materials, presets, recordings, replays, sessions, surface};
 
 /// The normative parameter schema, embedded as the `SimParams` component.
 const PARAMS_SCHEMA: &str = include_str!("../../proto/params.schema.json");
@@ -64,16 +68,16 @@ const SCENE_SCHEMA: &str = include_str!("../../proto/scene.schema.json");
         license(name = "MIT OR Apache-2.0")
     ),
     paths(
-        routes::create,
-        routes::list,
-        routes::get,
-        routes::delete,
-        routes::patch_params,
-        routes::set_options,
-        routes::pause,
-        routes::resume,
-        routes::step,
-        routes::reset,
+        sessions::create,
+        sessions::list,
+        sessions::get,
+        sessions::delete,
+        sessions::patch_params,
+        sessions::set_options,
+        sessions::pause,
+        sessions::resume,
+        sessions::step,
+        sessions::reset,
         surface::surface,
         presets::list,
         materials::list,
@@ -82,16 +86,16 @@ const SCENE_SCHEMA: &str = include_str!("../../proto/scene.schema.json");
         recordings::list,
         recordings::download,
         recordings::delete,
-        recordings::create_replay,
-        recordings::seek,
-        recordings::patch_replay,
+        replays::create_replay,
+        replays::seek,
+        replays::patch_replay,
         stream,
         api_healthz,
         serve,
-        routes::healthz
+        sessions::healthz
     ),
     components(schemas(ErrorBody)),
-    modifiers(&Security),
+    modifiers(&Security, &SharedResponses),
     tags(
         (name = "sessions", description = "Simulation sessions: create, read, steer, delete."),
         (name = "recordings", description = "Recording sessions to MCAP, and the data \
@@ -134,8 +138,103 @@ impl Modify for Security {
     }
 }
 
-/// The OpenAPI 3.1 document: what utoipa derives from the handlers, with the JSON Schemas of
-/// the parameters and the scene embedded as components.
+/// The routes that never need the token.
+const OPEN_PATHS: [&str; 3] = ["/healthz", "/api/v1/healthz", "/api/v1/openapi.json"];
+
+/// What the guard (`guard.rs`) and the body reader (`extract::JsonBody`) answer for every
+/// operation, written once here instead of on every handler:
+/// - 403 for a host or an origin that is not allowed (every route);
+/// - security and 401 on every route but [`OPEN_PATHS`] (GETs may give the token as
+///   `?token=`);
+/// - for an operation with a body: 400 not JSON, 413 too large, 415 not declared JSON, and
+///   the body is not required (an empty one is `{}`; utoipa marks a body required unless its
+///   type is an `Option`, and an `Option` would document a JSON `null`, which is refused).
+///
+/// A status a handler documents itself keeps its own description.
+struct SharedResponses;
+
+impl Modify for SharedResponses {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        for (path, item) in openapi.paths.paths.iter_mut() {
+            let open = OPEN_PATHS.contains(&path.as_str());
+            if let Some(get) = item.get.as_mut() {
+                share_responses(get, true, open);
+            }
+            let others = [
+                &mut item.put,
+                &mut item.post,
+                &mut item.delete,
+                &mut item.options,
+                &mut item.head,
+                &mut item.patch,
+                &mut item.trace,
+            ];
+            for operation in others.into_iter().flatten() {
+                share_responses(operation, false, open);
+            }
+        }
+    }
+}
+
+/// Adds [`SharedResponses`] to one operation; `get` lets it take the token from the query.
+fn share_responses(operation: &mut Operation, get: bool, open: bool) {
+    let responses = &mut operation.responses.responses;
+    let mut add = |status: &str, description: &str| {
+        let error = Response::builder()
+            .description(description)
+            .content(
+                "application/json",
+                Content::new(Some(Ref::from_schema_name("ErrorBody"))),
+            )
+            .build();
+        responses
+            .entry(status.to_string())
+            .or_insert(RefOr::T(error));
+    };
+    add(
+        "403",
+        "The request names a host that is not one of `--allowed-host` \
+         (`host_not_allowed`), or comes from a page of another origin than the server's own \
+         and `--cors-origin` (`origin_not_allowed`)",
+    );
+    if !open {
+        add(
+            "401",
+            "The server runs with `--token` and the request did not carry it \
+             (`unauthorized`): `Authorization: Bearer <token>`, or `?token=` on a GET",
+        );
+    }
+    if let Some(body) = operation.request_body.as_mut() {
+        body.required = Some(Required::False);
+        add("400", "The body is not JSON (`malformed_json`)");
+        add(
+            "413",
+            "The body is larger than `--max-body-bytes` (`body_too_large`)",
+        );
+        add(
+            "415",
+            "A body came without `Content-Type: application/json` \
+             (`unsupported_media_type`)",
+        );
+    }
+    if !open {
+        let mut security = vec![
+            SecurityRequirement::default(),
+            SecurityRequirement::new("bearer", Vec::<String>::new()),
+        ];
+        if get {
+            security.push(SecurityRequirement::new(
+                "token_query",
+                Vec::<String>::new(),
+            ));
+        }
+        operation.security = Some(security);
+    }
+}
+
+/// The OpenAPI 3.1 document: what utoipa derives from the handlers (with the
+/// [`SharedResponses`]), with the JSON Schemas of the parameters and the scene embedded as
+/// components.
 pub fn document() -> Value {
     let mut doc = serde_json::to_value(ApiDoc::openapi()).expect("an OpenAPI document is JSON");
     let schemas = doc
@@ -144,60 +243,9 @@ pub fn document() -> Value {
         .expect("the document has component schemas");
     embed(schemas, "SimParams", PARAMS_SCHEMA);
     embed(schemas, "Scene", SCENE_SCHEMA);
-    let document = params_document(&schemas["SimParams"]);
+    let document = schemas::params_document(&schemas["SimParams"]);
     insert_new(schemas, PARAMS_DOCUMENT.to_string(), document);
-    // Every JSON body is read by `routes::JsonBody`, which takes an empty body for `{}`: none
-    // is required (utoipa marks a body required unless its type is an `Option`, and an
-    // `Option` would document a JSON `null`, which is refused).
-    let paths = doc.get_mut("paths").and_then(Value::as_object_mut);
-    for (path, item) in paths.into_iter().flat_map(|p| p.iter_mut()) {
-        let open = OPEN_PATHS.contains(&path.as_str());
-        for (method, operation) in item.as_object_mut().into_iter().flat_map(|o| o.iter_mut()) {
-            guarded(operation, method == "get", open);
-        }
-    }
     doc
-}
-
-/// The routes that never need the token.
-const OPEN_PATHS: [&str; 3] = ["/healthz", "/api/v1/healthz", "/api/v1/openapi.json"];
-
-/// What the guard (`guard.rs`) and the body reader (`routes::JsonBody`) add to every
-/// operation, written once here instead of on every handler: 403 for a host or an origin
-/// that is not allowed; security and 401 on every route but the open ones (GETs may give
-/// the token as `?token=`); 415 for a body that is not declared JSON. A body is never
-/// required: an empty one is `{}` (utoipa marks a body required unless its type is an
-/// `Option`, and an `Option` would document a JSON `null`, which is refused).
-fn guarded(operation: &mut Value, get: bool, open: bool) {
-    let error = |description: &str| {
-        json!({"description": description,
-               "content": {"application/json": {"schema":
-                   {"$ref": "#/components/schemas/ErrorBody"}}}})
-    };
-    let responses = &mut operation["responses"];
-    responses["403"] = error(
-        "The request names a host that is not one of `--allowed-host` \
-         (`host_not_allowed`), or comes from a page of another origin than the server's own \
-         and `--cors-origin` (`origin_not_allowed`)",
-    );
-    if !open {
-        responses["401"] = error(
-            "The server runs with `--token` and the request did not carry it \
-             (`unauthorized`): `Authorization: Bearer <token>`, or `?token=` on a GET",
-        );
-        let mut security = vec![json!({}), json!({"bearer": []})];
-        if get {
-            security.push(json!({"token_query": []}));
-        }
-        operation["security"] = Value::Array(security);
-    }
-    if let Some(body) = operation.get_mut("requestBody") {
-        body["required"] = Value::Bool(false);
-        operation["responses"]["415"] = error(
-            "A body came without `Content-Type: application/json` \
-             (`unsupported_media_type`)",
-        );
-    }
 }
 
 /// `GET /api/v1/openapi.json`: the [`document`], built once.
@@ -261,148 +309,6 @@ fn insert_new(schemas: &mut Map<String, Value>, name: String, schema: Value) {
     schemas.insert(name, schema);
 }
 
-/// The schema of a `SimParams` field: a reference to the embedded `proto/params.schema.json`.
-/// Every field there is optional, so it describes a full set and any subset alike.
-pub(crate) fn sim_params() -> Ref {
-    Ref::from_schema_name("SimParams")
-}
-
-/// The component name of a parameter document in a request: `SimParams` plus `material`.
-pub const PARAMS_DOCUMENT: &str = "ParamsDocument";
-
-/// The schema of a parameter document in a request body: a reference to `ParamsDocument`.
-pub(crate) fn params_document_ref() -> Ref {
-    Ref::from_schema_name(PARAMS_DOCUMENT)
-}
-
-/// `ParamsDocument`: the embedded `SimParams` schema (closed, every field optional) with a
-/// `material` property naming one of [`Material::ALL`].
-fn params_document(sim_params: &Value) -> Value {
-    let mut document = sim_params.clone();
-    let names: Vec<&str> = Material::ALL.iter().map(|m| m.name()).collect();
-    let list = Material::ALL
-        .iter()
-        .map(|m| {
-            format!(
-                "{} ({} kg/m³, {} Pa·s)",
-                m.name(),
-                m.rest_density(),
-                m.viscosity()
-            )
-        })
-        .collect::<Vec<_>>()
-        .join(", ");
-    document["title"] = Value::String(PARAMS_DOCUMENT.to_string());
-    document["description"] = Value::String(format!(
-        "Any subset of the parameters (SimParams, proto/params.schema.json), optionally with \
-         `material`: a named fluid whose `rest_density` and `viscosity` are applied first, \
-         over the base; every other field given overrides it, whatever the order of the keys. \
-         Unknown fields are refused. Materials (GET /api/v1/materials): {list}."
-    ));
-    document["properties"][MATERIAL_KEY] = serde_json::json!({
-        "type": "string",
-        "enum": names,
-        "description": "A material: sets `rest_density` (kg/m³) and `viscosity` (Pa·s) \
-                        before the other fields of this document. An unknown name is refused \
-                        with `unknown_material`.",
-    });
-    document
-}
-
-/// The schema of a scene spec in a request: a preset name (from [`Preset::ALL`]) or an inline
-/// scene document (the embedded `proto/scene.schema.json`).
-pub(crate) fn scene_spec() -> RefOr<Schema> {
-    let presets = ObjectBuilder::new()
-        .schema_type(Type::String)
-        .enum_values(Some(Preset::ALL.iter().map(|p| p.name())))
-        .description(Some("A preset's name"))
-        .build();
-    let one_of = OneOfBuilder::new()
-        .item(presets)
-        .item(Ref::from_schema_name("Scene"))
-        .description(Some(
-            "A preset name or an inline scene document (proto/scene.schema.json)",
-        ))
-        .build();
-    RefOr::T(Schema::OneOf(one_of))
-}
-
-/// Doc-only mirrors of the solver's statistics, which have no JSON Schema of their own (see the
-/// module docs). They are never built; `tests/openapi.rs` checks them against the real ones.
-#[allow(dead_code)]
-pub(crate) mod sim {
-    use serde::Serialize;
-    use utoipa::ToSchema;
-
-    /// Wall-clock time of one step by stage, milliseconds (summed over its sub-steps).
-    #[derive(Serialize, ToSchema)]
-    pub(crate) struct StageTimes {
-        /// Emission, external forces, prediction and the first boundary pass.
-        prediction: f64,
-        /// Bounding box, grid, counting sort, reordering and the neighbour lists.
-        neighbour_search: f64,
-        /// The `iterations` Jacobi passes of the density constraint.
-        constraint_solve: f64,
-        /// The implicit viscosity solve (0 when `viscosity` is 0).
-        viscosity: f64,
-        /// Velocity update, wall contact, vorticity confinement, XSPH and the statistics.
-        velocity_and_post: f64,
-    }
-
-    /// Whether a world steps on.
-    #[derive(Serialize, ToSchema)]
-    #[serde(tag = "state", rename_all = "snake_case")]
-    pub(crate) enum WorldStatus {
-        /// Stepping normally.
-        Running,
-        /// A step produced a non-finite value or lost a particle; the world no longer steps.
-        Diverged {
-            /// What went wrong, for people.
-            reason: String,
-            /// The step during which it happened.
-            step: u64,
-        },
-    }
-
-    /// Statistics of the state after a step. A figure that is not a finite number (in a
-    /// world that diverged) is `null`, as JSON has no NaN or infinity.
-    #[derive(Serialize, ToSchema)]
-    pub(crate) struct StepStats {
-        /// Steps taken so far.
-        step: u64,
-        /// Simulated time, seconds.
-        time: f64,
-        /// Particles in the world.
-        particles: usize,
-        /// Mean over particles of the compression max(rho / rest_density - 1, 0), a fraction.
-        mean_compression: Option<f64>,
-        /// Largest compression of any particle, a fraction.
-        max_compression: Option<f64>,
-        /// Mean signed density error rho / rest_density - 1 (negative at free surfaces), a
-        /// fraction.
-        mean_density_error: Option<f64>,
-        /// Kinetic energy, joules.
-        kinetic_energy: Option<f64>,
-        /// Largest particle speed, m/s.
-        max_speed: Option<f64>,
-        /// Particles outside the container or with a non-finite position. Always 0 unless
-        /// diverged.
-        outside: usize,
-        /// Mean neighbours per particle in the last sub-step.
-        mean_neighbours: Option<f64>,
-        /// Conjugate-gradient iterations of the viscosity solve, summed over the step's
-        /// sub-steps (0 when `viscosity` is 0).
-        viscosity_iterations: u32,
-        /// Largest relative residual the viscosity solve ended a sub-step with (0 when
-        /// `viscosity` is 0).
-        viscosity_residual: Option<f64>,
-        /// Time per stage of this step, ms.
-        stage_ms: StageTimes,
-        /// Running or diverged.
-        status: WorldStatus,
-    }
-}
-
 /// `GET /api/v1/sessions/{id}/stream`, for the document only: the handler is
 /// `stream::stream`.
 #[utoipa::path(
@@ -424,7 +330,7 @@ pub(crate) mod sim {
                    dropped; messages from viewers are limited to 4 KiB.",
     params(
         ("id" = String, Path, description = "Session id", example = "s1"),
-        ("encoding" = inline(Option<EncodingName>), Query,
+        ("encoding" = inline(Option<schemas::EncodingName>), Query,
             description = "Position encoding of the binary frames: `f32` (default) or `q16`",
             example = "q16"),
         ("speed" = Option<String>, Query,
@@ -455,22 +361,7 @@ pub(crate) mod sim {
 #[allow(dead_code)]
 fn stream() {}
 
-/// The stream's `encoding` query parameter: the names of [`Encoding::ALL`].
-struct EncodingName;
-
-impl utoipa::PartialSchema for EncodingName {
-    fn schema() -> RefOr<Schema> {
-        ObjectBuilder::new()
-            .schema_type(Type::String)
-            .enum_values(Some(Encoding::ALL.iter().map(|e| e.as_str())))
-            .default(Some(Encoding::default().as_str().into()))
-            .into()
-    }
-}
-
-impl utoipa::ToSchema for EncodingName {}
-
-/// `GET /api/v1/healthz`, for the document only: the handler is `routes::healthz`, which also
+/// `GET /api/v1/healthz`, for the document only: the handler is `sessions::healthz`, which also
 /// answers `GET /healthz`.
 #[utoipa::path(
     get,

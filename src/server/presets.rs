@@ -17,7 +17,7 @@ pub struct PresetInfo {
     /// Particles it holds when `particles` is not given.
     pub particles: usize,
     /// The parameters it was tuned with (what a session created from it starts with).
-    #[schema(schema_with = super::openapi::sim_params)]
+    #[schema(schema_with = super::schemas::sim_params)]
     pub params: SimParams,
 }
 

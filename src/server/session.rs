@@ -12,10 +12,10 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::{broadcast, oneshot, watch};
 use utoipa::ToSchema;
 
-use super::error::ApiError;
 use super::interrupts::Interrupts;
 use super::metrics::Metrics;
-use super::recordings::{RecordingView, ReplayView};
+use super::session_error::SessionError;
+use super::session_views::{RecordingView, ReplayView};
 use super::settle::SettleWatch;
 use pbf_proto::Encoding;
 use pbf_record::{FrameIn, Recorder, RecorderStatus};
@@ -94,12 +94,12 @@ pub struct Snapshot {
     /// The scene's name.
     pub scene: String,
     /// The parameters in force.
-    #[schema(schema_with = super::openapi::sim_params)]
+    #[schema(schema_with = super::schemas::sim_params)]
     pub params: SimParams,
     /// How it runs.
     pub options: RunOptions,
     /// Statistics of the last step.
-    #[schema(value_type = super::openapi::sim::StepStats)]
+    #[schema(value_type = super::schemas::sim::StepStats)]
     pub stats: StepStats,
     /// Steps per second over the last second of wall time.
     pub steps_per_s: f64,
@@ -194,7 +194,8 @@ pub(crate) enum SeekTo {
     Time(f64),
 }
 
-pub(crate) type Reply = oneshot::Sender<Result<Snapshot, ApiError>>;
+/// Where a runner answers a command: the session after it, or why it refused.
+pub(crate) type Reply = oneshot::Sender<Result<Snapshot, SessionError>>;
 
 /// The recording status a session shows: the recorder's, in progress or the last one.
 pub(crate) type RecordingCell = Arc<Mutex<Option<Arc<Mutex<RecorderStatus>>>>>;
@@ -320,7 +321,7 @@ impl Session {
         limits: Limits,
         metrics: Arc<Metrics>,
         paused: bool,
-    ) -> Result<Arc<Session>, ApiError> {
+    ) -> Result<Arc<Session>, SessionError> {
         let world = World::new(scene.clone(), params.clone(), &limits)?;
         let reserved = scene.max_particle_count(params.particle_spacing);
         let state = if paused {
@@ -378,12 +379,9 @@ impl Session {
         let thread = std::thread::Builder::new()
             .name(format!("session-{id}"))
             .spawn(move || runner.run(inbox))
-            .map_err(|e| {
-                ApiError::new(
-                    axum::http::StatusCode::SERVICE_UNAVAILABLE,
-                    "unavailable",
-                    format!("cannot start a runner thread: {e}"),
-                )
+            .map_err(|source| SessionError::Unavailable {
+                thread: "runner",
+                source,
             })?;
         Ok(Arc::new(Session {
             id,
@@ -430,39 +428,45 @@ impl Session {
     pub(crate) async fn ask(
         &self,
         make: impl FnOnce(Reply) -> Command,
-    ) -> Result<Snapshot, ApiError> {
+    ) -> Result<Snapshot, SessionError> {
         let (reply, answer) = oneshot::channel();
         self.send(make(reply))?;
-        let mut snapshot = answer
-            .await
-            .map_err(|_| ApiError::conflict("the session has stopped"))??;
+        let mut snapshot = answer.await.map_err(|_| SessionError::Stopped)??;
         self.decorate(&mut snapshot);
         Ok(snapshot)
     }
 
     /// A copy of the particles the session shows now, from its runner (which answers between
     /// steps, so the copy is one whole step).
-    pub(crate) async fn frame_copy(&self) -> Result<FrameCopy, ApiError> {
+    pub(crate) async fn frame_copy(&self) -> Result<FrameCopy, SessionError> {
         let (reply, answer) = oneshot::channel();
         self.send(Command::Positions(reply))?;
-        answer
-            .await
-            .map_err(|_| ApiError::conflict("the session has stopped"))
+        answer.await.map_err(|_| SessionError::Stopped)
     }
 
     /// Hands the runner a command, interrupting the step in progress (which is undone and
     /// taken again after the command), so that no command waits for a long step.
-    pub(crate) fn send(&self, command: Command) -> Result<(), ApiError> {
+    pub(crate) fn send(&self, command: Command) -> Result<(), SessionError> {
         self.commands
             .send(command)
-            .map_err(|_| ApiError::conflict("the session has stopped"))?;
+            .map_err(|_| SessionError::Stopped)?;
         self.interrupts.command_sent();
         Ok(())
     }
 
-    /// Stops the runner and waits for its thread (call off the async workers). The step in
-    /// progress is interrupted, so this takes one iteration of it and the recording's finish.
-    pub fn stop(&self) {
+    /// Stops the runner and waits for its thread, off the async workers: what deleting a
+    /// session and the server's shutdown do. Viewers get a close frame; the recording, if
+    /// any, is finished. A runner that panicked is logged; there is nobody left to answer.
+    pub async fn stop(self: Arc<Self>) {
+        if let Err(e) = tokio::task::spawn_blocking(move || self.stop_and_join()).await {
+            tracing::error!("stopping a session failed: {e}");
+        }
+    }
+
+    /// Stops the runner and waits for its thread (blocking: call off the async workers, or
+    /// use [`Session::stop`]). The step in progress is interrupted, so this takes one
+    /// iteration of it and the recording's finish.
+    pub fn stop_and_join(&self) {
         self.deleted.send_replace(true);
         let _ = self.commands.send(Command::Shutdown);
         self.interrupts.stop();
@@ -809,7 +813,7 @@ impl Runner {
                 let outcome = self
                     .world
                     .set_params(params.clone())
-                    .map_err(ApiError::from);
+                    .map_err(SessionError::from);
                 if outcome.is_ok() {
                     if let Some(recorder) = &self.recorder {
                         if recorder.params(self.world.time(), &params).is_err() {
@@ -856,7 +860,7 @@ impl Runner {
                         });
                         return;
                     }
-                    (SessionState::Paused, Some(Batch { left, .. })) => Err(ApiError::conflict(format!(
+                    (SessionState::Paused, Some(Batch { left, .. })) => Err(SessionError::refused(format!(
                         "a step batch is running ({left} steps left): wait for it, or resume, \
                          reset or delete the session to end it"
                     ))),
@@ -920,7 +924,7 @@ impl Runner {
             }
             Command::StartRecording(recorder, reply) => {
                 let outcome = if self.recorder.is_some() {
-                    Err(ApiError::conflict(
+                    Err(SessionError::refused(
                         "the session records already: DELETE its recording first",
                     ))
                 } else {
@@ -942,13 +946,13 @@ impl Runner {
                     self.stop_recording();
                     Ok(())
                 } else {
-                    Err(ApiError::conflict("the session is not recording"))
+                    Err(SessionError::refused("the session is not recording"))
                 };
                 (reply, outcome)
             }
             Command::Seek(_, reply) | Command::SetReplay { reply, .. } => (
                 reply,
-                Err(ApiError::conflict(
+                Err(SessionError::refused(
                     "seek, speed and loop are for replays (POST /api/v1/replays); this session is live",
                 )),
             ),
@@ -960,8 +964,12 @@ impl Runner {
     }
 }
 
-pub(crate) fn transition(action: &str, state: SessionState) -> ApiError {
-    ApiError::conflict(format!("cannot {action} a session that is {state:?}").to_lowercase())
+/// `action` (pause, resume, step) is not allowed in `state`: the refusal of a live runner and
+/// of a replay runner alike.
+pub(crate) fn transition(action: &str, state: SessionState) -> SessionError {
+    SessionError::InvalidTransition(
+        format!("cannot {action} a session that is {state:?}").to_lowercase(),
+    )
 }
 
 /// Realtime pacing: when the next step is due on the wall clock.

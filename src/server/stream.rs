@@ -14,9 +14,9 @@ use axum::response::Response;
 use futures_util::{SinkExt, StreamExt};
 use serde::Deserialize;
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorCode};
 use super::session::{Event, Session};
-use super::AppState;
+use super::state::AppState;
 use pbf_proto::messages::Message as Wire;
 use pbf_proto::Encoding;
 
@@ -61,7 +61,7 @@ pub async fn stream(
         Some(text) => text.parse::<Encoding>().map_err(|_| {
             ApiError::new(
                 StatusCode::UNPROCESSABLE_ENTITY,
-                "invalid_parameter",
+                ErrorCode::InvalidParameter,
                 format!("encoding = {text:?}: allowed f32 or q16"),
             )
             .with_field("encoding")

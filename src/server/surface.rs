@@ -9,8 +9,8 @@ use axum::extract::{Path, RawQuery, State};
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 
-use super::error::{ApiError, ErrorBody};
-use super::AppState;
+use super::error::{ApiError, ErrorBody, ErrorCode};
+use super::state::AppState;
 use pbf_surface::formats::write_mesh;
 use pbf_surface::{reconstruct, MeshFormat, SurfaceError, SurfaceOverrides, SurfaceParams};
 
@@ -35,7 +35,7 @@ const KEYS: &str = "format, particle_radius, smoothing_length, cube_size, iso_le
 fn invalid(field: &str, message: String) -> ApiError {
     ApiError::new(
         StatusCode::UNPROCESSABLE_ENTITY,
-        "invalid_parameter",
+        ErrorCode::InvalidParameter,
         message,
     )
     .with_field(field)
@@ -46,7 +46,7 @@ impl From<SurfaceError> for ApiError {
         match e.field() {
             Some(field) => invalid(field, e.to_string()),
             // The library's own failure, not the client's.
-            None => ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", e.to_string()),
+            None => ApiError::internal(e.to_string()),
         }
     }
 }
@@ -58,7 +58,7 @@ fn parse_query(query: Option<&str>) -> Result<(MeshFormat, SurfaceOverrides), Ap
         serde_urlencoded::from_str(query.unwrap_or("")).map_err(|e| {
             ApiError::new(
                 StatusCode::BAD_REQUEST,
-                "invalid_parameter",
+                ErrorCode::InvalidParameter,
                 format!("the query string is not key=value pairs: {e}"),
             )
         })?;
@@ -77,7 +77,7 @@ fn parse_query(query: Option<&str>) -> Result<(MeshFormat, SurfaceOverrides), Ap
             _ => {
                 return Err(ApiError::new(
                     StatusCode::UNPROCESSABLE_ENTITY,
-                    "unknown_parameter",
+                    ErrorCode::UnknownParameter,
                     format!("unknown query parameter {key:?}: known are {KEYS}"),
                 )
                 .with_field(key))
@@ -186,14 +186,7 @@ pub async fn surface(
         write_mesh(&mut bytes, &mesh, format, &comment)?;
         Ok::<_, SurfaceError>((bytes, mesh.triangles.len(), mesh.vertices.len()))
     })
-    .await
-    .map_err(|e| {
-        ApiError::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            "internal",
-            format!("the surface reconstruction stopped: {e}"),
-        )
-    })??;
+    .await??;
     let content_type = match format {
         // IANA registered model/obj (2020); PLY and legacy VTK have no registered type.
         MeshFormat::Obj => "model/obj",

@@ -7,7 +7,7 @@
 use axum::http::{header, HeaderValue, Method, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorCode};
 
 /// One embedded file of `web/`.
 #[derive(Debug)]
@@ -73,7 +73,7 @@ pub async fn file_or_not_found(method: Method, uri: Uri) -> Response {
         Some(asset) => respond(asset),
         None => ApiError::new(
             StatusCode::NOT_FOUND,
-            "not_found",
+            ErrorCode::NotFound,
             "no such route or file; the API is under /api/v1, the viewer at /",
         )
         .into_response(),

@@ -1,125 +1,22 @@
-//! The REST routes under `/api/v1`.
+//! The session handlers under `/api/v1/sessions` (create, read, steer, delete) and the health
+//! check. Each is a thin layer over the session core: it reads the request, asks the session's
+//! runner (`Session::ask`) or the manager, and answers its snapshot.
 
-use std::sync::Arc;
-
-use axum::extract::{FromRequest, Path, Request, State};
+use axum::extract::{Path, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use serde::de::DeserializeOwned;
 use serde::Deserialize;
 use serde_json::Value;
 use utoipa::ToSchema;
 
-use super::error::{ApiError, ErrorBody};
-use super::session::{Command, Pace, RunOptions, Session, Snapshot};
-use super::AppState;
+use super::error::{ApiError, ErrorBody, ErrorCode};
+use super::extract::JsonBody;
+use super::recording_plan::{self, RecordingPlan, StartRecording};
+use super::session::{Command, Pace, RunOptions, Snapshot};
+use super::state::AppState;
 use pbf_proto::overrides;
 use pbf_sim::{Preset, Scene, SimParams};
-
-/// A JSON body whose every failure is an [`ApiError`]: 413 too large, 400 not JSON, 422 the
-/// wrong fields.
-pub struct JsonBody<T>(pub T);
-
-impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
-    type Rejection = ApiError;
-
-    async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
-        // A body must say it is JSON: a browser page of another site can send text/plain
-        // without asking the server first (a "simple" request), never application/json.
-        let declared_json = req
-            .headers()
-            .get(header::CONTENT_TYPE)
-            .and_then(|v| v.to_str().ok())
-            .map(|v| {
-                v.split(';')
-                    .next()
-                    .unwrap_or_default()
-                    .trim()
-                    .to_ascii_lowercase()
-            })
-            .is_some_and(|t| t == "application/json" || t.ends_with("+json"));
-        let bytes = axum::body::Bytes::from_request(req, state)
-            .await
-            .map_err(|e| {
-                if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                    ApiError::new(
-                        StatusCode::PAYLOAD_TOO_LARGE,
-                        "body_too_large",
-                        "the request body is larger than the limit (--max-body-bytes)",
-                    )
-                } else {
-                    ApiError::bad_json(e.body_text())
-                }
-            })?;
-        if bytes.is_empty() {
-            return parse(b"{}").map(JsonBody);
-        }
-        if !declared_json {
-            return Err(ApiError::new(
-                StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                "unsupported_media_type",
-                "a request body must be JSON with Content-Type: application/json",
-            ));
-        }
-        parse(&bytes).map(JsonBody)
-    }
-}
-
-/// `8262.0` as `8262`: JSON Schema calls a number with no fraction an integer, and clients
-/// (JavaScript's, Python's `json` of a float) send one so; serde would refuse it for an
-/// integer field. Floats are read from integers anyway, so nothing else changes.
-fn integral_floats_as_integers(value: Value) -> Value {
-    match value {
-        Value::Number(n) if n.is_f64() => {
-            let f = n.as_f64().unwrap_or(f64::NAN);
-            // Below 2^53 every integer is exact in an f64.
-            if f.fract() == 0.0 && f.abs() < 9_007_199_254_740_992.0 {
-                Value::from(f as i64)
-            } else {
-                Value::Number(n)
-            }
-        }
-        Value::Array(items) => {
-            Value::Array(items.into_iter().map(integral_floats_as_integers).collect())
-        }
-        Value::Object(map) => Value::Object(
-            map.into_iter()
-                .map(|(k, v)| (k, integral_floats_as_integers(v)))
-                .collect(),
-        ),
-        other => other,
-    }
-}
-
-fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
-    let value: Value =
-        serde_json::from_slice(bytes).map_err(|e| ApiError::bad_json(format!("not JSON: {e}")))?;
-    let value = integral_floats_as_integers(value);
-    // serde reads a struct from an array too (its fields in order): every body is an object.
-    if !value.is_object() {
-        return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "invalid_body",
-            "the body must be a JSON object",
-        ));
-    }
-    // The path tells which field was wrong even when serde's message does not name it (an
-    // unknown enum variant names only the value).
-    serde_path_to_error::deserialize(value).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner().to_string();
-        let field = match inner.strip_prefix("unknown field `") {
-            // An unknown field is reported at its parent; name the field itself.
-            Some(rest) => rest.split('`').next().map(str::to_string),
-            None if path != "." => Some(path),
-            None => None,
-        };
-        let mut error = ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_body", inner);
-        error.field = field;
-        error
-    })
-}
 
 /// `POST /sessions` body.
 #[derive(Deserialize, ToSchema)]
@@ -127,7 +24,7 @@ fn parse<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
 pub struct CreateSession {
     /// A preset name or an inline scene document. Default "honey_drop".
     #[serde(default)]
-    #[schema(schema_with = super::openapi::scene_spec)]
+    #[schema(schema_with = super::schemas::scene_spec)]
     pub scene: Option<Value>,
     /// Particle count for a preset, [1, 100000000] (the server's `--max-particles` bounds it
     /// further).
@@ -137,7 +34,7 @@ pub struct CreateSession {
     /// Any subset of the parameters, over the preset's (Table 1 for an inline scene),
     /// optionally with `material` (applied first; the other fields override it).
     #[serde(default)]
-    #[schema(schema_with = super::openapi::params_document_ref)]
+    #[schema(schema_with = super::schemas::params_document_ref)]
     pub params: Option<Value>,
     /// Realtime (default) or max.
     #[serde(default)]
@@ -157,7 +54,7 @@ pub struct CreateSession {
     pub loop_when_settled: Option<bool>,
     /// Record from the first step (as `POST /sessions/{id}/recording` with this body).
     #[serde(default)]
-    pub record: Option<super::recordings::StartRecording>,
+    pub record: Option<StartRecording>,
 }
 
 /// `POST /sessions/{id}/reset` body: all optional; the session's own scene and params by default.
@@ -166,7 +63,7 @@ pub struct CreateSession {
 pub struct ResetSession {
     /// A preset name or an inline scene.
     #[serde(default)]
-    #[schema(schema_with = super::openapi::scene_spec)]
+    #[schema(schema_with = super::schemas::scene_spec)]
     pub scene: Option<Value>,
     /// Particle count for a preset, [1, 100000000].
     #[serde(default)]
@@ -175,7 +72,7 @@ pub struct ResetSession {
     /// Parameters over the new scene's (or the session's current ones), optionally with
     /// `material` (applied first; the other fields override it).
     #[serde(default)]
-    #[schema(schema_with = super::openapi::params_document_ref)]
+    #[schema(schema_with = super::schemas::params_document_ref)]
     pub params: Option<Value>,
 }
 
@@ -209,12 +106,11 @@ fn check_publish_every(publish_every: u32) -> Result<u32, ApiError> {
     if (1..=1000).contains(&publish_every) {
         return Ok(publish_every);
     }
-    Err(ApiError::new(
-        StatusCode::UNPROCESSABLE_ENTITY,
-        "invalid_parameter",
-        format!("publish_every = {publish_every} is out of range: allowed [1, 1000]"),
-    )
-    .with_field("publish_every"))
+    Err(ApiError::out_of_range(
+        "publish_every",
+        publish_every,
+        "[1, 1000]",
+    ))
 }
 
 /// `POST /sessions/{id}/step` body.
@@ -244,9 +140,7 @@ fn resolve_scene(
         Some(Value::String(name)) => Ok(Preset::from_name(name)?.build(particles)?),
         Some(document @ Value::Object(_)) => {
             if particles.is_some() {
-                return Err(ApiError::new(
-                    StatusCode::UNPROCESSABLE_ENTITY,
-                    "invalid_body",
+                return Err(ApiError::invalid_body(
                     "particles applies to presets only; an inline scene says its own blocks",
                 )
                 .with_field("particles"));
@@ -254,7 +148,7 @@ fn resolve_scene(
             let scene: Scene = serde_json::from_value(document.clone()).map_err(|e| {
                 ApiError::new(
                     StatusCode::UNPROCESSABLE_ENTITY,
-                    "invalid_scene",
+                    ErrorCode::InvalidScene,
                     format!("scene: {e}"),
                 )
                 .with_field("scene")
@@ -263,7 +157,7 @@ fn resolve_scene(
         }
         Some(_) => Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
-            "invalid_scene",
+            ErrorCode::InvalidScene,
             "scene must be a preset name or a scene document",
         )
         .with_field("scene")),
@@ -283,11 +177,8 @@ fn resolve_scene(
     responses(
         (status = 201, description = "Created and running", body = Snapshot,
             headers(("Location" = String, description = "`/api/v1/sessions/{id}`"))),
-        (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
-        (status = 409, description = "The world could not be built: its builder task failed \
-                                      (`invalid_transition`)", body = ErrorBody),
-        (status = 413, description = "The body is larger than `--max-body-bytes` \
-                                      (`body_too_large`)", body = ErrorBody),
+        (status = 409, description = "`record.name` names a recording that exists \
+                                      (`name_taken`)", body = ErrorBody),
         (status = 422, description = "A field is wrong (`invalid_body`: not the fields of the \
                                       body, or `particles` with an inline scene), a parameter \
                                       is out of range or unknown (`invalid_parameter`, \
@@ -318,7 +209,7 @@ pub async fn create(
     let plan = body
         .record
         .as_ref()
-        .map(|r| super::recordings::RecordingPlan::check(&state, r))
+        .map(|r| RecordingPlan::check(&state.config, r))
         .transpose()
         .map_err(|e| {
             let field = e.field.clone().map(|f| format!("record.{f}"));
@@ -336,16 +227,15 @@ pub async fn create(
         };
         manager.create_with(scene, params, options, paused)
     })
-    .await
-    .map_err(ApiError::joined)??;
+    .await??;
     let snapshot = match plan {
         None => session.snapshot(),
         // Paused at step 0 until the recording is in place, so step 0 is its first frame.
-        Some(plan) => match super::recordings::start_on(&state, &session, plan).await {
+        Some(plan) => match recording_plan::start_on(&state.config, &session, plan).await {
             Ok(_) => session.ask(Command::Resume).await?,
             Err(e) => {
                 if let Ok(session) = state.manager.remove(&session.id) {
-                    stop(session).await;
+                    session.stop().await;
                 }
                 return Err(e);
             }
@@ -411,14 +301,8 @@ pub async fn delete(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> Result<StatusCode, ApiError> {
-    let session = state.manager.remove(&id)?;
-    stop(session).await;
+    state.manager.remove(&id)?.stop().await;
     Ok(StatusCode::NO_CONTENT)
-}
-
-/// Stops a session's runner off the async workers.
-pub async fn stop(session: Arc<Session>) {
-    let _ = tokio::task::spawn_blocking(move || session.stop()).await;
 }
 
 /// `PATCH /api/v1/sessions/{id}/params`: any subset, validated, applied at the next step.
@@ -439,12 +323,9 @@ pub async fn stop(session: Arc<Session>) {
                        body changes nothing"),
     responses(
         (status = 200, description = "The session with its new parameters", body = Snapshot),
-        (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session's runner has stopped (`invalid_transition`)",
             body = ErrorBody),
-        (status = 413, description = "The body is larger than `--max-body-bytes` \
-                                      (`body_too_large`)", body = ErrorBody),
         (status = 422, description = "A parameter is out of range, of the wrong type or \
                                       unknown (`invalid_parameter`, `unknown_parameter`), no \
                                       such material (`unknown_material`, field `material`), \
@@ -463,7 +344,7 @@ pub async fn patch_params(
     if params.particle_spacing != current.particle_spacing {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
-            "needs_reset",
+            ErrorCode::NeedsReset,
             format!(
                 "particle_spacing fixes the particles and cannot change on a running session: \
                  POST /api/v1/sessions/{id}/reset with the new params"
@@ -491,12 +372,9 @@ pub async fn patch_params(
     request_body(content = SetOptions, description = "The options to change"),
     responses(
         (status = 200, description = "The session with its new options", body = Snapshot),
-        (status = 400, description = "The body is not JSON (`bad_json`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session's runner has stopped (`invalid_transition`)",
             body = ErrorBody),
-        (status = 413, description = "The body is larger than `--max-body-bytes` \
-                                      (`body_too_large`)", body = ErrorBody),
         (status = 422, description = "An unknown field or a wrong value (`invalid_body`, \
                                       `invalid_parameter`); `field` names it", body = ErrorBody)
     )
@@ -584,13 +462,10 @@ pub async fn resume(
         (status = 200, description = "The session after the steps", body = Snapshot),
         (status = 202, description = "The session 2 s into a batch that goes on: `batch` says \
                                       how far it is", body = Snapshot),
-        (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session is not paused, a batch is running already, \
                                       or its runner has stopped (`invalid_transition`)",
             body = ErrorBody),
-        (status = 413, description = "The body is larger than `--max-body-bytes` \
-                                      (`body_too_large`)", body = ErrorBody),
         (status = 422, description = "`count` is out of [1, 10000] (`invalid_parameter`) or \
                                       the body has other fields (`invalid_body`)",
             body = ErrorBody)
@@ -602,15 +477,11 @@ pub async fn step(
     JsonBody(body): JsonBody<StepSession>,
 ) -> Result<(StatusCode, Json<Snapshot>), ApiError> {
     if !(1..=MAX_STEP_COUNT).contains(&body.count) {
-        return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "invalid_parameter",
-            format!(
-                "count = {} is out of range: allowed [1, {MAX_STEP_COUNT}]",
-                body.count
-            ),
-        )
-        .with_field("count"));
+        return Err(ApiError::out_of_range(
+            "count",
+            body.count,
+            &format!("[1, {MAX_STEP_COUNT}]"),
+        ));
     }
     let session = state.manager.get(&id)?;
     let snapshot = session
@@ -638,12 +509,9 @@ pub async fn step(
         description = "A new scene and/or parameters; empty for the session's own"),
     responses(
         (status = 200, description = "The rebuilt session", body = Snapshot),
-        (status = 400, description = "The body is not JSON (`malformed_json`)", body = ErrorBody),
         (status = 404, description = "No session with that id (`not_found`)", body = ErrorBody),
         (status = 409, description = "The session's runner has stopped (`invalid_transition`)",
             body = ErrorBody),
-        (status = 413, description = "The body is larger than `--max-body-bytes` \
-                                      (`body_too_large`)", body = ErrorBody),
         (status = 422, description = "A field is wrong (`invalid_body`), a parameter is out of \
                                       range or unknown (`invalid_parameter`, \
                                       `unknown_parameter`), no such material \
@@ -661,9 +529,7 @@ pub async fn reset(
 ) -> Result<Json<Snapshot>, ApiError> {
     let session = state.manager.get(&id)?;
     if body.particles.is_some() && body.scene.is_none() {
-        return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "invalid_body",
+        return Err(ApiError::invalid_body(
             "particles needs a scene: give the preset to fill, e.g. {\"scene\": \"dam_break\", \"particles\": 32000}",
         )
         .with_field("particles"));
@@ -698,8 +564,7 @@ pub async fn reset(
             .reset(&runner, replacement)
             .map(|snapshot| (snapshot, new_scene))
     })
-    .await
-    .map_err(ApiError::joined)??;
+    .await??;
     // The runner accepted it: new viewers' hello shows the new container.
     if let Some(scene) = new_scene {
         *session.scene.lock().unwrap_or_else(|p| p.into_inner()) = scene;

@@ -15,12 +15,12 @@ use std::time::{Duration, Instant};
 use glam::Vec3A;
 use tokio::sync::{broadcast, watch};
 
-use super::error::ApiError;
-use super::recordings::ReplayView;
 use super::session::{
     lock, transition, Command, Event, FrameCopy, Frames, Pace, Rate, Reply, RunOptions, SeekTo,
     Session, SessionKind, SessionState, Snapshot,
 };
+use super::session_error::SessionError;
+use super::session_views::ReplayView;
 use pbf_record::reader::{Messages, RawMessage, Topic};
 use pbf_record::{Entry, Recording};
 use pbf_sim::{SimParams, StepStats};
@@ -36,14 +36,6 @@ pub struct ReplayOptions {
     pub paused: bool,
 }
 
-fn unavailable(e: impl std::fmt::Display) -> ApiError {
-    ApiError::new(
-        axum::http::StatusCode::SERVICE_UNAVAILABLE,
-        "unavailable",
-        format!("cannot start a replay thread: {e}"),
-    )
-}
-
 /// Opens `path` and starts its replay session `id` (call off the async workers: opening an
 /// unfinished file reads all of it).
 pub fn start(
@@ -51,7 +43,7 @@ pub fn start(
     name: &str,
     path: &Path,
     options: ReplayOptions,
-) -> Result<Arc<Session>, ApiError> {
+) -> Result<Arc<Session>, SessionError> {
     let recording = Recording::open(path)?;
     if recording.frames == 0 {
         return Err(pbf_record::RecordError::NotARecording {
@@ -130,7 +122,10 @@ pub fn start(
     let thread = std::thread::Builder::new()
         .name(format!("replay-{id}"))
         .spawn(move || runner.run(inbox))
-        .map_err(unavailable)?;
+        .map_err(|source| SessionError::Unavailable {
+            thread: "replay",
+            source,
+        })?;
     Ok(Arc::new(Session {
         id,
         commands,
@@ -181,10 +176,6 @@ type Shown = (u64, f64, Vec<Vec3A>, Option<Vec<f32>>);
 /// How often a waiting replay looks for viewers who joined and lack the frame shown.
 const REFRESH: Duration = Duration::from_millis(50);
 
-fn failed(e: pbf_record::RecordError) -> ApiError {
-    ApiError::from(e)
-}
-
 impl ReplayRunner {
     fn run(mut self, inbox: mpsc::Receiver<Command>) {
         self.rebase();
@@ -202,7 +193,7 @@ impl ReplayRunner {
                     None => self.at_end(),
                     Some(frame) if self.until_due(frame.log_time).is_zero() => {
                         if let Err(e) = self.advance() {
-                            self.set_state(SessionState::Failed, Some(e.message));
+                            self.set_state(SessionState::Failed, Some(e.to_string()));
                         }
                     }
                     Some(_) => {}
@@ -235,7 +226,7 @@ impl ReplayRunner {
         if self.looping {
             let first = self.recording.first_time_ns;
             if let Err(e) = self.seek_ns(first) {
-                self.set_state(SessionState::Failed, Some(e.message));
+                self.set_state(SessionState::Failed, Some(e.to_string()));
             }
             self.rebase();
         } else {
@@ -254,20 +245,20 @@ impl ReplayRunner {
         }
     }
 
-    fn next_message(&mut self) -> Result<Option<RawMessage>, ApiError> {
+    fn next_message(&mut self) -> Result<Option<RawMessage>, SessionError> {
         let Some(cursor) = self.cursor.as_mut() else {
             return Ok(None);
         };
         match cursor.next() {
             None => Ok(None),
             Some(Ok(m)) => Ok(Some(m)),
-            Some(Err(e)) => Err(failed(e)),
+            Some(Err(e)) => Err(e.into()),
         }
     }
 
     /// Reads up to the next frame: messages of the frame shown apply now, later ones with
     /// the next frame.
-    fn read_ahead(&mut self) -> Result<(), ApiError> {
+    fn read_ahead(&mut self) -> Result<(), SessionError> {
         self.pending = None;
         while let Some(message) = self.next_message()? {
             match message.topic {
@@ -300,7 +291,7 @@ impl ReplayRunner {
     }
 
     /// Shows the pending frame and reads ahead to the next.
-    fn advance(&mut self) -> Result<(), ApiError> {
+    fn advance(&mut self) -> Result<(), SessionError> {
         let Some(frame) = self.pending.take() else {
             return Ok(());
         };
@@ -311,12 +302,12 @@ impl ReplayRunner {
         self.read_ahead()
     }
 
-    fn show(&mut self, frame: &RawMessage) -> Result<(), ApiError> {
+    fn show(&mut self, frame: &RawMessage) -> Result<(), SessionError> {
         let Entry::Frame {
             step,
             time_ns,
             cloud,
-        } = frame.decode().map_err(failed)?
+        } = frame.decode().map_err(SessionError::from)?
         else {
             return Ok(());
         };
@@ -336,14 +327,18 @@ impl ReplayRunner {
     }
 
     /// Lands on the first frame at or after `time_ns` and shows it.
-    fn seek_ns(&mut self, time_ns: u64) -> Result<(), ApiError> {
-        self.cursor = Some(self.recording.messages_from(time_ns).map_err(failed)?);
+    fn seek_ns(&mut self, time_ns: u64) -> Result<(), SessionError> {
+        self.cursor = Some(
+            self.recording
+                .messages_from(time_ns)
+                .map_err(SessionError::from)?,
+        );
         self.deferred.clear();
         // The parameters in force there: the last change logged before, or the initial ones.
         let in_force = self
             .recording
             .params_at(time_ns)
-            .map_err(failed)?
+            .map_err(SessionError::from)?
             .unwrap_or_else(|| self.recording.meta.params.clone());
         if in_force != self.params {
             self.params = in_force.clone();
@@ -371,7 +366,7 @@ impl ReplayRunner {
     }
 
     fn obey(&mut self, command: Command) {
-        let (reply, outcome): (Reply, Result<(), ApiError>) = match command {
+        let (reply, outcome): (Reply, Result<(), SessionError>) = match command {
             Command::Positions(reply) => {
                 let (step, time, positions) = match &self.shown {
                     Some((step, time, positions, _)) => (*step, *time, positions.clone()),
@@ -429,7 +424,7 @@ impl ReplayRunner {
             }
             Command::Reset(replacement, _, reply) => {
                 let outcome = if replacement.is_some() {
-                    Err(ApiError::conflict(
+                    Err(SessionError::refused(
                         "a replay plays its recorded scene and parameters; reset takes no body",
                     ))
                 } else {
@@ -468,22 +463,23 @@ impl ReplayRunner {
             }
             Command::SetParams(_, reply) => (
                 reply,
-                Err(ApiError::conflict(
+                Err(SessionError::refused(
                     "a replay plays its recorded parameters; they cannot change",
                 )),
             ),
             Command::StartRecording(_, reply) => (
                 reply,
-                Err(ApiError::conflict(
+                Err(SessionError::refused(
                     "a replay cannot be recorded: its file is the recording",
                 )),
             ),
-            Command::StopRecording(reply) => {
-                (reply, Err(ApiError::conflict("a replay is not recording")))
-            }
+            Command::StopRecording(reply) => (
+                reply,
+                Err(SessionError::refused("a replay is not recording")),
+            ),
             Command::SetOptions(_, reply) => (
                 reply,
-                Err(ApiError::conflict(
+                Err(SessionError::refused(
                     "a replay keeps its recorded pace: PATCH /api/v1/replays/{id} sets its speed",
                 )),
             ),
@@ -493,14 +489,14 @@ impl ReplayRunner {
         let _ = reply.send(outcome.map(|()| snapshot));
     }
 
-    fn seek(&mut self, target: SeekTo) -> Result<(), ApiError> {
+    fn seek(&mut self, target: SeekTo) -> Result<(), SessionError> {
         let r = &self.recording;
         let time_ns = match target {
             SeekTo::Step(step) => {
                 if step < r.first_step || step > r.last_step {
                     return Err(out_of_recording("step", step as f64, r));
                 }
-                match r.time_of_step(step).map_err(failed)? {
+                match r.time_of_step(step).map_err(SessionError::from)? {
                     Some(t) => t,
                     None => return Err(out_of_recording("step", step as f64, r)),
                 }
@@ -518,7 +514,8 @@ impl ReplayRunner {
     }
 }
 
-fn out_of_recording(field: &str, value: f64, r: &Recording) -> ApiError {
+/// A seek to `value` of `field` (`step` or `time`, s) that the recording `r` does not reach.
+fn out_of_recording(field: &'static str, value: f64, r: &Recording) -> SessionError {
     let allowed = match field {
         "step" => format!("[{}, {}]", r.first_step, r.last_step),
         _ => format!(
@@ -527,10 +524,9 @@ fn out_of_recording(field: &str, value: f64, r: &Recording) -> ApiError {
             r.last_time_ns as f64 * 1e-9
         ),
     };
-    ApiError::new(
-        axum::http::StatusCode::UNPROCESSABLE_ENTITY,
-        "invalid_parameter",
-        format!("{field} = {value} is outside the recording: allowed {allowed}"),
-    )
-    .with_field(field)
+    SessionError::OutOfRecording {
+        field,
+        value,
+        allowed,
+    }
 }
