@@ -1,14 +1,14 @@
-//! The server: an axum app that owns simulation sessions. Only this module knows HTTP,
-//! WebSocket and async; each session's solver runs on its own OS thread (`session`), never on
+//! The server: an axum app that owns simulation sessions. Only this library (and the
+//! binary's `serve`) knows HTTP, WebSocket and async; each session's solver runs on its own OS thread (`session`), never on
 //! a tokio worker.
 //!
 //! # Layout, from the bottom up
 //! Each layer imports only the layers below it (`farm-studio look src/server` finds no circle).
 //! - Foundations: `config` (limits and token), `error` (the one JSON error shape and its
 //!   `ErrorCode`s; every other error becomes an `ApiError` there), `schemas` (the schema
-//!   helpers the types point at), `metrics` (the counters), `interrupts` (how a command reaches a runner in
-//!   the middle of a long step), `settle`, `listener` (the accept loop: connection cap, header
-//!   deadline).
+//!   helpers the types point at), `metrics` (the counters), `interrupts` (how a command
+//!   reaches a runner in the middle of a long step), `settle`, `listener` (the accept loop:
+//!   connection cap, header deadline).
 //! - The session core, which knows no HTTP: `session` (the live runner thread, its commands
 //!   and its published frames), `session_views` (what a snapshot shows of a recording and a
 //!   replay), `session_error` (what a runner refuses), `replay_runner` (the replay runner
@@ -21,6 +21,10 @@
 //!   assembles their document.
 //! - Middleware: `guard` (host, origin, token), `cors`.
 //! - This file: the routes, `serve` and the shutdown.
+
+// Every public item carries a doc comment; the compiler checks it, clippy's -D warnings makes
+// it an error.
+#![warn(missing_docs)]
 
 pub mod config;
 pub mod cors;
