@@ -33,7 +33,7 @@ use pbf_proto::{Encoding, FrameHeader};
 use pbf_server::ServerConfig;
 use serde_json::{json, Value};
 use tokio::net::TcpStream;
-use tokio::sync::{mpsc, oneshot, watch};
+use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
@@ -104,7 +104,11 @@ const VARIANTS: [(Encoding, bool); 4] = [
 async fn main() -> Result<()> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let load_at_start = load_average();
-    let server = Server::start()?;
+    // On its own thread and tokio runtime, as `pbf-server serve` runs it.
+    let server = TestServer::start_on_own_thread(ServerConfig {
+        demo: false,
+        ..Default::default()
+    });
     let client = Client::new(server.address);
     println!(
         "pbf-server stream benchmark: server in this process on {} ({cores} cores, shared by \
@@ -169,61 +173,20 @@ async fn main() -> Result<()> {
     );
 
     client.delete(&id).await?;
-    server.stop()?;
+    server.stop_within(IO_TIMEOUT).await;
     Ok(())
 }
 
 // ---- the server ---------------------------------------------------------------------------
 
-/// The server under test, on its own thread and tokio runtime (as `pbf-server serve` runs it).
-struct Server {
-    /// Where it listens: 127.0.0.1 and a free port.
-    address: SocketAddr,
-    /// Resolves the server's shutdown future.
-    stop: oneshot::Sender<()>,
-    /// The server's thread; it returns what `serve` returned.
-    thread: std::thread::JoinHandle<std::io::Result<()>>,
-}
+// The tests' in-process server (tests/common/server.rs), included by path: examples cannot
+// `mod` the tests' common module. The benchmark uses only its own-thread start and its stop;
+// the rest (the tests' request helpers) is dead code here.
+#[allow(dead_code)]
+#[path = "../tests/common/server.rs"]
+mod test_server;
 
-impl Server {
-    /// Binds 127.0.0.1:0 and serves with `ServerConfig { demo: false, .. }`.
-    fn start() -> Result<Server> {
-        let listener = std::net::TcpListener::bind("127.0.0.1:0")?;
-        listener.set_nonblocking(true)?;
-        let address = listener.local_addr()?;
-        let (stop, stopped) = oneshot::channel::<()>();
-        let thread = std::thread::Builder::new()
-            .name("server".into())
-            .spawn(move || {
-                let runtime = tokio::runtime::Runtime::new()?;
-                runtime.block_on(async move {
-                    let listener = tokio::net::TcpListener::from_std(listener)?;
-                    let config = ServerConfig {
-                        demo: false,
-                        ..Default::default()
-                    };
-                    pbf_server::serve(listener, config, async move {
-                        let _ = stopped.await;
-                    })
-                    .await
-                })
-            })?;
-        Ok(Server {
-            address,
-            stop,
-            thread,
-        })
-    }
-
-    /// Shuts the server down and waits for its thread.
-    fn stop(self) -> Result<()> {
-        let _ = self.stop.send(());
-        self.thread
-            .join()
-            .map_err(|_| "the server thread panicked")??;
-        Ok(())
-    }
-}
+use test_server::TestServer;
 
 // ---- the clients --------------------------------------------------------------------------
 

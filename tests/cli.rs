@@ -3,7 +3,6 @@
 //! problem (never a panic).
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -11,18 +10,11 @@ use serde_json::Value;
 
 mod common;
 
+use common::binary::Binary;
+
 // ---------------------------------------------------------------------------------------------
 // Helpers
 // ---------------------------------------------------------------------------------------------
-
-/// Runs the binary with `args` (and `PBF_MAX_PARTICLES` unset, so the default cap applies).
-fn pbf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pbf-server"))
-        .args(args)
-        .env_remove("PBF_MAX_PARTICLES")
-        .output()
-        .expect("the pbf-server binary runs")
-}
 
 fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
@@ -31,7 +23,7 @@ fn text(bytes: &[u8]) -> String {
 /// Asserts that `args` succeeds without a panic; returns its stdout.
 #[track_caller]
 fn succeeds(args: &[&str]) -> String {
-    let out = pbf(args);
+    let out = Binary::run(args);
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
     assert!(
         out.status.success(),
@@ -46,7 +38,7 @@ fn succeeds(args: &[&str]) -> String {
 /// returns that line.
 #[track_caller]
 fn fails(args: &[&str]) -> String {
-    let out = pbf(args);
+    let out = Binary::run(args);
     let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
     assert!(
         !out.status.success(),
@@ -135,7 +127,7 @@ fn run_report2018_json_prints_one_summary_object() {
 fn a_closed_pipe_ends_a_command_quietly() {
     use std::os::unix::process::ExitStatusExt;
     use std::process::Stdio;
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+    let mut child = Binary::command()
         .args(["run", "--scene", "report2018", "--steps", "20"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -555,7 +547,7 @@ fn export_refused(args: &[&str], out: &std::path::Path, words: &[&str]) {
     let existed = out.exists();
     let line = fails(args);
     assert_mentions(&line, words);
-    assert_eq!(pbf(args).status.code(), Some(1), "{args:?}");
+    assert_eq!(Binary::run(args).status.code(), Some(1), "{args:?}");
     assert_eq!(out.exists(), existed, "{args:?} created {out:?}");
     assert_eq!(files_in(out), before, "{args:?} wrote into {out:?}");
 }
@@ -729,7 +721,7 @@ fn validate_refuses_a_bad_configuration_in_one_line_before_running() {
 #[test]
 fn pbf_simd_chooses_the_path_and_an_unknown_one_is_refused() {
     let with = |simd: &str| {
-        Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+        Binary::command()
             .args(["bench", "--scene", "report2018", "--steps", "2", "--json"])
             .env("PBF_SIMD", simd)
             .output()

@@ -8,55 +8,13 @@ use pbf_server::{ServerConfig, ServerLimits};
 use pbf_sim::{StepStats, WorldStatus};
 use reqwest::{Method, StatusCode};
 use serde_json::{json, Value};
-use tokio::sync::oneshot;
+
+mod common;
+
+use common::schema::{Numbers, SchemaDocument};
+use common::server::TestServer;
 
 const REGENERATE: &str = "cargo run --release --example openapi > proto/openapi.json";
-
-struct TestServer {
-    base: String,
-    stop: Option<oneshot::Sender<()>>,
-    done: tokio::task::JoinHandle<std::io::Result<()>>,
-    http: reqwest::Client,
-}
-
-impl TestServer {
-    async fn start(config: ServerConfig) -> TestServer {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let address = listener.local_addr().unwrap();
-        let (stop, stopped) = oneshot::channel::<()>();
-        let done = tokio::spawn(pbf_server::serve(listener, config, async move {
-            let _ = stopped.await;
-        }));
-        TestServer {
-            base: format!("http://{address}"),
-            stop: Some(stop),
-            done,
-            http: reqwest::Client::new(),
-        }
-    }
-
-    /// `method path` with `body` (none when null); the status and the body, parsed when JSON.
-    async fn call(&self, method: Method, path: &str, body: &Value) -> (StatusCode, Value) {
-        let mut request = self.http.request(method, format!("{}{path}", self.base));
-        if !body.is_null() {
-            request = request.json(body);
-        }
-        let response = request.send().await.unwrap();
-        let status = response.status();
-        let text = response.text().await.unwrap();
-        let value = serde_json::from_str(&text).unwrap_or(Value::String(text));
-        (status, value)
-    }
-
-    async fn stop(mut self) {
-        self.stop.take().unwrap().send(()).unwrap();
-        tokio::time::timeout(std::time::Duration::from_secs(5), self.done)
-            .await
-            .expect("the server stops within 5 s")
-            .unwrap()
-            .unwrap();
-    }
-}
 
 fn committed() -> Value {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/proto/openapi.json");
@@ -114,7 +72,7 @@ async fn the_served_document_is_the_committed_one() {
     let server = TestServer::start(ServerConfig::default()).await;
     let response = server
         .http
-        .get(format!("{}/api/v1/openapi.json", server.base))
+        .get(format!("{}/api/v1/openapi.json", server.origin))
         .send()
         .await
         .unwrap();
@@ -323,89 +281,24 @@ fn every_reference_resolves() {
 // Conformance: what the server answers fits the schema it documents
 // ---------------------------------------------------------------------------------------------
 
-/// Checks `value` against `schema` (the subset of JSON Schema the document uses), closed-world:
-/// an object may carry only the properties its schema names, so a field the code sends and the
-/// document does not describe is an error too.
-fn check(doc: &Value, schema: &Value, value: &Value, at: &str) -> Result<(), String> {
-    let schema = resolve(doc, schema);
-    if let Some(options) = schema.get("oneOf").and_then(Value::as_array) {
-        let fits = options
-            .iter()
-            .filter(|s| check(doc, s, value, at).is_ok())
-            .count();
-        if fits != 1 {
-            return Err(format!("{at}: {value} fits {fits} of oneOf {schema}"));
-        }
-    }
-    if let Some(types) = schema.get("type") {
-        let types: Vec<&str> = match types {
-            Value::String(t) => vec![t.as_str()],
-            Value::Array(ts) => ts.iter().filter_map(Value::as_str).collect(),
-            other => return Err(format!("{at}: type {other}")),
-        };
-        let fits = types.iter().any(|t| match *t {
-            "object" => value.is_object(),
-            "array" => value.is_array(),
-            "string" => value.is_string(),
-            "boolean" => value.is_boolean(),
-            "null" => value.is_null(),
-            "number" => value.is_number(),
-            "integer" => value.is_i64() || value.is_u64(),
-            _ => false,
-        });
-        if !fits {
-            return Err(format!("{at}: {value} is not of type {types:?}"));
-        }
-    }
-    if let Some(allowed) = schema.get("enum").and_then(Value::as_array) {
-        if !allowed.contains(value) {
-            return Err(format!("{at}: {value} is not one of {allowed:?}"));
-        }
-    }
-    if let Some(x) = value.as_f64() {
-        let bound = |key: &str| schema.get(key).and_then(Value::as_f64);
-        let out = bound("minimum").is_some_and(|m| x < m)
-            || bound("maximum").is_some_and(|m| x > m)
-            || bound("exclusiveMinimum").is_some_and(|m| x <= m)
-            || bound("exclusiveMaximum").is_some_and(|m| x >= m);
-        if out {
-            return Err(format!("{at}: {x} is out of the bounds of {schema}"));
-        }
-    }
-    if let Value::Object(fields) = value {
-        let properties = schema.get("properties").and_then(Value::as_object);
-        if let Some(required) = schema.get("required").and_then(Value::as_array) {
-            for name in required.iter().filter_map(Value::as_str) {
-                if !fields.contains_key(name) {
-                    return Err(format!(
-                        "{at}: the required {name:?} is missing from {value}"
-                    ));
-                }
-            }
-        }
-        if let Some(properties) = properties {
-            for (name, field) in fields {
-                let here = format!("{at}/{name}");
-                match properties.get(name) {
-                    Some(s) => check(doc, s, field, &here)?,
-                    None => return Err(format!("{here}: not in the schema {schema}")),
-                }
-            }
-        }
-    }
-    if let (Value::Array(items), Some(item_schema)) = (value, schema.get("items")) {
-        for (i, item) in items.iter().enumerate() {
-            check(doc, item_schema, item, &format!("{at}/{i}"))?;
-        }
-    }
-    Ok(())
+/// The document as the tests check against it: `tests/common/schema.rs` holds the server's
+/// answers to closed objects, so a field the code sends and the document does not describe is
+/// an error too.
+fn schemas(doc: &Value) -> SchemaDocument {
+    SchemaDocument::new(doc, Numbers::AsWritten)
 }
 
 /// Checks an answer against the document: its status is documented for that operation, and its
 /// body fits the documented schema (JSON bodies only).
-fn conforms(doc: &Value, path: &str, method: &Method, status: StatusCode, body: &Value) {
+fn conforms(
+    schemas: &SchemaDocument,
+    path: &str,
+    method: &Method,
+    status: StatusCode,
+    body: &Value,
+) {
     let method_name = method.as_str().to_lowercase();
-    let operation = &doc["paths"][path][&method_name];
+    let operation = &schemas.document()["paths"][path][&method_name];
     assert!(operation.is_object(), "{method} {path} is not documented");
     let response = &operation["responses"][status.as_str()];
     assert!(
@@ -413,7 +306,7 @@ fn conforms(doc: &Value, path: &str, method: &Method, status: StatusCode, body: 
         "{method} {path} answered {status}, which the document does not list: {body}"
     );
     if let Some(schema) = response["content"]["application/json"].get("schema") {
-        if let Err(e) = check(doc, schema, body, "") {
+        if let Err(e) = schemas.check(schema, body) {
             panic!("{method} {path} {status}: the body does not fit the schema: {e}\n{body}");
         }
     }
@@ -421,15 +314,16 @@ fn conforms(doc: &Value, path: &str, method: &Method, status: StatusCode, body: 
 
 struct Api<'a> {
     server: &'a TestServer,
-    doc: &'a Value,
+    schemas: &'a SchemaDocument,
 }
 
 impl Api<'_> {
     /// Calls `path` (with `{id}` filled from `id`) and checks the answer against the document.
     async fn call(&self, method: Method, path: &str, id: &str, body: Value) -> (StatusCode, Value) {
         let concrete = path.replace("{id}", id);
-        let (status, answer) = self.server.call(method.clone(), &concrete, &body).await;
-        conforms(self.doc, path, &method, status, &answer);
+        let body = (!body.is_null()).then_some(body);
+        let (status, answer) = self.server.request(method.clone(), &concrete, body).await;
+        conforms(self.schemas, path, &method, status, &answer);
         (status, answer)
     }
 }
@@ -438,9 +332,10 @@ impl Api<'_> {
 async fn the_server_answers_what_the_document_says() {
     let doc = pbf_server::openapi::document();
     let server = TestServer::start(ServerConfig::default()).await;
+    let schemas = schemas(&doc);
     let api = Api {
         server: &server,
-        doc: &doc,
+        schemas: &schemas,
     };
     let sessions = "/api/v1/sessions";
     let session = "/api/v1/sessions/{id}";
@@ -549,7 +444,7 @@ async fn the_server_answers_what_the_document_says() {
     ] {
         let response = server
             .http
-            .post(format!("{}{sessions}", server.base))
+            .post(format!("{}{sessions}", server.origin))
             .header("content-type", content_type)
             .body("{not json")
             .send()
@@ -557,7 +452,7 @@ async fn the_server_answers_what_the_document_says() {
             .unwrap();
         let status = response.status();
         let answer: Value = response.json().await.unwrap();
-        conforms(&doc, sessions, &Method::POST, status, &answer);
+        conforms(&schemas, sessions, &Method::POST, status, &answer);
         assert_eq!(status, expected);
     }
 
@@ -604,9 +499,10 @@ async fn limits_and_tokens_answer_what_the_document_says() {
         ..ServerConfig::default()
     };
     let server = TestServer::start(config).await;
+    let schemas = schemas(&doc);
     let api = Api {
         server: &server,
-        doc: &doc,
+        schemas: &schemas,
     };
     let sessions = "/api/v1/sessions";
     let (status, _) = api
@@ -616,7 +512,7 @@ async fn limits_and_tokens_answer_what_the_document_says() {
     let with_token = |body: Value| {
         server
             .http
-            .post(format!("{}{sessions}", server.base))
+            .post(format!("{}{sessions}", server.origin))
             .bearer_auth("secret")
             .json(&body)
     };
@@ -624,7 +520,7 @@ async fn limits_and_tokens_answer_what_the_document_says() {
     let response = with_token(body.clone()).send().await.unwrap();
     let status = response.status();
     conforms(
-        &doc,
+        &schemas,
         sessions,
         &Method::POST,
         status,
@@ -634,7 +530,7 @@ async fn limits_and_tokens_answer_what_the_document_says() {
     let response = with_token(body).send().await.unwrap();
     let status = response.status();
     conforms(
-        &doc,
+        &schemas,
         sessions,
         &Method::POST,
         status,
@@ -645,7 +541,7 @@ async fn limits_and_tokens_answer_what_the_document_says() {
     let response = with_token(big).send().await.unwrap();
     let status = response.status();
     conforms(
-        &doc,
+        &schemas,
         sessions,
         &Method::POST,
         status,
@@ -660,6 +556,7 @@ fn the_statistics_mirror_matches_the_solver() {
     // `StepStats` has no JSON Schema of its own: the document mirrors it. Real statistics,
     // running and diverged, must fit the mirror exactly (closed-world).
     let doc = pbf_server::openapi::document();
+    let schemas = schemas(&doc);
     let schema = json!({"$ref": "#/components/schemas/StepStats"});
     let running = StepStats::default();
     let diverged = StepStats {
@@ -671,7 +568,7 @@ fn the_statistics_mirror_matches_the_solver() {
     };
     for stats in [running, diverged] {
         let value = serde_json::to_value(&stats).unwrap();
-        check(&doc, &schema, &value, "").unwrap_or_else(|e| {
+        schemas.check(&schema, &value).unwrap_or_else(|e| {
             panic!("serialized StepStats does not fit the document's mirror (src/server/openapi.rs): {e}")
         });
     }
@@ -748,17 +645,19 @@ fn request_params_are_sim_params_plus_a_material() {
     let patch = &doc["paths"]["/api/v1/sessions/{id}/params"]["patch"]["requestBody"];
     assert_eq!(patch["content"]["application/json"]["schema"], reference);
     let params = json!({"material": "honey_20c", "viscosity": 40});
-    assert_eq!(check(&doc, &reference, &params, ""), Ok(()));
+    let validator = self::schemas(&doc);
+    assert_eq!(validator.check(&reference, &params), Ok(()));
     let unknown = json!({"material": "treacle"});
-    assert!(check(&doc, &reference, &unknown, "").is_err());
+    assert!(validator.check(&reference, &unknown).is_err());
 }
 
 #[test]
 fn self_check_the_validator_refuses_misfits() {
     let doc = pbf_server::openapi::document();
+    let schemas = schemas(&doc);
     let error = json!({"$ref": "#/components/schemas/ErrorBody"});
     let fits = json!({"error": {"code": "not_found", "message": "no session \"x\""}});
-    assert_eq!(check(&doc, &error, &fits, ""), Ok(()));
+    assert_eq!(schemas.check(&error, &fits), Ok(()));
     for misfit in [
         json!({"error": {"code": "not_found"}}),
         json!({"error": {"code": "not_found", "message": "m", "extra": 1}}),
@@ -766,13 +665,18 @@ fn self_check_the_validator_refuses_misfits() {
         json!({"error": {"code": "x", "message": "m", "field": null}}),
         json!([]),
     ] {
-        assert!(check(&doc, &error, &misfit, "").is_err(), "{misfit}");
+        assert!(schemas.check(&error, &misfit).is_err(), "{misfit}");
     }
     let step = json!({"$ref": "#/components/schemas/StepSession"});
-    assert!(check(&doc, &step, &json!({"count": 3}), "").is_ok());
-    assert!(check(&doc, &step, &json!({"count": 0}), "").is_err());
-    assert!(check(&doc, &step, &json!({"count": 2.5}), "").is_err());
+    assert!(schemas.check(&step, &json!({"count": 3})).is_ok());
+    assert!(schemas.check(&step, &json!({"count": 0})).is_err());
+    assert!(schemas.check(&step, &json!({"count": 2.5})).is_err());
+    // An integer is written as one: 3.0 is a float the code should not send (JSON Schema
+    // alone would take it for an integer).
+    assert!(schemas.check(&step, &json!({"count": 3.0})).is_err());
     let status = json!({"$ref": "#/components/schemas/WorldStatus"});
-    assert!(check(&doc, &status, &json!({"state": "running"}), "").is_ok());
-    assert!(check(&doc, &status, &json!({"state": "diverged"}), "").is_err());
+    assert!(schemas.check(&status, &json!({"state": "running"})).is_ok());
+    assert!(schemas
+        .check(&status, &json!({"state": "diverged"}))
+        .is_err());
 }

@@ -3,12 +3,10 @@
 
 mod common;
 
-use common::position_bits;
+use common::scenes::{block, closed_box, position_bits, scene};
 use glam::Vec3A;
 use pbf_sim::kernels::Kernels;
-use pbf_sim::{
-    Container, FluidBlock, Limits, Preset, Scene, SimParams, Simd, StepStats, World, WorldStatus,
-};
+use pbf_sim::{Limits, Preset, Scene, SimParams, Simd, StepStats, World, WorldStatus};
 
 const LIMITS: Limits = Limits {
     max_particles: 1_000_000,
@@ -22,36 +20,10 @@ fn water(iterations: u32) -> SimParams {
     }
 }
 
-fn closed_box(max: [f32; 3]) -> Container {
-    Container {
-        min: [0.0; 3],
-        max,
-        open_top: false,
-        friction: 0.0,
-        restitution: 0.0,
-    }
-}
-
-fn block(min: [f32; 3], max: [f32; 3]) -> FluidBlock {
-    FluidBlock {
-        min,
-        max,
-        velocity: [0.0; 3],
-        jitter: 0.0,
-        seed: 0,
-        max_particles: None,
-    }
-}
-
 /// A closed cube of side `side` (m) filled with fluid at rest spacing.
 fn filled_cube(side: f32) -> Scene {
-    Scene {
-        name: "cube".into(),
-        container: closed_box([side, side, side]),
-        blocks: vec![block([0.0; 3], [side, side, side])],
-        emitters: vec![],
-        focus: None,
-    }
+    let cube = [side, side, side];
+    scene("cube", closed_box(cube), vec![block([0.0; 3], cube)])
 }
 
 fn run(world: &mut World, steps: usize) -> StepStats {
@@ -295,13 +267,11 @@ fn settled_column(iterations: u32) -> (World, Vec<f64>) {
     };
     let spacing = params.particle_spacing;
     let (width, depth) = (10.0 * spacing, 30.0 * spacing);
-    let scene = Scene {
-        name: "column".into(),
-        container: closed_box([width, depth * 1.5, width]),
-        blocks: vec![block([0.0; 3], [width, depth, width])],
-        emitters: vec![],
-        focus: None,
-    };
+    let scene = scene(
+        "column",
+        closed_box([width, depth * 1.5, width]),
+        vec![block([0.0; 3], [width, depth, width])],
+    );
     let mut world = World::new(scene, params, &LIMITS).unwrap();
     let mut energies = Vec::new();
     for _ in 0..8 {
@@ -377,13 +347,7 @@ fn a_compressed_block_springs_back_to_rest_spacing() {
     }
     let velocities = vec![Vec3A::ZERO; positions.len()];
     let side = n as f32 * spacing;
-    let scene = Scene {
-        name: "compressed".into(),
-        container: closed_box([side, side, side]),
-        blocks: vec![],
-        emitters: vec![],
-        focus: None,
-    };
+    let scene = scene("compressed", closed_box([side, side, side]), vec![]);
     let extent = |world: &World| {
         let (lo, hi) = world
             .positions()

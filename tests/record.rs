@@ -4,8 +4,7 @@
 //! `tests/mcap_read.py`, installed by `scripts/test.sh`).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
@@ -15,133 +14,15 @@ use pbf_record::{Entry, Recording};
 use pbf_server::{ServerConfig, ServerLimits};
 use reqwest::StatusCode;
 use serde_json::{json, Value};
-use tokio::sync::oneshot;
-use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
 mod common;
 
-/// A fresh directory under the system's temporary one, removed on drop.
-struct TempDir(PathBuf);
+use common::server::{Socket, TestServer};
+use common::Scratch;
 
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        static NEXT: AtomicU32 = AtomicU32::new(0);
-        let dir = std::env::temp_dir().join(format!(
-            "pbf-record-{tag}-{}-{}",
-            std::process::id(),
-            NEXT.fetch_add(1, Ordering::Relaxed)
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-type Socket =
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
-
-struct TestServer {
-    base: String,
-    ws_base: String,
-    stop: Option<oneshot::Sender<()>>,
-    done: tokio::task::JoinHandle<std::io::Result<()>>,
-    http: reqwest::Client,
-}
-
-impl TestServer {
-    async fn start(config: ServerConfig) -> TestServer {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let address = listener.local_addr().unwrap();
-        let (stop, stopped) = oneshot::channel::<()>();
-        let done = tokio::spawn(pbf_server::serve(listener, config, async move {
-            let _ = stopped.await;
-        }));
-        TestServer {
-            base: format!("http://{address}/api/v1"),
-            ws_base: format!("ws://{address}/api/v1"),
-            stop: Some(stop),
-            done,
-            http: reqwest::Client::new(),
-        }
-    }
-
-    async fn in_dir(dir: &Path) -> TestServer {
-        Self::start(ServerConfig {
-            data_dir: dir.to_path_buf(),
-            ..ServerConfig::default()
-        })
-        .await
-    }
-
-    async fn call(
-        &self,
-        method: reqwest::Method,
-        path: &str,
-        body: Option<Value>,
-    ) -> (StatusCode, Value) {
-        let mut request = self.http.request(method, format!("{}{path}", self.base));
-        if let Some(body) = body {
-            request = request.json(&body);
-        }
-        let response = request.send().await.unwrap();
-        let status = response.status();
-        let text = response.text().await.unwrap();
-        (
-            status,
-            serde_json::from_str(&text).unwrap_or(Value::String(text)),
-        )
-    }
-
-    async fn post(&self, path: &str, body: Value) -> (StatusCode, Value) {
-        self.call(reqwest::Method::POST, path, Some(body)).await
-    }
-
-    async fn get(&self, path: &str) -> (StatusCode, Value) {
-        self.call(reqwest::Method::GET, path, None).await
-    }
-
-    async fn connect(&self, id: &str) -> Socket {
-        let mut request = format!("{}/sessions/{id}/stream", self.ws_base)
-            .into_client_request()
-            .unwrap();
-        request
-            .headers_mut()
-            .insert("Sec-WebSocket-Protocol", "pbf.v1".parse().unwrap());
-        tokio_tungstenite::connect_async(request).await.unwrap().0
-    }
-
-    /// Waits until the session's recording has `state`.
-    async fn recording_state(&self, id: &str, state: &str) -> Value {
-        let deadline = Instant::now() + Duration::from_secs(20);
-        loop {
-            let (_, session) = self.get(&format!("/sessions/{id}")).await;
-            if session["recording"]["state"] == state {
-                return session;
-            }
-            assert!(
-                Instant::now() < deadline,
-                "recording never {state}: {session}"
-            );
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
-    }
-
-    async fn stop(mut self) {
-        self.stop.take().unwrap().send(()).unwrap();
-        tokio::time::timeout(Duration::from_secs(10), self.done)
-            .await
-            .expect("the server stops within 10 s")
-            .unwrap()
-            .unwrap();
-    }
-}
+/// How long a stop may take: the server finishes its recordings' files as it stops.
+const STOP_WITHIN: Duration = Duration::from_secs(10);
 
 enum Received {
     Text(Value),
@@ -199,7 +80,7 @@ const STEPS: u64 = 40;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_recording_reads_back_with_both_readers_as_the_stream_sent_it() {
-    let dir = TempDir::new("read");
+    let dir = Scratch::new("record-read");
     let server = TestServer::in_dir(&dir.0).await;
     let (status, session) = server
         .post(
@@ -215,7 +96,7 @@ async fn a_recording_reads_back_with_both_readers_as_the_stream_sent_it() {
     let id = session["id"].as_str().unwrap().to_string();
 
     // What the stream sends, by step, until the session finishes.
-    let mut socket = server.connect(&id).await;
+    let mut socket = server.connect(&id, "").await;
     let mut streamed = BTreeMap::new();
     while let Some(received) = receive(&mut socket, Duration::from_secs(10)).await {
         match received {
@@ -323,12 +204,12 @@ async fn a_recording_reads_back_with_both_readers_as_the_stream_sent_it() {
         }
         assert_eq!(python_frames.len() as u64, STEPS + 1);
     }
-    server.stop().await;
+    server.stop_within(STOP_WITHIN).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_replay_streams_the_recorded_frames_seeks_and_follows_its_speed() {
-    let dir = TempDir::new("replay");
+    let dir = Scratch::new("record-replay");
     let server = TestServer::in_dir(&dir.0).await;
     let steps = 120;
     let (status, session) = server
@@ -363,7 +244,7 @@ async fn a_replay_streams_the_recorded_frames_seeks_and_follows_its_speed() {
         .iter()
         .any(|s| s["id"] == rid.as_str() && s["kind"] == "replay"));
 
-    let mut socket = server.connect(&rid).await;
+    let mut socket = server.connect(&rid, "").await;
     let Some(Received::Text(hello)) = receive(&mut socket, Duration::from_secs(5)).await else {
         panic!("no hello")
     };
@@ -510,7 +391,7 @@ async fn a_replay_streams_the_recorded_frames_seeks_and_follows_its_speed() {
         .call(reqwest::Method::DELETE, &format!("/sessions/{rid}"), None)
         .await;
     assert_eq!(status, StatusCode::NO_CONTENT);
-    server.stop().await;
+    server.stop_within(STOP_WITHIN).await;
 }
 
 fn code(body: &Value) -> (&str, Option<&str>) {
@@ -524,7 +405,7 @@ fn code(body: &Value) -> (&str, Option<&str>) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mistakes_get_404_422_409_and_a_failed_recording_leaves_the_session_running() {
-    let dir = TempDir::new("bad");
+    let dir = Scratch::new("record-bad");
     std::fs::write(dir.0.join("junk.mcap"), b"this is not an MCAP file").unwrap();
     let server = TestServer::start(ServerConfig {
         data_dir: dir.0.clone(),
@@ -696,12 +577,12 @@ async fn mistakes_get_404_422_409_and_a_failed_recording_leaves_the_session_runn
         .call(Method::DELETE, "/recordings/big.mcap", None)
         .await;
     assert_eq!(status, StatusCode::NOT_FOUND);
-    server.stop().await;
+    server.stop_within(STOP_WITHIN).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn shutdown_and_deletion_finish_the_files() {
-    let dir = TempDir::new("finish");
+    let dir = Scratch::new("record-finish");
     let server = TestServer::in_dir(&dir.0).await;
     let mut ids = Vec::new();
     for name in ["deleted", "shutdown"] {
@@ -732,7 +613,7 @@ async fn shutdown_and_deletion_finish_the_files() {
         )
         .await;
     assert_eq!(status, StatusCode::NO_CONTENT);
-    server.stop().await;
+    server.stop_within(STOP_WITHIN).await;
     for name in ["deleted.mcap", "shutdown.mcap"] {
         let opened = Recording::open(&dir.0.join(name)).unwrap();
         assert!(opened.finished(), "{name} is finished");
@@ -748,7 +629,7 @@ async fn shutdown_and_deletion_finish_the_files() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_replay_shows_the_parameters_recorded_where_it_seeks() {
-    let dir = TempDir::new("params");
+    let dir = Scratch::new("record-params");
     let server = TestServer::in_dir(&dir.0).await;
     let (_, session) = server
         .post("/sessions", json!({"scene": "report2018"}))
@@ -812,5 +693,5 @@ async fn a_replay_shows_the_parameters_recorded_where_it_seeks() {
         .await;
     assert_eq!(stepped["step"], start + 31);
     assert_eq!(stepped["params"]["iterations"], 3, "{stepped}");
-    server.stop().await;
+    server.stop_within(STOP_WITHIN).await;
 }

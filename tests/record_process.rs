@@ -2,62 +2,28 @@
 //! into a finished one holding every frame up to the last flush, and a restarted server
 //! recovers it in place by itself.
 
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use pbf_record::Recording;
 use serde_json::{json, Value};
 
-struct Served {
-    child: Child,
-    base: String,
-    /// Kept open: the server prints a last line on SIGTERM.
-    _stdout: BufReader<std::process::ChildStdout>,
-}
+mod common;
 
-fn serve(dir: &Path) -> Served {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pbf-server"))
-        .args(["--bind", "127.0.0.1:0", "--no-demo", "--data-dir"])
-        .arg(dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut stdout = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    stdout.read_line(&mut line).unwrap();
-    let url = line
-        .split("open ")
-        .nth(1)
-        .unwrap_or_else(|| panic!("no URL in {line:?}"))
-        .trim()
-        .to_string();
-    Served {
-        child,
-        base: format!("{url}api/v1"),
-        _stdout: stdout,
-    }
-}
+use common::binary::Binary;
+use common::Scratch;
 
-fn signal(child: &Child, name: &str) {
-    let status = Command::new("kill")
-        .args([&format!("-{name}"), &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(status.success());
+/// The binary serving with `dir` as its data directory.
+fn serve(dir: &Scratch) -> Binary {
+    Binary::start(&["--data-dir", dir.0.to_str().unwrap()])
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_killed_recording_recovers_every_frame_up_to_the_last_flush() {
-    let dir: PathBuf = std::env::temp_dir().join(format!("pbf-record-kill-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = Scratch::new("record-kill");
     let http = reqwest::Client::new();
-    let mut served = serve(&dir);
+    let mut server = serve(&dir);
     let session: Value = http
-        .post(format!("{}/sessions", served.base))
+        .post(server.api("/sessions"))
         .json(&json!({"scene": "report2018", "record": {"name": "killed"}}))
         .send()
         .await
@@ -70,7 +36,7 @@ async fn a_killed_recording_recovers_every_frame_up_to_the_last_flush() {
     // Frames written before the first flush (every 2 s) are on disk after it.
     tokio::time::sleep(Duration::from_millis(1500)).await;
     let before_flush: Value = http
-        .get(format!("{}/sessions/{id}", served.base))
+        .get(server.api(&format!("/sessions/{id}")))
         .send()
         .await
         .unwrap()
@@ -84,8 +50,8 @@ async fn a_killed_recording_recovers_every_frame_up_to_the_last_flush() {
     let written = before_flush["recording"]["frames"].as_u64().unwrap();
     assert!(written > 20, "{before_flush}");
     tokio::time::sleep(Duration::from_millis(1500)).await;
-    signal(&served.child, "KILL");
-    served.child.wait().unwrap();
+    server.signal("KILL");
+    server.child.wait().unwrap();
 
     let killed = dir.join("killed.mcap");
     let opened = Recording::open(&killed).unwrap();
@@ -93,7 +59,7 @@ async fn a_killed_recording_recovers_every_frame_up_to_the_last_flush() {
     let broken = dir.join("copy-of-killed.bin");
     std::fs::copy(&killed, &broken).unwrap();
     let fixed = dir.join("fixed.mcap");
-    let output = Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+    let output = Binary::command()
         .arg("recover")
         .arg(&broken)
         .arg(&fixed)
@@ -122,7 +88,7 @@ async fn a_killed_recording_recovers_every_frame_up_to_the_last_flush() {
         "no frame missing"
     );
     // Recovering again refuses to overwrite.
-    let again = Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+    let again = Binary::command()
         .arg("recover")
         .arg(&broken)
         .arg(&fixed)
@@ -136,9 +102,9 @@ async fn a_killed_recording_recovers_every_frame_up_to_the_last_flush() {
     );
 
     // A restarted server finishes it in place and lists it.
-    let mut served = serve(&dir);
+    let mut server = serve(&dir);
     let list: Value = http
-        .get(format!("{}/recordings", served.base))
+        .get(server.api("/recordings"))
         .send()
         .await
         .unwrap()
@@ -153,19 +119,16 @@ async fn a_killed_recording_recovers_every_frame_up_to_the_last_flush() {
         .unwrap_or_else(|| panic!("{list}"));
     assert_eq!(entry["finished"], true, "{entry}");
     assert_eq!(entry["frames"], recovered.frames);
-    signal(&served.child, "TERM");
-    assert!(served.child.wait().unwrap().success());
-    let _ = std::fs::remove_dir_all(&dir);
+    server.signal("TERM");
+    assert!(server.child.wait().unwrap().success());
 }
 
 #[test]
 fn run_records_a_headless_run_and_never_overwrites() {
-    let dir: PathBuf = std::env::temp_dir().join(format!("pbf-record-run-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = Scratch::new("record-run");
     let path = dir.join("run.mcap");
     let run = || {
-        Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+        Binary::command()
             .args([
                 "run",
                 "--scene",
@@ -205,7 +168,7 @@ fn run_records_a_headless_run_and_never_overwrites() {
     assert_eq!(std::fs::metadata(&path).unwrap().len(), size, "untouched");
     let junk = dir.join("junk.mcap");
     std::fs::write(&junk, b"nope").unwrap();
-    let refused = Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+    let refused = Binary::command()
         .arg("recover")
         .arg(&junk)
         .arg(dir.join("out.mcap"))
@@ -217,5 +180,4 @@ fn run_records_a_headless_run_and_never_overwrites() {
         stderr.contains("not a pbf-server MCAP recording") && stderr.lines().count() == 1,
         "{stderr}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -14,7 +14,8 @@ use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
 mod common;
-use common::{Binary, Scratch};
+use common::binary::Binary;
+use common::Scratch;
 
 fn client() -> reqwest::Client {
     reqwest::Client::builder()
@@ -417,7 +418,7 @@ async fn viewers_that_never_read_are_dropped_and_free_their_places() {
 async fn concurrent_replays_stop_at_the_limit() {
     let dir = Scratch::new("reliability-replays");
     let recording = dir.join("r.mcap");
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+    let status = Binary::command()
         .args(["run", "--scene", "report2018", "--steps", "10", "--record"])
         .arg(&recording)
         .output()
@@ -502,7 +503,7 @@ async fn slow_headers_are_cut_off_and_connections_are_capped() {
 async fn with_a_token_recordings_and_metrics_need_it_too() {
     let dir = Scratch::new("reliability-token");
     let recording = dir.join("r.mcap");
-    let output = std::process::Command::new(env!("CARGO_BIN_EXE_pbf-server"))
+    let output = Binary::command()
         .args(["run", "--scene", "report2018", "--steps", "2", "--record"])
         .arg(&recording)
         .output()

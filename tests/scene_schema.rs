@@ -4,10 +4,11 @@
 //! are the ones `validate` enforces, and the example scene `proto/examples/pour.json` loads and
 //! pours.
 //!
-//! The schema walker below understands the keywords the two schemas use (`$ref` into `$defs`,
-//! `type`, `properties`, `required`, `additionalProperties`, `items`, `minItems`, `maxItems`,
-//! `minimum`, `maximum`, `exclusiveMinimum`, `exclusiveMaximum`, `not`/`const`, `default`); it
-//! is not a general validator, which would cost a dependency.
+//! Documents are validated by the tests' one JSON Schema validator (tests/common/schema.rs,
+//! the `jsonschema` crate), with numbers compared in f32 as serde reads them. The schema walker
+//! below reads the schemas' structure (`$ref` into `$defs`, `properties`, `required`, `items`,
+//! `default`) for the checks a validator does not make, and lints what serde needs of a
+//! schema: closed objects (`additionalProperties: false`), declared properties and `items`.
 
 use std::collections::BTreeSet;
 use std::path::PathBuf;
@@ -15,6 +16,10 @@ use std::path::PathBuf;
 use pbf_proto::overrides::{self, OverrideError};
 use pbf_sim::{Limits, Preset, Scene, SimError, SimParams, World, WorldStatus};
 use serde_json::{json, Map, Value};
+
+mod common;
+
+use common::schema::{Numbers, SchemaDocument};
 
 const DRAFT_2020_12: &str = "https://json-schema.org/draft/2020-12/schema";
 
@@ -34,6 +39,8 @@ fn read_json(file: &str) -> Value {
 /// A loaded schema document.
 struct Schema {
     root: Value,
+    /// The validator over `root`.
+    validator: SchemaDocument,
 }
 
 impl Schema {
@@ -44,7 +51,14 @@ impl Schema {
             Some(DRAFT_2020_12),
             "{file} must declare draft 2020-12"
         );
-        Self { root }
+        Self::new(root)
+    }
+
+    /// `root` ready to check against.
+    fn new(root: Value) -> Self {
+        // serde reads the numbers into f32 fields, and the values come from `to_value`.
+        let validator = SchemaDocument::new(&root, Numbers::AsF32);
+        Self { root, validator }
     }
 
     /// The node a `$ref` (`#/...`, a JSON pointer into this document) points at.
@@ -77,105 +91,71 @@ impl Schema {
             .unwrap_or_default()
     }
 
-    /// Checks `value` against `node`, collecting problems with their paths.
-    fn check(&self, node: &Value, value: &Value, path: &str, problems: &mut Vec<String>) {
-        if let Some(types) = self.keyword(node, "type") {
-            let names: Vec<&str> = match types {
-                Value::String(s) => vec![s.as_str()],
-                Value::Array(a) => a.iter().filter_map(Value::as_str).collect(),
-                other => panic!("{path}: bad type keyword {other}"),
-            };
-            if !names.iter().any(|t| has_type(value, t)) {
-                problems.push(format!("{path}: {value} is not of type {names:?}"));
-            }
-        }
-        if let Some(Value::Object(not)) = self.keyword(node, "not") {
-            if let Some(c) = not.get("const") {
-                if same(c, value) {
-                    problems.push(format!("{path}: {value} is the forbidden value"));
-                }
-            }
-        }
-        match value {
-            Value::Number(_) => self.check_bounds(node, value, path, problems),
-            Value::Object(fields) => {
-                let Some(properties) = self.properties(node) else {
-                    problems.push(format!("{path}: an object where the schema declares none"));
-                    return;
-                };
-                if self.keyword(node, "additionalProperties") != Some(&Value::Bool(false)) {
-                    problems.push(format!(
-                        "{path}: serde denies unknown fields, so additionalProperties must be false"
-                    ));
-                }
-                for (key, v) in fields {
-                    let at = join(path, key);
-                    match properties.get(key) {
-                        Some(sub) => self.check(sub, v, &at, problems),
-                        None => problems.push(format!("{at}: not declared in the schema")),
-                    }
-                }
-                for key in self.required(node) {
-                    if !properties.contains_key(key) {
-                        problems.push(format!("{path}: required {key:?} is not a property"));
-                    }
-                    if !fields.contains_key(key) {
-                        problems.push(format!("{}: required but absent", join(path, key)));
-                    }
-                }
-            }
-            Value::Array(items) => {
-                let count = items.len() as u64;
-                if let Some(min) = self.keyword(node, "minItems").and_then(Value::as_u64) {
-                    if count < min {
-                        problems.push(format!("{path}: {count} items, fewer than {min}"));
-                    }
-                }
-                if let Some(max) = self.keyword(node, "maxItems").and_then(Value::as_u64) {
-                    if count > max {
-                        problems.push(format!("{path}: {count} items, more than {max}"));
-                    }
-                }
-                match self.keyword(node, "items") {
-                    Some(item) => {
-                        for (i, v) in items.iter().enumerate() {
-                            self.check(item, v, &format!("{path}[{i}]"), problems);
-                        }
-                    }
-                    None => problems.push(format!("{path}: an array without `items`")),
-                }
-            }
-            _ => {}
-        }
+    /// Checks `value` against the whole schema, collecting problems with their paths: the
+    /// schema's own (see [`Schema::lint`]) and every misfit of `value`.
+    fn check(&self, value: &Value, problems: &mut Vec<String>) {
+        self.lint(&self.root, "", problems);
+        problems.extend(self.validator.problems(&self.root, value));
     }
 
-    /// Numeric bounds, compared in f32 (what serde reads the numbers into).
-    fn check_bounds(&self, node: &Value, value: &Value, path: &str, problems: &mut Vec<String>) {
-        let v = value.as_f64().expect("a number") as f32;
-        let bound = |key: &str| {
-            self.keyword(node, key)
-                .and_then(Value::as_f64)
-                .map(|b| b as f32)
+    /// What serde needs of the schema under `node` (at `path`) and a validator does not check:
+    /// every object closed (serde denies unknown fields) with its properties declared, each
+    /// required one among them, every property and item typed (or a `$ref`), every array with
+    /// its `items`.
+    fn lint(&self, node: &Value, path: &str, problems: &mut Vec<String>) {
+        let Value::Object(map) = node else {
+            return;
         };
-        if let Some(min) = bound("minimum") {
-            if v < min {
-                problems.push(format!("{path}: {v} below minimum {min}"));
+        let declares = |name: &str| match map.get("type") {
+            Some(Value::String(t)) => t == name,
+            Some(Value::Array(ts)) => ts.iter().any(|t| t == name),
+            _ => false,
+        };
+        let properties = map.get("properties").and_then(Value::as_object);
+        if properties.is_some() && map.get("additionalProperties") != Some(&Value::Bool(false)) {
+            problems.push(format!(
+                "{path}: serde denies unknown fields, so additionalProperties must be false"
+            ));
+        }
+        if declares("object") && properties.is_none() {
+            problems.push(format!("{path}: an object where the schema declares none"));
+        }
+        if declares("array") && map.get("items").is_none() {
+            problems.push(format!("{path}: an array without `items`"));
+        }
+        for key in map
+            .get("required")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+        {
+            let key = key.as_str().unwrap_or_default();
+            if !properties.is_some_and(|p| p.contains_key(key)) {
+                problems.push(format!("{path}: required {key:?} is not a property"));
             }
         }
-        if let Some(max) = bound("maximum") {
-            if v > max {
-                problems.push(format!("{path}: {v} above maximum {max}"));
+        let mut parts: Vec<(String, &Value)> = Vec::new();
+        for (key, sub) in properties.into_iter().flatten() {
+            parts.push((join(path, key), sub));
+        }
+        if let Some(item) = map.get("items") {
+            parts.push((format!("{path}[]"), item));
+        }
+        for (at, sub) in &parts {
+            if sub.get("type").is_none() && sub.get("$ref").is_none() {
+                problems.push(format!("{at}: neither a type nor a $ref"));
             }
         }
-        if let Some(min) = bound("exclusiveMinimum") {
-            if v <= min {
-                problems.push(format!("{path}: {v} not above exclusiveMinimum {min}"));
-            }
+        for (key, sub) in map
+            .get("$defs")
+            .and_then(Value::as_object)
+            .into_iter()
+            .flatten()
+        {
+            self.lint(sub, &format!("$defs/{key}"), problems);
         }
-        if let Some(max) = bound("exclusiveMaximum") {
-            if v >= max {
-                problems.push(format!("{path}: {v} not below exclusiveMaximum {max}"));
-            }
+        for (at, sub) in parts {
+            self.lint(sub, &at, problems);
         }
     }
 
@@ -247,19 +227,6 @@ fn join(path: &str, key: &str) -> String {
         key.to_string()
     } else {
         format!("{path}.{key}")
-    }
-}
-
-fn has_type(value: &Value, name: &str) -> bool {
-    match name {
-        "object" => value.is_object(),
-        "array" => value.is_array(),
-        "string" => value.is_string(),
-        "boolean" => value.is_boolean(),
-        "null" => value.is_null(),
-        "number" => value.is_number(),
-        "integer" => value.is_u64() || value.is_i64(),
-        other => panic!("unknown type {other}"),
     }
 }
 
@@ -400,7 +367,7 @@ fn presets_match_the_scene_schema() {
     let schema = Schema::load("scene.schema.json");
     for (preset, value) in preset_scenes() {
         let mut problems = Vec::new();
-        schema.check(&schema.root, &value, "", &mut problems);
+        schema.check(&value, &mut problems);
         assert_no_problems(preset.name(), &problems);
     }
 }
@@ -409,18 +376,70 @@ fn presets_match_the_scene_schema() {
 fn pour_example_matches_the_scene_schema() {
     let schema = Schema::load("scene.schema.json");
     let mut problems = Vec::new();
-    schema.check(&schema.root, &pour_example(), "", &mut problems);
+    schema.check(&pour_example(), &mut problems);
     assert_no_problems("proto/examples/pour.json", &problems);
     // And as serde writes it back.
     let scene: Scene = serde_json::from_value(pour_example()).unwrap();
     let mut problems = Vec::new();
-    schema.check(
-        &schema.root,
-        &serde_json::to_value(&scene).unwrap(),
-        "",
-        &mut problems,
-    );
+    schema.check(&serde_json::to_value(&scene).unwrap(), &mut problems);
     assert_no_problems("pour.json re-serialised", &problems);
+}
+
+/// The validator refuses what the scene schema forbids, and the lint what serde needs of it.
+#[test]
+fn self_check_the_validator_refuses_misfits() {
+    let schema = Schema::load("scene.schema.json");
+    let problems = |schema: &Schema, doc: &Value| {
+        let mut problems = Vec::new();
+        schema.check(doc, &mut problems);
+        problems
+    };
+    assert_no_problems(
+        "proto/examples/pour.json",
+        &problems(&schema, &pour_example()),
+    );
+    let misfits: [(&str, Value); 9] = [
+        ("/bogus", json!(1)),
+        ("/blocks/0/bogus", json!(1)),
+        ("/container/friction", json!(1.5)),
+        ("/blocks/0/jitter", json!(-0.1)),
+        ("/container/open_top", json!("yes")),
+        ("/container/min", json!([0.0, 0.0])),
+        ("/emitters/0/speed", json!(0.0)),
+        // An integer written as a float.
+        ("/emitters/0/max_particles", json!(400.0)),
+        // Just past the bound in f32 too.
+        ("/container/friction", json!(1.0000002)),
+    ];
+    for (pointer, value) in misfits {
+        let mut doc = pour_example();
+        let (parent, key) = pointer.rsplit_once('/').unwrap();
+        doc.pointer_mut(parent).unwrap()[key] = value.clone();
+        assert!(
+            !problems(&schema, &doc).is_empty(),
+            "{pointer} = {value} was accepted"
+        );
+    }
+    let mut doc = pour_example();
+    doc.as_object_mut().unwrap().remove("container");
+    assert!(!problems(&schema, &doc).is_empty(), "no container accepted");
+    // Compared in f32: a hair below the minimum 0.001 in f64 is 0.001 as serde reads it.
+    let mut doc = pour_example();
+    doc["emitters"][0]["speed"] = json!(0.000_999_999_99);
+    assert_no_problems("speed at its minimum in f32", &problems(&schema, &doc));
+    // A schema that leaves an object open is refused, whatever the document.
+    let mut open = schema.root.clone();
+    open["$defs"]["Container"]
+        .as_object_mut()
+        .unwrap()
+        .remove("additionalProperties");
+    let open = Schema::new(open);
+    assert!(
+        problems(&open, &pour_example())
+            .iter()
+            .any(|p| p.contains("additionalProperties must be false")),
+        "an open Container passed the lint"
+    );
 }
 
 /// The schema declares exactly what serde writes: every property appears in some serialised
@@ -520,7 +539,7 @@ fn scene_schema_defaults_match_serde() {
         let scene: Scene = serde_json::from_value(input.clone()).unwrap();
         let output = serde_json::to_value(&scene).unwrap();
         let mut problems = Vec::new();
-        schema.check(&schema.root, &input, "", &mut problems);
+        schema.check(&input, &mut problems);
         schema.check_defaults(&schema.root, &input, &output, "", &mut problems);
         assert_no_problems("a minimal scene", &problems);
         scene.validate(&SimParams::default()).unwrap();
@@ -547,7 +566,7 @@ fn default_params_match_the_params_schema() {
     let schema = Schema::load("params.schema.json");
     let value = serde_json::to_value(SimParams::default()).unwrap();
     let mut problems = Vec::new();
-    schema.check(&schema.root, &value, "", &mut problems);
+    schema.check(&value, &mut problems);
     // Every declared property is one serde writes, and has serde's default.
     let properties = schema.properties(&schema.root).unwrap();
     for (key, sub) in properties {
@@ -775,7 +794,7 @@ fn preset_params_match_the_params_schema() {
     for preset in Preset::ALL {
         let value = serde_json::to_value(preset.params()).unwrap();
         let mut problems = Vec::new();
-        schema.check(&schema.root, &value, "", &mut problems);
+        schema.check(&value, &mut problems);
         assert_no_problems(preset.name(), &problems);
     }
 }

@@ -2,34 +2,26 @@
 //! (honey_drop running, honey_pour paused at step 0), prints the URL, and on SIGTERM closes its
 //! viewers and exits 0 within 5 s.
 
-use std::io::{BufRead, BufReader, Read};
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
+mod common;
+
+use common::binary::Binary;
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_binary_serves_the_demo_and_exits_zero_on_sigterm() {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pbf-server"))
-        .args(["--bind", "127.0.0.1:0"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut stdout = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    stdout.read_line(&mut line).unwrap();
-    let url = line
-        .split("open ")
-        .nth(1)
-        .unwrap_or_else(|| panic!("no URL in {line:?}"))
-        .trim()
-        .to_string();
-    assert!(url.starts_with("http://127.0.0.1:"), "{url}");
+    let mut server = Binary::start_with_demo(&[]);
+    assert!(
+        server.origin.starts_with("http://127.0.0.1:"),
+        "{}",
+        server.origin
+    );
 
-    let sessions: serde_json::Value = reqwest::get(format!("{url}api/v1/sessions"))
+    let sessions: serde_json::Value = reqwest::get(server.api("/sessions"))
         .await
         .unwrap()
         .json()
@@ -48,7 +40,8 @@ async fn the_binary_serves_the_demo_and_exits_zero_on_sigterm() {
     }
     let id = sessions[0]["id"].as_str().unwrap();
 
-    let mut request = format!("{}api/v1/sessions/{id}/stream", url.replace("http", "ws"))
+    let mut request = server
+        .ws(&format!("/sessions/{id}/stream"))
         .into_client_request()
         .unwrap();
     request
@@ -65,11 +58,7 @@ async fn the_binary_serves_the_demo_and_exits_zero_on_sigterm() {
     }
 
     let started = Instant::now();
-    let status = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(status.success());
+    server.signal("TERM");
     let mut closed = false;
     while let Ok(Some(message)) = tokio::time::timeout(Duration::from_secs(5), socket.next()).await
     {
@@ -85,20 +74,10 @@ async fn the_binary_serves_the_demo_and_exits_zero_on_sigterm() {
         }
     }
     assert!(closed, "the viewer gets a close frame");
-    let exit = loop {
-        if let Some(exit) = child.try_wait().unwrap() {
-            break exit;
-        }
-        assert!(
-            started.elapsed() < Duration::from_secs(5),
-            "still running 5 s after SIGTERM"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let exit = server.exit_after_term(started, Duration::from_secs(5));
     assert!(exit.success(), "exit status {exit}");
     // After the URL: the log (one line per demo session), then "stopped" last.
-    let mut rest = String::new();
-    stdout.read_to_string(&mut rest).unwrap();
+    let rest = server.rest_of_stdout();
     assert!(
         rest.contains("demo session s2 (honey_pour): paused"),
         "{rest:?}"

@@ -6,12 +6,14 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use glam::Vec3A;
-use pbf_sim::{Container, FluidBlock, Limits, Material, Preset, Scene, SimParams, World};
+use pbf_sim::{Limits, Material, Preset, SimParams, World};
 use pbf_surface::formats::{write_mesh, write_particles};
 use pbf_surface::{reconstruct, Mesh, MeshFormat, ParticleFormat, SurfaceParams};
 use pbf_validate::bench;
 
 mod common;
+
+use common::scenes;
 
 /// A 0.5 x 0.3 x 0.5 m block of honey (spacing 0.05 m, h 0.1 m: 1,200 particles) left for
 /// 1 s on the floor of a 1 m box: it settles and slumps a little.
@@ -21,26 +23,11 @@ fn settled_block() -> (Vec<Vec3A>, SimParams) {
         substeps: 2,
         ..Material::Honey20C.apply(&Preset::DamBreak.params())
     };
-    let scene = Scene {
-        name: "block".into(),
-        container: Container {
-            min: [0.0; 3],
-            max: [1.0; 3],
-            open_top: true,
-            friction: 0.0,
-            restitution: 0.0,
-        },
-        blocks: vec![FluidBlock {
-            min: [0.25, 0.0, 0.25],
-            max: [0.75, 0.3, 0.75],
-            velocity: [0.0; 3],
-            jitter: 0.0,
-            seed: 0,
-            max_particles: None,
-        }],
-        emitters: vec![],
-        focus: None,
-    };
+    let scene = scenes::scene(
+        "block",
+        scenes::open_box([1.0; 3]),
+        vec![scenes::block([0.25, 0.0, 0.25], [0.75, 0.3, 0.75])],
+    );
     let limits = Limits {
         max_particles: 100_000,
     };

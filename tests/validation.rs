@@ -8,6 +8,10 @@ use pbf_proto::overrides::{self, OverrideError};
 use pbf_sim::{Container, Emitter, FluidBlock, Limits, Preset, Scene, SimError, SimParams, World};
 use serde_json::json;
 
+mod common;
+
+use common::scenes;
+
 // ---------------------------------------------------------------------------------------------
 // Helpers
 // ---------------------------------------------------------------------------------------------
@@ -60,25 +64,12 @@ fn assert_valid(params: &SimParams) {
 
 /// A 2 m closed-sided, open-topped box at the origin.
 fn container() -> Container {
-    Container {
-        min: [0.0; 3],
-        max: [2.0, 2.0, 2.0],
-        open_top: true,
-        friction: 0.0,
-        restitution: 0.0,
-    }
+    scenes::open_box([2.0, 2.0, 2.0])
 }
 
 /// A 1 m block in the corner: 10 x 10 x 10 = 1000 particles at the default spacing 0.1.
 fn block() -> FluidBlock {
-    FluidBlock {
-        min: [0.0; 3],
-        max: [1.0, 1.0, 1.0],
-        velocity: [0.0; 3],
-        jitter: 0.0,
-        seed: 0,
-        max_particles: None,
-    }
+    scenes::block([0.0; 3], [1.0, 1.0, 1.0])
 }
 
 /// A nozzle pointing down at 1.5 m; 5 particles a disc at the default spacing.
@@ -95,13 +86,11 @@ fn emitter() -> Emitter {
     }
 }
 
+/// A scene named "test": `blocks` and `emitters` in [`container`].
 fn scene(blocks: Vec<FluidBlock>, emitters: Vec<Emitter>) -> Scene {
     Scene {
-        name: "test".into(),
-        container: container(),
-        blocks,
         emitters,
-        focus: None,
+        ..scenes::scene("test", container(), blocks)
     }
 }
 

@@ -4,11 +4,9 @@
 
 mod common;
 
-use common::position_bits;
+use common::scenes::{self, position_bits};
 use glam::Vec3A;
-use pbf_sim::{
-    Container, Limits, Material, Preset, Scene, SimParams, StepStats, World, WorldStatus,
-};
+use pbf_sim::{Limits, Material, Preset, SimParams, StepStats, World, WorldStatus};
 use pbf_validate::huppert::{self, HuppertConfig};
 
 const LIMITS: Limits = Limits {
@@ -110,19 +108,7 @@ fn viscosity_conserves_momentum_and_dissipates_energy() {
             }
         }
     }
-    let scene = Scene {
-        name: "blob".into(),
-        container: Container {
-            min: [0.0; 3],
-            max: [3.0; 3],
-            open_top: false,
-            friction: 0.0,
-            restitution: 0.0,
-        },
-        blocks: vec![],
-        emitters: vec![],
-        focus: None,
-    };
+    let scene = scenes::scene("blob", scenes::closed_box([3.0; 3]), vec![]);
     let momentum = |v: &[Vec3A]| v.iter().fold(Vec3A::ZERO, |a, &b| a + b);
     let before = momentum(&velocities);
     let mut world = World::with_particles(scene, params, positions, velocities, &LIMITS).unwrap();

@@ -1,6 +1,16 @@
-//! Helpers shared by the integration tests (each test file that needs them says `mod common;`).
+//! Helpers shared by the integration tests (each test file that needs them says `mod common;`):
+//! the in-process server ([`server`]), the real binary ([`binary`]), scene builders
+//! ([`scenes`]), the JSON Schema validator ([`schema`]), scratch directories and the Python of
+//! the independent readers (here).
 
-#![allow(dead_code)] // Each test binary uses its own share of these.
+// Each test binary compiles all of tests/common and uses its own share of it: the rest would
+// be dead code there, and `clippy --all-targets -D warnings` would fail on it.
+#![allow(dead_code)]
+
+pub mod binary;
+pub mod scenes;
+pub mod schema;
+pub mod server;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -72,110 +82,4 @@ impl Drop for Scratch {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
     }
-}
-
-/// The real `pbf-server` binary, serving on 127.0.0.1 port 0 with `args` (and `--no-demo`
-/// unless `demo`), killed when dropped.
-pub struct Binary {
-    /// The process.
-    pub child: std::process::Child,
-    /// `http://127.0.0.1:PORT`, no trailing slash.
-    pub origin: String,
-    /// `127.0.0.1:PORT`.
-    pub address: String,
-    /// The rest of its standard output, kept open so that its last words do not meet a
-    /// closed pipe.
-    _stdout: std::io::BufReader<std::process::ChildStdout>,
-}
-
-impl Binary {
-    /// Starts it and waits for the URL it prints.
-    pub fn start(args: &[&str]) -> Binary {
-        Self::spawn(
-            std::process::Command::new(env!("CARGO_BIN_EXE_pbf-server")),
-            args,
-        )
-    }
-
-    /// As [`Binary::start`], with every file it writes limited to `bytes` (a full disk, as
-    /// far as the server can tell: writes past it fail with EFBIG). Through bash's `ulimit
-    /// -f` (in 512-byte blocks), with SIGXFSZ ignored so that the write fails instead of the
-    /// process being killed.
-    pub fn start_with_file_limit(args: &[&str], blocks: u64) -> Binary {
-        let mut command = std::process::Command::new("bash");
-        command.args([
-            "-c",
-            &format!("trap '' XFSZ; ulimit -f {blocks}; exec \"$0\" \"$@\""),
-            env!("CARGO_BIN_EXE_pbf-server"),
-        ]);
-        Self::spawn(command, args)
-    }
-
-    fn spawn(mut command: std::process::Command, args: &[&str]) -> Binary {
-        use std::io::BufRead;
-        let mut child = command
-            .args(["--bind", "127.0.0.1:0", "--no-demo"])
-            .args(args)
-            .env("RUST_LOG", "warn")
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::inherit())
-            .spawn()
-            .expect("the pbf-server binary starts");
-        let mut stdout = std::io::BufReader::new(child.stdout.take().unwrap());
-        let mut line = String::new();
-        stdout.read_line(&mut line).unwrap();
-        let url = line
-            .split("open ")
-            .nth(1)
-            .unwrap_or_else(|| panic!("no URL in {line:?}"))
-            .trim()
-            .trim_end_matches('/')
-            .to_string();
-        let address = url.trim_start_matches("http://").to_string();
-        Binary {
-            child,
-            origin: url,
-            address,
-            _stdout: stdout,
-        }
-    }
-
-    /// `origin` + `/api/v1` + `path`.
-    pub fn api(&self, path: &str) -> String {
-        format!("{}/api/v1{path}", self.origin)
-    }
-
-    /// Sends SIGTERM and waits for the exit, at most `within`; the exit status.
-    pub fn terminate(&mut self, within: std::time::Duration) -> std::process::ExitStatus {
-        let started = std::time::Instant::now();
-        let _ = std::process::Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status();
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                return status;
-            }
-            assert!(
-                started.elapsed() < within,
-                "still running {within:?} after SIGTERM"
-            );
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        }
-    }
-}
-
-impl Drop for Binary {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-/// A world's positions as bits, in the world's order: for bitwise comparisons.
-pub fn position_bits(world: &pbf_sim::World) -> Vec<[u32; 3]> {
-    world
-        .positions()
-        .iter()
-        .map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
-        .collect()
 }
