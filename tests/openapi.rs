@@ -569,7 +569,7 @@ fn the_statistics_mirror_matches_the_solver() {
     for stats in [running, diverged] {
         let value = serde_json::to_value(&stats).unwrap();
         schemas.check(&schema, &value).unwrap_or_else(|e| {
-            panic!("serialized StepStats does not fit the document's mirror (src/server/openapi.rs): {e}")
+            panic!("serialized StepStats does not fit the document's mirror (src/server/schemas.rs): {e}")
         });
     }
     // And the mirror names no field the solver does not send.
@@ -590,7 +590,7 @@ fn bounds_in_the_document_are_the_code_s() {
     let count = &doc["components"]["schemas"]["StepSession"]["properties"]["count"];
     assert_eq!(
         count["maximum"].as_u64(),
-        Some(pbf_server::routes::MAX_STEP_COUNT)
+        Some(pbf_server::sessions::MAX_STEP_COUNT)
     );
     let encoding = operations(&doc)[&(
         "/api/v1/sessions/{id}/stream".to_string(),

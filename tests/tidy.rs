@@ -205,7 +205,10 @@ impl<'ast> Visit<'ast> for Names {
 /// Every use of any of `forbidden` in the `.rs` files under `dir`, as `file:line: uses NAME`.
 fn violations(dir: &str, forbidden: &[&str]) -> Vec<String> {
     let sources = files(&root().join(dir), &[".rs"]);
-    assert!(!sources.is_empty(), "{dir} has no .rs files: tidy would check nothing");
+    assert!(
+        !sources.is_empty(),
+        "{dir} has no .rs files: tidy would check nothing"
+    );
     let mut found = Vec::new();
     for path in sources {
         let names = Names::of(&fs::read_to_string(&path).unwrap());
@@ -271,11 +274,25 @@ fn manifests_list_only_allowed_dependencies() {
         ),
         (
             "crates/pbf-surface",
-            &["pbf-sim", "glam", "rayon", "serde", "thiserror", "splashsurf_lib"],
+            &[
+                "pbf-sim",
+                "glam",
+                "rayon",
+                "serde",
+                "thiserror",
+                "splashsurf_lib",
+            ],
         ),
         (
             "crates/pbf-validate",
-            &["pbf-sim", "pbf-surface", "glam", "rayon", "serde", "thiserror"],
+            &[
+                "pbf-sim",
+                "pbf-surface",
+                "glam",
+                "rayon",
+                "serde",
+                "thiserror",
+            ],
         ),
     ];
     let crates: Vec<String> = fs::read_dir(root().join("crates"))
@@ -400,7 +417,18 @@ fn no_file_points_outside_the_repository() {
     let mut found = Vec::new();
     for path in files(
         &root(),
-        &[".rs", ".md", ".toml", ".mjs", ".js", ".py", ".sh", ".json", ".html", "Dockerfile"],
+        &[
+            ".rs",
+            ".md",
+            ".toml",
+            ".mjs",
+            ".js",
+            ".py",
+            ".sh",
+            ".json",
+            ".html",
+            "Dockerfile",
+        ],
     ) {
         let Ok(text) = fs::read_to_string(&path) else {
             continue;

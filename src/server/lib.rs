@@ -54,10 +54,6 @@ pub mod stream;
 pub mod surface;
 pub mod web;
 
-/// The session handlers under their former module name, for callers that name
-/// `routes::MAX_STEP_COUNT` (`tests/openapi.rs`).
-pub use sessions as routes;
-
 use std::future::Future;
 use std::sync::Arc;
 

@@ -40,8 +40,8 @@ use super::checkpoint::Interrupted;
 use super::context::Context;
 use super::dispatch::{for_each_chunk, ChunkKernel};
 use super::lanes::{velocity_offsets, Lane, LaneKernels};
-use super::neighbours::{ChunkNeighbours, NeighbourLists, CHUNK};
 use super::laplacian::{LAPLACIAN_EPSILON, LAPLACIAN_FACTOR};
+use super::neighbours::{ChunkNeighbours, NeighbourLists, CHUNK};
 
 /// Below this speed (m/s) a velocity field counts as at rest: the relative tolerance is taken
 /// against at least this much per particle, so a fluid at rest does not chase round-off.

@@ -5,8 +5,8 @@
 use glam::Vec3A;
 
 use super::kernels::Kernels;
-use super::scene::Container;
 use super::laplacian::lattice_correction;
+use super::scene::Container;
 use super::wall_shear::{no_slip_offset, wall_shear};
 
 /// One wall: the plane `coordinate[axis] = position`, with the fluid on the side of `inward`.
