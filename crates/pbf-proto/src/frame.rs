@@ -12,7 +12,7 @@
 //!
 //! ```
 //! use glam::Vec3A;
-//! use pbf_server::proto::frame::{decode, encode, Encoding};
+//! use pbf_proto::frame::{decode, encode, Encoding};
 //!
 //! let positions = [Vec3A::new(0.0, 0.0, 0.0), Vec3A::new(1.0, 2.0, 3.0)];
 //! let bytes = encode(7, 0.112, &positions, Some(&[0.5, 2.0]), Encoding::Q16);

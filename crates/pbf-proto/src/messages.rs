@@ -5,7 +5,7 @@
 //! types it does not know; new ones may be added within `pbf.v1`.
 //!
 //! ```
-//! use pbf_server::proto::messages::Message;
+//! use pbf_proto::messages::Message;
 //!
 //! let message = Message::State { state: "paused".into(), reason: None };
 //! let json = serde_json::to_string(&message).unwrap();

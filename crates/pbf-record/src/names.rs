@@ -17,7 +17,7 @@ pub const MAX_STEM_LEN: usize = 100;
 /// The file name for `name`: validated, with `.mcap` added when it lacks it.
 ///
 /// ```
-/// use pbf_server::record::names::file_name;
+/// use pbf_record::names::file_name;
 ///
 /// assert_eq!(file_name("honey-1").unwrap(), "honey-1.mcap");
 /// assert_eq!(file_name("run.2.mcap").unwrap(), "run.2.mcap");
@@ -89,7 +89,7 @@ pub fn generated(session: &str, now: SystemTime, taken: impl Fn(&str) -> bool) -
 ///
 /// ```
 /// use std::time::{Duration, UNIX_EPOCH};
-/// use pbf_server::record::names::utc_stamp;
+/// use pbf_record::names::utc_stamp;
 ///
 /// assert_eq!(utc_stamp(UNIX_EPOCH + Duration::from_secs(86_400 + 61)), "1970-01-02T00:01:01Z");
 /// ```

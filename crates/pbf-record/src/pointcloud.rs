@@ -13,7 +13,7 @@
 //!
 //! ```
 //! use glam::Vec3A;
-//! use pbf_server::record::pointcloud::{decode, encode};
+//! use pbf_record::pointcloud::{decode, encode};
 //!
 //! let mut bytes = Vec::new();
 //! encode(&mut bytes, 1_500_000_000, &[Vec3A::new(1.0, 2.0, 3.0)], Some(&[0.5]));
