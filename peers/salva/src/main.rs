@@ -10,7 +10,7 @@
 use std::time::Instant;
 
 use nalgebra::Vector3;
-use pbf_server::sim::{Limits, Preset, SimParams, World};
+use pbf_sim::{Limits, Preset, SimParams, World};
 use salva3d::object::interaction_groups::InteractionGroups;
 use salva3d::object::{Boundary, Fluid};
 use salva3d::solver::{DFSPHSolver, DfsphParameters};
@@ -111,7 +111,7 @@ fn main() {
 }
 
 /// Two layers of boundary particles at the spacing behind the floor and the four side walls.
-fn tank_walls(container: &pbf_server::sim::Container, spacing: f32) -> Vec<Vector3<f32>> {
+fn tank_walls(container: &pbf_sim::Container, spacing: f32) -> Vec<Vector3<f32>> {
     let (lo, hi) = (container.min, container.max);
     let mut points = Vec::new();
     let count = |a: usize| ((hi[a] - lo[a]) / spacing).round() as i32;
