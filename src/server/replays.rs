@@ -3,8 +3,7 @@
 //! and deleting a replay go through the session handlers.
 
 use axum::extract::{Path, State};
-use axum::http::{header, StatusCode};
-use axum::response::{IntoResponse, Response};
+use axum::response::Response;
 use axum::Json;
 use serde::Deserialize;
 use utoipa::ToSchema;
@@ -14,6 +13,7 @@ use super::extract::JsonBody;
 use super::recording_plan::recording_path;
 use super::replay_runner::ReplayOptions;
 use super::session::{Command, SeekTo, Snapshot};
+use super::sessions::created;
 use super::state::AppState;
 
 /// The slowest replay speed, x simulated time.
@@ -119,14 +119,7 @@ pub async fn create_replay(
     let session =
         tokio::task::spawn_blocking(move || manager.create_replay(&file_name, &path, options))
             .await??;
-    let snapshot = session.snapshot();
-    let location = format!("/api/v1/sessions/{}", snapshot.id);
-    Ok((
-        StatusCode::CREATED,
-        [(header::LOCATION, location)],
-        Json(snapshot),
-    )
-        .into_response())
+    Ok(created(session.snapshot()))
 }
 
 /// `POST /api/v1/replays/{id}/seek`.

@@ -241,13 +241,19 @@ pub async fn create(
             }
         },
     };
+    Ok(created(snapshot))
+}
+
+/// 201 Created: a new session's snapshot, and its `Location` (`/api/v1/sessions/{id}`); a
+/// replay is a session too (`replays::create`).
+pub(crate) fn created(snapshot: Snapshot) -> Response {
     let location = format!("/api/v1/sessions/{}", snapshot.id);
-    Ok((
+    (
         StatusCode::CREATED,
         [(header::LOCATION, location)],
         Json(snapshot),
     )
-        .into_response())
+        .into_response()
 }
 
 /// `GET /api/v1/sessions`.
