@@ -106,6 +106,24 @@ pub(crate) trait Lane:
     fn select(mask: Self::Mask, a: Self, b: Self) -> Self;
     /// Bit k set where lane k of `mask` is true.
     fn bitmask(mask: Self::Mask) -> u32;
+    /// Writes `first + k` for every bit k set in `hits` (below `WIDTH`), in ascending order,
+    /// to the front of `out`, and returns how many. `out` must hold at least `WIDTH` entries:
+    /// all of them may be overwritten.
+    ///
+    /// Branch-free: every candidate is written and the count advances only on a hit. A loop
+    /// over the set bits instead has a trip count the CPU cannot predict, and its misses cost
+    /// more than the neighbour search's distance tests.
+    #[inline(always)]
+    fn write_hits(hits: u32, first: u32, out: &mut [u32]) -> usize {
+        let out = &mut out[..Self::WIDTH];
+        let mut written = 0usize;
+        for k in 0..Self::WIDTH {
+            // `written <= k < WIDTH`: in bounds.
+            out[written.min(Self::WIDTH - 1)] = first + k as u32;
+            written += ((hits >> k) & 1) as usize;
+        }
+        written
+    }
     /// The x, y and z of the first `WIDTH` points, by coordinate.
     #[inline(always)]
     fn transpose(points: &[Vec3A; MAX_WIDTH]) -> [Self; 3] {
@@ -373,17 +391,8 @@ impl<L: Lane> LaneKernels<L> {
     /// The offsets from `p` to the neighbours `group` (1 to `L::WIDTH` indices) of `positions`.
     #[inline(always)]
     pub fn offsets(&self, p: Vec3A, positions: &[Vec3A], group: &[u32]) -> Offsets<L> {
-        let at = |k: usize| {
-            p - group
-                .get(k)
-                .map_or(p + self.pad, |&j| positions[j as usize])
-        };
-        debug_assert!(L::WIDTH <= MAX_WIDTH);
-        let mut offsets = [Vec3A::ZERO; MAX_WIDTH];
-        for (k, slot) in offsets.iter_mut().enumerate().take(L::WIDTH) {
-            *slot = at(k);
-        }
-        let [x, y, z] = L::transpose(&offsets);
+        let [qx, qy, qz] = gather_points::<L>(positions, group, p + self.pad);
+        let (x, y, z) = (L::splat(p.x) - qx, L::splat(p.y) - qy, L::splat(p.z) - qz);
         Offsets {
             x,
             y,
@@ -402,8 +411,8 @@ impl<L: Lane> LaneKernels<L> {
     /// The factor f with grad spiky = f * r, for the offsets; 0 at r = 0 and beyond h.
     #[inline(always)]
     pub fn spiky_grad_factor(&self, r2: L) -> L {
-        let len = r2.sqrt();
         let inside = r2.cmplt(self.h2) & r2.cmpgt(L::ZERO);
+        let len = r2.sqrt();
         let d = self.h - len;
         // Lanes outside the kernel divide by a harmless 1 and are then zeroed.
         let safe_len = L::select(inside, len, L::ONE);
@@ -428,17 +437,29 @@ pub(crate) fn velocity_offsets<L: Lane>(
     velocity: &[Vec3A],
     group: &[u32],
 ) -> VelocityOffsets<L> {
-    let at = |k: usize| {
-        group
-            .get(k)
-            .map_or(Vec3A::ZERO, |&j| v - velocity[j as usize])
-    };
-    let mut offsets = [Vec3A::ZERO; MAX_WIDTH];
-    for (k, slot) in offsets.iter_mut().enumerate().take(L::WIDTH) {
-        *slot = at(k);
+    // Padding lanes hold v itself: v - v is 0.
+    let [qx, qy, qz] = gather_points::<L>(velocity, group, v);
+    VelocityOffsets {
+        x: L::splat(v.x) - qx,
+        y: L::splat(v.y) - qy,
+        z: L::splat(v.z) - qz,
     }
-    let [x, y, z] = L::transpose(&offsets);
-    VelocityOffsets { x, y, z }
+}
+
+/// The x, y and z of `points[j]` for the indices `group` (1 to `L::WIDTH`), by coordinate;
+/// lanes past the group hold `padding`.
+///
+/// Loaded a point at a time and transposed. The CPU's gather instructions, on the same array
+/// or on separate coordinate columns, were measured slower on the dam break (the constraint
+/// solve 25 % slower with AVX2 gathers of the positions, 3 % with a gather of the lambdas).
+#[inline(always)]
+pub(crate) fn gather_points<L: Lane>(points: &[Vec3A], group: &[u32], padding: Vec3A) -> [L; 3] {
+    debug_assert!(group.len() <= L::WIDTH && L::WIDTH <= MAX_WIDTH);
+    let mut rows = [Vec3A::ZERO; MAX_WIDTH];
+    for (k, row) in rows.iter_mut().enumerate().take(L::WIDTH) {
+        *row = group.get(k).map_or(padding, |&j| points[j as usize]);
+    }
+    L::transpose(&rows)
 }
 
 /// A lane per neighbour of `group`: `value(j)` for neighbour j, 0 in padding lanes.

@@ -150,11 +150,7 @@ impl<'a> ChunkKernel<&'a mut ChunkNeighbours> for Search<'_> {
                     if (j..j + take).contains(&i) {
                         hits &= !(1 << (i - j));
                     }
-                    while hits != 0 {
-                        slots[written] = (j + hits.trailing_zeros() as usize) as u32;
-                        written += 1;
-                        hits &= hits - 1;
-                    }
+                    written += L::write_hits(hits, j as u32, &mut slots[written..]);
                     j += take;
                 }
                 count += written;

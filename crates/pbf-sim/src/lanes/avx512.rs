@@ -149,6 +149,20 @@ impl Lane for F16 {
     }
 
     #[inline(always)]
+    fn write_hits(hits: u32, first: u32, out: &mut [u32]) -> usize {
+        let out = &mut out[..16];
+        // SAFETY: see the module documentation; `out` holds sixteen u32. The compress packs
+        // the hit lanes' indices to the front, in lane order.
+        unsafe {
+            let lanes = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+            let indices = _mm512_add_epi32(_mm512_set1_epi32(first as i32), lanes);
+            let packed = _mm512_maskz_compress_epi32(hits as __mmask16, indices);
+            _mm512_storeu_si512(out.as_mut_ptr().cast(), packed);
+        }
+        (hits & 0xffff).count_ones() as usize
+    }
+
+    #[inline(always)]
     fn transpose(points: &[Vec3A; MAX_WIDTH]) -> [Self; 3] {
         // SAFETY: see the module documentation. Row k holds points k, k + 4, k + 8 and k + 12
         // in its four 128-bit parts; within each part this is the 4 x 4 transpose, of which
