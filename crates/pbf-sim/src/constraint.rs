@@ -126,8 +126,22 @@ impl ParticleKernel for Corrections<'_> {
 }
 
 /// x^n per lane for a small positive n, by repeated squaring.
+///
+/// The exponents up to 4 (the default) are written out: the same products as the loop, so
+/// the same bits, without the loop's branches and its chain of dependent multiplies, which
+/// took a third of the correction pass's time in a profile of the dam break.
 #[inline(always)]
 fn powi_lanes<L: Lane>(x: L, n: i32) -> L {
+    match n {
+        1 => return x,
+        2 => return x * x,
+        3 => return x * (x * x),
+        4 => {
+            let square = x * x;
+            return square * square;
+        }
+        _ => {}
+    }
     let (mut base, mut n, mut result) = (x, n, L::ONE);
     while n > 0 {
         if n & 1 == 1 {
