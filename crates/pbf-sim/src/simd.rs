@@ -52,7 +52,7 @@ impl Path {
         PATHS[self as usize].1
     }
 
-    fn is_available(self) -> bool {
+    pub(crate) fn is_available(self) -> bool {
         match self {
             Path::Scalar | Path::Sse2 => true,
             #[cfg(target_arch = "x86_64")]
