@@ -344,6 +344,8 @@ fn bench_json_prints_one_report_per_size() {
         "threads",
         "iterations",
         "substeps_per_frame",
+        "frame_iterations",
+        "estimated_ms_per_frame",
         "ms_per_substep",
         "ms_per_frame",
         "particle_steps_per_s",

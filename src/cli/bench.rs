@@ -120,7 +120,7 @@ pub(crate) fn bench_cmd(mut args: BenchArgs) -> Result<()> {
             println!(
                 "          sane frame: {} sub-steps x {} iterations, {:7.2} ms/frame (median); max speed {:.2} m/s (limit {:.2}), mean compression {:.3} %, lost {}",
                 report.substeps_per_frame,
-                report.iterations,
+                report.frame_iterations,
                 report.ms_per_frame,
                 report.max_speed,
                 report.max_speed_limit,
@@ -129,8 +129,9 @@ pub(crate) fn bench_cmd(mut args: BenchArgs) -> Result<()> {
             );
         } else {
             println!(
-                "          no sane frame setting up to {:?} sub-steps",
-                bench::SUBSTEP_CANDIDATES.last()
+                "          no sane frame setting up to {:?} sub-steps x {:?} iterations",
+                bench::SUBSTEP_CANDIDATES.last(),
+                bench::ITERATION_CANDIDATES.last()
             );
         }
         for line in &report.rejected {

@@ -1,5 +1,6 @@
 //! The solver benchmark behind `pbf-server bench`: the dam break at several sizes, timed as
-//! (a) equal work per sub-step and (b) the cost of a physically sane 1/60 s frame.
+//! (a) equal work per sub-step and (b) the cost of a physically sane 1/60 s frame: the
+//! cheapest setting of sub-steps per frame and iterations per sub-step that stays sane.
 //!
 //! Timing is wall clock around [`World::step`]; the figures are medians. This module only
 //! computes; the CLI prints.
@@ -22,8 +23,48 @@ pub const SANE_WINDOW: f64 = 2.0;
 pub const SANE_MEAN_COMPRESSION: f64 = 0.01;
 /// Frame length of the frame figure, s.
 pub const FRAME: f32 = 1.0 / 60.0;
-/// Sub-steps per frame tried, in order, for the frame figure.
+/// Sub-steps per frame tried for the frame figure.
 pub const SUBSTEP_CANDIDATES: [u32; 9] = [1, 2, 3, 4, 5, 6, 8, 10, 12];
+/// Density iterations per sub-step tried for the frame figure, with every sub-step count:
+/// more iterations at fewer sub-steps is the other way to buy a sane frame.
+pub const ITERATION_CANDIDATES: [u32; 5] = [4, 6, 8, 12, 16];
+
+/// One frame setting of the frame search.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct FrameSetting {
+    /// Sub-steps per 1/60 s frame.
+    pub substeps: u32,
+    /// Density iterations per sub-step.
+    pub iterations: u32,
+    /// What the sub-step timing (a) predicts one frame costs, ms: `substeps` x (the
+    /// sub-step's cost outside the constraint solve + `iterations` x one iteration's cost).
+    pub estimated_ms: f64,
+}
+
+/// Every (sub-steps, iterations) pair of the candidates, cheapest first by the estimate from
+/// a sub-step's median cost outside the constraint solve (`fixed_ms`) and one density
+/// iteration's (`iteration_ms`); ties go to fewer sub-steps.
+pub fn frame_settings(fixed_ms: f64, iteration_ms: f64) -> Vec<FrameSetting> {
+    let mut settings: Vec<FrameSetting> = SUBSTEP_CANDIDATES
+        .iter()
+        .flat_map(|&substeps| {
+            ITERATION_CANDIDATES
+                .iter()
+                .map(move |&iterations| FrameSetting {
+                    substeps,
+                    iterations,
+                    estimated_ms: f64::from(substeps)
+                        * (fixed_ms + f64::from(iterations) * iteration_ms),
+                })
+        })
+        .collect();
+    settings.sort_by(|a, b| {
+        a.estimated_ms
+            .total_cmp(&b.estimated_ms)
+            .then(a.substeps.cmp(&b.substeps))
+    });
+    settings
+}
 
 /// The largest speed a sane dam break shows: 2 sqrt(2 g H) (the ideal front moves at
 /// 1.41 sqrt(2 g H); impact jets a little faster).
@@ -55,6 +96,10 @@ pub struct SizeReport {
     pub mean_neighbours: f64,
     /// (b) Sub-steps per 1/60 s frame of the sane setting (0 when none was sane).
     pub substeps_per_frame: u32,
+    /// (b) Density iterations per sub-step of the sane setting (0 when none was sane).
+    pub frame_iterations: u32,
+    /// (b) What (a) predicted that setting's frame costs, ms (0 when none was sane).
+    pub estimated_ms_per_frame: f64,
     /// (b) Median wall time of one frame at that setting, ms.
     pub ms_per_frame: f64,
     /// (b) Largest speed seen over the window, m/s.
@@ -108,25 +153,40 @@ pub fn run_size(
     let stages = per_stage.medians();
     let iterations = params.iterations;
 
-    // (b) The fewest sub-steps per frame that keep the flow sane over the window.
+    // (b) The cheapest setting, by (a)'s estimate, that keeps the flow sane over the window.
+    let constraint_ms = stages.get("constraint_solve").copied().unwrap_or(0.0);
+    let settings = frame_settings(
+        (ms_per_substep - constraint_ms).max(0.0),
+        constraint_ms / f64::from(iterations.max(1)),
+    );
     let limit = sane_max_speed();
     let mut rejected = Vec::new();
     let mut chosen = None;
-    for k in SUBSTEP_CANDIDATES {
-        progress(&format!("frame search: {k} sub-steps per frame"));
+    for setting in settings {
+        let name = format!(
+            "{} sub-steps x {} iterations (estimated {:.1} ms)",
+            setting.substeps, setting.iterations, setting.estimated_ms
+        );
+        progress(&format!("frame search: {name}"));
         let frame_params = SimParams {
             time_step: FRAME,
-            substeps: k,
+            substeps: setting.substeps,
+            iterations: setting.iterations,
             ..params.clone()
         };
         let outcome = frame_run(World::new(scene.clone(), frame_params, &limits)?, limit);
         if outcome.sane {
-            chosen = Some((k, outcome));
+            chosen = Some((setting, outcome));
             break;
         }
-        rejected.push(format!("{k} sub-steps: {}", outcome.verdict));
+        rejected.push(format!("{name}: {}", outcome.verdict));
     }
-    let (substeps_per_frame, outcome) = chosen.unwrap_or((0, FrameOutcome::default()));
+    let no_setting = FrameSetting {
+        substeps: 0,
+        iterations: 0,
+        estimated_ms: 0.0,
+    };
+    let (setting, outcome) = chosen.unwrap_or((no_setting, FrameOutcome::default()));
     Ok(SizeReport {
         particles,
         threads,
@@ -138,7 +198,9 @@ pub fn run_size(
         ns_per_particle_iteration: ms_per_substep * 1e6
             / (particles as f64 * f64::from(iterations)),
         mean_neighbours: neighbours / substeps.max(1) as f64,
-        substeps_per_frame,
+        substeps_per_frame: setting.substeps,
+        frame_iterations: setting.iterations,
+        estimated_ms_per_frame: setting.estimated_ms,
         ms_per_frame: outcome.ms_per_frame,
         max_speed: outcome.max_speed,
         max_speed_limit: limit,
@@ -414,4 +476,30 @@ pub fn mesh_cost(
         vertices: mesh.vertices.len(),
         volume_ratio: mesh.signed_volume() / fluid_volume,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The search tries settings cheapest first: one sub-step with more iterations comes
+    /// before two sub-steps where the estimate says it costs less, and every pair is there.
+    #[test]
+    fn frame_settings_are_every_pair_cheapest_first() {
+        let settings = frame_settings(20.0, 10.0);
+        assert_eq!(
+            settings.len(),
+            SUBSTEP_CANDIDATES.len() * ITERATION_CANDIDATES.len()
+        );
+        assert!(settings
+            .windows(2)
+            .all(|w| w[0].estimated_ms <= w[1].estimated_ms));
+        let first: Vec<(u32, u32)> = settings[..4]
+            .iter()
+            .map(|s| (s.substeps, s.iterations))
+            .collect();
+        // 60, 80, 100, then 1 x 12 (140) against 2 x 4 (120): 2 x 4 first.
+        assert_eq!(first, [(1, 4), (1, 6), (1, 8), (2, 4)]);
+        assert_eq!(settings[0].estimated_ms, 60.0);
+    }
 }
