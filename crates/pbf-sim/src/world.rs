@@ -77,6 +77,9 @@ struct Scratch {
     predicted: Vec<Vec3A>,
     corrected: Vec<Vec3A>,
     lambda: Vec<f32>,
+    /// Each particle's density and vorticity after the sub-step (only the density is read
+    /// after the post passes; without vorticity confinement the second half carried the
+    /// smoothed velocity and is zeroed once moved out).
     density_vorticity: Vec<(f32, Vec3A)>,
     velocity: Vec<Vec3A>,
     permuted_ids: Vec<u32>,
@@ -409,22 +412,38 @@ impl World {
 
         let started = Instant::now();
         s.density_vorticity.resize(n, (0.0, Vec3A::ZERO));
-        post::density_and_vorticity(
-            &ctx,
-            &s.predicted,
-            &self.velocity,
-            &self.neighbours,
-            &mut s.density_vorticity,
-        );
         s.velocity.resize(n, Vec3A::ZERO);
-        post::confine_and_smooth(
-            &ctx,
-            &s.predicted,
-            &self.velocity,
-            &s.density_vorticity,
-            &self.neighbours,
-            &mut s.velocity,
-        );
+        if ctx.vorticity > 0.0 {
+            post::density_and_vorticity(
+                &ctx,
+                &s.predicted,
+                &self.velocity,
+                &self.neighbours,
+                &mut s.density_vorticity,
+            );
+            post::confine_and_smooth(
+                &ctx,
+                &s.predicted,
+                &self.velocity,
+                &s.density_vorticity,
+                &self.neighbours,
+                &mut s.velocity,
+            );
+        } else {
+            // One pass instead of two; its second half is the new velocity, not a vorticity.
+            post::density_and_smoothing(
+                &ctx,
+                &s.predicted,
+                &self.velocity,
+                &self.neighbours,
+                &mut s.density_vorticity,
+            );
+            s.velocity
+                .par_iter_mut()
+                .zip(s.density_vorticity.par_iter_mut())
+                .with_min_len(4096)
+                .for_each(|(v, (_, smoothed))| *v = std::mem::take(smoothed));
+        }
         s.held.hold_velocities(&mut s.velocity);
         std::mem::swap(&mut self.velocity, &mut s.velocity);
         std::mem::swap(&mut self.position, &mut s.predicted);
