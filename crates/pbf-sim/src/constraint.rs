@@ -2,19 +2,29 @@
 //! correction pass (eq. 11), both gather-only over the neighbour lists, a lane's width of
 //! neighbours at a time (see `lanes`).
 //!
+//! The lambda pass writes each particle's predicted position with its lambda in the fourth
+//! lane, so the correction pass gets a neighbour's position and lambda in one load. A separate
+//! gather of the lambdas cost the correction pass about a sixth of its time.
+//!
 //! The constraint is clamped to compression, C = max(rho / rho_0 - 1, 0): a particle with too
 //! few neighbours (a free surface, a splash) is not pulled toward others, which is what makes
 //! PBF clump; s_corr (eq. 10) still gives the surface its small cohesion.
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 
 use super::context::Context;
-use super::lanes::{gather, Lane, LaneKernels};
+use super::lanes::{gather_rows, Lane, LaneKernels};
 use super::neighbours::NeighbourLists;
 use super::parallel::{map_particles, ParticleKernel};
 
-/// Computes lambda (eq. 8) for every particle from the predicted positions.
-pub(crate) fn lambdas(ctx: &Context, predicted: &[Vec3A], lists: &NeighbourLists, out: &mut [f32]) {
+/// Computes lambda (eq. 8) for every particle from the predicted positions; writes each
+/// particle's position with its lambda as the fourth component to `out`.
+pub(crate) fn lambdas(
+    ctx: &Context,
+    predicted: &[Vec3A],
+    lists: &NeighbourLists,
+    out: &mut [Vec4],
+) {
     map_particles(ctx.simd, out, lists, &Lambdas { ctx, predicted });
 }
 
@@ -24,10 +34,10 @@ struct Lambdas<'a> {
 }
 
 impl ParticleKernel for Lambdas<'_> {
-    type Value = f32;
+    type Value = Vec4;
 
     #[inline(always)]
-    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> f32 {
+    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> Vec4 {
         let (ctx, predicted) = (self.ctx, self.predicted);
         let k = &ctx.kernels;
         let lanes = LaneKernels::<L>::new(k);
@@ -51,24 +61,23 @@ impl ParticleKernel for Lambdas<'_> {
             + wall.gradient / ctx.rest_density;
         let constraint = (density / ctx.rest_density - 1.0).max(0.0);
         let denominator = sum_squares.element_sum() + gradient_i.length_squared() + ctx.relaxation;
-        -constraint / denominator
+        p.extend(-constraint / denominator)
     }
 }
 
 /// Computes the corrected positions (eq. 11), clamped to `max_correction` and into the
-/// container, from the predicted positions and lambdas; writes them to `out`.
+/// container, from the predicted positions with their lambdas (the lambda pass's output);
+/// writes them to `out`.
 pub(crate) fn corrected_positions(
     ctx: &Context,
-    predicted: &[Vec3A],
-    lambdas: &[f32],
+    with_lambdas: &[Vec4],
     ids: &[u32],
     lists: &NeighbourLists,
     out: &mut [Vec3A],
 ) {
     let kernel = Corrections {
         ctx,
-        predicted,
-        lambdas,
+        with_lambdas,
         ids,
     };
     map_particles(ctx.simd, out, lists, &kernel);
@@ -76,8 +85,8 @@ pub(crate) fn corrected_positions(
 
 struct Corrections<'a> {
     ctx: &'a Context<'a>,
-    predicted: &'a [Vec3A],
-    lambdas: &'a [f32],
+    /// Predicted positions, m, with lambda as the fourth component.
+    with_lambdas: &'a [Vec4],
     ids: &'a [u32],
 }
 
@@ -86,19 +95,22 @@ impl ParticleKernel for Corrections<'_> {
 
     #[inline(always)]
     fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> Vec3A {
-        let (ctx, predicted, lambdas) = (self.ctx, self.predicted, self.lambdas);
+        let (ctx, with_lambdas) = (self.ctx, self.with_lambdas);
         let k = &ctx.kernels;
         let lanes = LaneKernels::<L>::new(k);
         let scale = ctx.mass / ctx.rest_density;
         let s_corr_k = L::splat(-ctx.s_corr_k);
         let inverse_w_delta_q = L::splat(ctx.inverse_w_delta_q);
         let with_s_corr = ctx.s_corr_k > 0.0;
-        let p = predicted[i];
-        let lambda_i = L::splat(lambdas[i]);
+        let own = with_lambdas[i];
+        let (p, lambda) = (Vec3A::from(own.truncate()), own.w);
+        let lambda_i = L::splat(lambda);
+        // Padding lanes: a point outside the kernel, with lambda 0.
+        let padding = lanes.padding(p).extend(0.0);
         let (mut dx, mut dy, mut dz) = (L::ZERO, L::ZERO, L::ZERO);
         for group in neighbours.chunks(L::WIDTH) {
-            let r = lanes.offsets(p, predicted, group);
-            let lambda_j: L = gather(group, |j| lambdas[j]);
+            let [qx, qy, qz, lambda_j] = gather_rows::<L>(with_lambdas, group, padding);
+            let r = lanes.offsets_to(p, qx, qy, qz);
             let mut weight = lambda_i + lambda_j;
             if with_s_corr {
                 let ratio = lanes.poly6(r.r2) * inverse_w_delta_q;
@@ -116,7 +128,7 @@ impl ParticleKernel for Corrections<'_> {
         // rms instead of 0.1. The price of lambda_i alone: outer layers settle about a
         // quarter spacing closer to the walls than on the lattice.)
         let wall = ctx.walls.term(p, k, ctx.rest_density);
-        delta += wall.gradient * (lambdas[i] / ctx.rest_density);
+        delta += wall.gradient * (lambda / ctx.rest_density);
         let length = delta.length();
         if length > ctx.max_correction {
             delta *= ctx.max_correction / length;

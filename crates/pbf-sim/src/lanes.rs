@@ -133,6 +133,16 @@ pub(crate) trait Lane:
             Self::from_fn(|k| points[k].z),
         ]
     }
+    /// The x, y, z and w of the first `WIDTH` rows, by component.
+    #[inline(always)]
+    fn transpose4(rows: &[Vec4; MAX_WIDTH]) -> [Self; 4] {
+        [
+            Self::from_fn(|k| rows[k].x),
+            Self::from_fn(|k| rows[k].y),
+            Self::from_fn(|k| rows[k].z),
+            Self::from_fn(|k| rows[k].w),
+        ]
+    }
 }
 
 impl Lane for Vec4 {
@@ -391,7 +401,20 @@ impl<L: Lane> LaneKernels<L> {
     /// The offsets from `p` to the neighbours `group` (1 to `L::WIDTH` indices) of `positions`.
     #[inline(always)]
     pub fn offsets(&self, p: Vec3A, positions: &[Vec3A], group: &[u32]) -> Offsets<L> {
-        let [qx, qy, qz] = gather_points::<L>(positions, group, p + self.pad);
+        let [qx, qy, qz] = gather_points::<L>(positions, group, self.padding(p));
+        self.offsets_to(p, qx, qy, qz)
+    }
+
+    /// The point the padding lanes of a group around `p` hold: outside the kernel.
+    #[inline(always)]
+    pub fn padding(&self, p: Vec3A) -> Vec3A {
+        p + self.pad
+    }
+
+    /// The offsets from `p` to the points with coordinates `qx`, `qy`, `qz` (padding lanes
+    /// at [`LaneKernels::padding`]).
+    #[inline(always)]
+    pub fn offsets_to(&self, p: Vec3A, qx: L, qy: L, qz: L) -> Offsets<L> {
         let (x, y, z) = (L::splat(p.x) - qx, L::splat(p.y) - qy, L::splat(p.z) - qz);
         Offsets {
             x,
@@ -460,6 +483,19 @@ pub(crate) fn gather_points<L: Lane>(points: &[Vec3A], group: &[u32], padding: V
         *row = group.get(k).map_or(padding, |&j| points[j as usize]);
     }
     L::transpose(&rows)
+}
+
+/// The four components of `rows[j]` for the indices `group` (1 to `L::WIDTH`), by
+/// component; lanes past the group hold `padding`. A point with a value in its fourth lane
+/// (the lambda pass's output) comes in the loads of the point alone.
+#[inline(always)]
+pub(crate) fn gather_rows<L: Lane>(rows: &[Vec4], group: &[u32], padding: Vec4) -> [L; 4] {
+    debug_assert!(group.len() <= L::WIDTH && L::WIDTH <= MAX_WIDTH);
+    let mut loaded = [Vec4::ZERO; MAX_WIDTH];
+    for (k, row) in loaded.iter_mut().enumerate().take(L::WIDTH) {
+        *row = group.get(k).map_or(padding, |&j| rows[j as usize]);
+    }
+    L::transpose4(&loaded)
 }
 
 /// A lane per neighbour of `group`: `value(j)` for neighbour j, 0 in padding lanes.

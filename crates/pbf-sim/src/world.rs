@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 use rayon::prelude::*;
 
 use super::checkpoint::{Checkpoint, Interrupted};
@@ -76,7 +76,8 @@ pub struct World {
 struct Scratch {
     predicted: Vec<Vec3A>,
     corrected: Vec<Vec3A>,
-    lambda: Vec<f32>,
+    /// The predicted positions with each particle's lambda as the fourth component.
+    lambda: Vec<Vec4>,
     /// Each particle's density and vorticity after the sub-step (only the density is read
     /// after the post passes; without vorticity confinement the second half carried the
     /// smoothed velocity and is zeroed once moved out).
@@ -94,14 +95,7 @@ impl Scratch {
     /// correction pass into `corrected`, and the swap.
     fn project(&mut self, ctx: &Context, ids: &[u32], lists: &NeighbourLists) {
         constraint::lambdas(ctx, &self.predicted, lists, &mut self.lambda);
-        constraint::corrected_positions(
-            ctx,
-            &self.predicted,
-            &self.lambda,
-            ids,
-            lists,
-            &mut self.corrected,
-        );
+        constraint::corrected_positions(ctx, &self.lambda, ids, lists, &mut self.corrected);
         std::mem::swap(&mut self.predicted, &mut self.corrected);
     }
 }
@@ -359,7 +353,7 @@ impl World {
         times.neighbour_search += elapsed_ms(started);
 
         let started = Instant::now();
-        s.lambda.resize(n, 0.0);
+        s.lambda.resize(n, Vec4::ZERO);
         s.corrected.resize(n, Vec3A::ZERO);
         for _ in 0..self.params.iterations {
             if interrupted() {

@@ -7,7 +7,7 @@
 use std::arch::x86_64::*;
 use std::ops::{BitAnd, Neg};
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 
 use super::{Lane, MAX_WIDTH};
 
@@ -141,6 +141,28 @@ impl Lane for F8 {
     fn bitmask(mask: Mask8) -> u32 {
         // SAFETY: see the module documentation.
         unsafe { _mm256_movemask_ps(mask.0) as u32 }
+    }
+
+    #[inline(always)]
+    fn transpose4(rows: &[Vec4; MAX_WIDTH]) -> [Self; 4] {
+        let row = |k: usize| -> __m128 { rows[k].into() };
+        // SAFETY: see the module documentation. As `transpose`, keeping the w column.
+        unsafe {
+            let r0 = _mm256_set_m128(row(4), row(0));
+            let r1 = _mm256_set_m128(row(5), row(1));
+            let r2 = _mm256_set_m128(row(6), row(2));
+            let r3 = _mm256_set_m128(row(7), row(3));
+            let xy01 = _mm256_unpacklo_ps(r0, r1);
+            let xy23 = _mm256_unpacklo_ps(r2, r3);
+            let zw01 = _mm256_unpackhi_ps(r0, r1);
+            let zw23 = _mm256_unpackhi_ps(r2, r3);
+            [
+                F8(_mm256_shuffle_ps::<0x44>(xy01, xy23)),
+                F8(_mm256_shuffle_ps::<0xEE>(xy01, xy23)),
+                F8(_mm256_shuffle_ps::<0x44>(zw01, zw23)),
+                F8(_mm256_shuffle_ps::<0xEE>(zw01, zw23)),
+            ]
+        }
     }
 
     #[inline(always)]

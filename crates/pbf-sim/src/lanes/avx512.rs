@@ -9,7 +9,7 @@
 use std::arch::x86_64::*;
 use std::ops::{BitAnd, Neg};
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 
 use super::{Lane, MAX_WIDTH};
 
@@ -160,6 +160,31 @@ impl Lane for F16 {
             _mm512_storeu_si512(out.as_mut_ptr().cast(), packed);
         }
         (hits & 0xffff).count_ones() as usize
+    }
+
+    #[inline(always)]
+    fn transpose4(rows: &[Vec4; MAX_WIDTH]) -> [Self; 4] {
+        let part = |k: usize| -> __m128 { rows[k].into() };
+        // SAFETY: see the module documentation. As `transpose`, keeping the w column.
+        unsafe {
+            let row = |k: usize| {
+                let r = _mm512_castps128_ps512(part(k));
+                let r = _mm512_insertf32x4::<1>(r, part(k + 4));
+                let r = _mm512_insertf32x4::<2>(r, part(k + 8));
+                _mm512_insertf32x4::<3>(r, part(k + 12))
+            };
+            let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+            let xy01 = _mm512_unpacklo_ps(r0, r1);
+            let xy23 = _mm512_unpacklo_ps(r2, r3);
+            let zw01 = _mm512_unpackhi_ps(r0, r1);
+            let zw23 = _mm512_unpackhi_ps(r2, r3);
+            [
+                F16(_mm512_shuffle_ps::<0x44>(xy01, xy23)),
+                F16(_mm512_shuffle_ps::<0xEE>(xy01, xy23)),
+                F16(_mm512_shuffle_ps::<0x44>(zw01, zw23)),
+                F16(_mm512_shuffle_ps::<0xEE>(zw01, zw23)),
+            ]
+        }
     }
 
     #[inline(always)]
