@@ -479,8 +479,15 @@ pub(crate) fn velocity_offsets<L: Lane>(
 pub(crate) fn gather_points<L: Lane>(points: &[Vec3A], group: &[u32], padding: Vec3A) -> [L; 3] {
     debug_assert!(group.len() <= L::WIDTH && L::WIDTH <= MAX_WIDTH);
     let mut rows = [Vec3A::ZERO; MAX_WIDTH];
-    for (k, row) in rows.iter_mut().enumerate().take(L::WIDTH) {
-        *row = group.get(k).map_or(padding, |&j| points[j as usize]);
+    if group.len() == L::WIDTH {
+        // A full group (all but a particle's last): no lane asks whether it is padding.
+        for (row, &j) in rows.iter_mut().zip(group) {
+            *row = points[j as usize];
+        }
+    } else {
+        for (k, row) in rows.iter_mut().enumerate().take(L::WIDTH) {
+            *row = group.get(k).map_or(padding, |&j| points[j as usize]);
+        }
     }
     L::transpose(&rows)
 }
@@ -492,8 +499,15 @@ pub(crate) fn gather_points<L: Lane>(points: &[Vec3A], group: &[u32], padding: V
 pub(crate) fn gather_rows<L: Lane>(rows: &[Vec4], group: &[u32], padding: Vec4) -> [L; 4] {
     debug_assert!(group.len() <= L::WIDTH && L::WIDTH <= MAX_WIDTH);
     let mut loaded = [Vec4::ZERO; MAX_WIDTH];
-    for (k, row) in loaded.iter_mut().enumerate().take(L::WIDTH) {
-        *row = group.get(k).map_or(padding, |&j| rows[j as usize]);
+    if group.len() == L::WIDTH {
+        // A full group: as in `gather_points`.
+        for (row, &j) in loaded.iter_mut().zip(group) {
+            *row = rows[j as usize];
+        }
+    } else {
+        for (k, row) in loaded.iter_mut().enumerate().take(L::WIDTH) {
+            *row = group.get(k).map_or(padding, |&j| rows[j as usize]);
+        }
     }
     L::transpose4(&loaded)
 }
