@@ -479,7 +479,9 @@ pub(crate) fn velocity_offsets<L: Lane>(
 pub(crate) fn gather_points<L: Lane>(points: &[Vec3A], group: &[u32], padding: Vec3A) -> [L; 3] {
     debug_assert!(group.len() <= L::WIDTH && L::WIDTH <= MAX_WIDTH);
     let mut rows = [Vec3A::ZERO; MAX_WIDTH];
-    if group.len() == L::WIDTH {
+    // Sixteen lanes keep the per-lane form: the compiler turned the plain loop into the
+    // CPU's gather instructions there, and the AVX-512 constraint solve 1.7 times slower.
+    if L::WIDTH <= 8 && group.len() == L::WIDTH {
         // A full group (all but a particle's last): no lane asks whether it is padding.
         for (row, &j) in rows.iter_mut().zip(group) {
             *row = points[j as usize];
@@ -499,7 +501,7 @@ pub(crate) fn gather_points<L: Lane>(points: &[Vec3A], group: &[u32], padding: V
 pub(crate) fn gather_rows<L: Lane>(rows: &[Vec4], group: &[u32], padding: Vec4) -> [L; 4] {
     debug_assert!(group.len() <= L::WIDTH && L::WIDTH <= MAX_WIDTH);
     let mut loaded = [Vec4::ZERO; MAX_WIDTH];
-    if group.len() == L::WIDTH {
+    if L::WIDTH <= 8 && group.len() == L::WIDTH {
         // A full group: as in `gather_points`.
         for (row, &j) in loaded.iter_mut().zip(group) {
             *row = rows[j as usize];
