@@ -477,21 +477,7 @@ pub(crate) fn velocity_offsets<L: Lane>(
 /// solve 25 % slower with AVX2 gathers of the positions, 3 % with a gather of the lambdas).
 #[inline(always)]
 pub(crate) fn gather_points<L: Lane>(points: &[Vec3A], group: &[u32], padding: Vec3A) -> [L; 3] {
-    debug_assert!(group.len() <= L::WIDTH && L::WIDTH <= MAX_WIDTH);
-    let mut rows = [Vec3A::ZERO; MAX_WIDTH];
-    // Sixteen lanes keep the per-lane form: the compiler turned the plain loop into the
-    // CPU's gather instructions there, and the AVX-512 constraint solve 1.7 times slower.
-    if L::WIDTH <= 8 && group.len() == L::WIDTH {
-        // A full group (all but a particle's last): no lane asks whether it is padding.
-        for (row, &j) in rows.iter_mut().zip(group) {
-            *row = points[j as usize];
-        }
-    } else {
-        for (k, row) in rows.iter_mut().enumerate().take(L::WIDTH) {
-            *row = group.get(k).map_or(padding, |&j| points[j as usize]);
-        }
-    }
-    L::transpose(&rows)
+    L::transpose(&load_group::<L, _>(points, group, padding))
 }
 
 /// The four components of `rows[j]` for the indices `group` (1 to `L::WIDTH`), by
@@ -499,19 +485,31 @@ pub(crate) fn gather_points<L: Lane>(points: &[Vec3A], group: &[u32], padding: V
 /// (the lambda pass's output) comes in the loads of the point alone.
 #[inline(always)]
 pub(crate) fn gather_rows<L: Lane>(rows: &[Vec4], group: &[u32], padding: Vec4) -> [L; 4] {
+    L::transpose4(&load_group::<L, _>(rows, group, padding))
+}
+
+/// `values[j]` for the indices `group`, then `padding` up to `L::WIDTH`.
+#[inline(always)]
+fn load_group<L: Lane, T: Copy + Default>(
+    values: &[T],
+    group: &[u32],
+    padding: T,
+) -> [T; MAX_WIDTH] {
     debug_assert!(group.len() <= L::WIDTH && L::WIDTH <= MAX_WIDTH);
-    let mut loaded = [Vec4::ZERO; MAX_WIDTH];
+    let mut loaded = [T::default(); MAX_WIDTH];
+    // Sixteen lanes keep the per-lane form: the compiler turned the plain loop into the
+    // CPU's gather instructions there, and the AVX-512 constraint solve 1.7 times slower.
     if L::WIDTH <= 8 && group.len() == L::WIDTH {
-        // A full group: as in `gather_points`.
-        for (row, &j) in loaded.iter_mut().zip(group) {
-            *row = rows[j as usize];
+        // A full group (all but a particle's last): no lane asks whether it is padding.
+        for (slot, &j) in loaded.iter_mut().zip(group) {
+            *slot = values[j as usize];
         }
     } else {
-        for (k, row) in loaded.iter_mut().enumerate().take(L::WIDTH) {
-            *row = group.get(k).map_or(padding, |&j| rows[j as usize]);
+        for (k, slot) in loaded.iter_mut().enumerate().take(L::WIDTH) {
+            *slot = group.get(k).map_or(padding, |&j| values[j as usize]);
         }
     }
-    L::transpose4(&loaded)
+    loaded
 }
 
 /// A lane per neighbour of `group`: `value(j)` for neighbour j, 0 in padding lanes.

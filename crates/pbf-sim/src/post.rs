@@ -81,9 +81,7 @@ impl ParticleKernel for DensityAndVorticity<'_> {
                 cz += dv.x * gy - dv.y * gx;
             }
         }
-        let density = ctx.self_density
-            + ctx.mass * density.element_sum()
-            + ctx.walls.term(p, k, ctx.rest_density).density;
+        let density = particle_density(ctx, p, density);
         let curl = Vec3A::new(cx.element_sum(), cy.element_sum(), cz.element_sum());
         (density, curl * ctx.volume)
     }
@@ -216,9 +214,7 @@ impl ParticleKernel for DensityAndSmoothing<'_> {
                 az -= dv.z * w;
             }
         }
-        let density = ctx.self_density
-            + ctx.mass * density.element_sum()
-            + ctx.walls.term(p, k, ctx.rest_density).density;
+        let density = particle_density(ctx, p, density);
         let mut next = v;
         if want_xsph {
             let average = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());
@@ -226,4 +222,13 @@ impl ParticleKernel for DensityAndSmoothing<'_> {
         }
         (density, next)
     }
+}
+
+/// The density at `p` (kg/m³) from its neighbours' poly6 values summed by lane: its own
+/// share, the neighbours' and the walls'.
+#[inline(always)]
+fn particle_density<L: Lane>(ctx: &Context, p: Vec3A, poly6_sum: L) -> f32 {
+    ctx.self_density
+        + ctx.mass * poly6_sum.element_sum()
+        + ctx.walls.term(p, &ctx.kernels, ctx.rest_density).density
 }

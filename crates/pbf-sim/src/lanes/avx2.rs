@@ -145,45 +145,36 @@ impl Lane for F8 {
 
     #[inline(always)]
     fn transpose4(rows: &[Vec4; MAX_WIDTH]) -> [Self; 4] {
-        let row = |k: usize| -> __m128 { rows[k].into() };
-        // SAFETY: see the module documentation. As `transpose`, keeping the w column.
-        unsafe {
-            let r0 = _mm256_set_m128(row(4), row(0));
-            let r1 = _mm256_set_m128(row(5), row(1));
-            let r2 = _mm256_set_m128(row(6), row(2));
-            let r3 = _mm256_set_m128(row(7), row(3));
-            let xy01 = _mm256_unpacklo_ps(r0, r1);
-            let xy23 = _mm256_unpacklo_ps(r2, r3);
-            let zw01 = _mm256_unpackhi_ps(r0, r1);
-            let zw23 = _mm256_unpackhi_ps(r2, r3);
-            [
-                F8(_mm256_shuffle_ps::<0x44>(xy01, xy23)),
-                F8(_mm256_shuffle_ps::<0xEE>(xy01, xy23)),
-                F8(_mm256_shuffle_ps::<0x44>(zw01, zw23)),
-                F8(_mm256_shuffle_ps::<0xEE>(zw01, zw23)),
-            ]
-        }
+        transposed(|k| rows[k].into())
     }
 
     #[inline(always)]
     fn transpose(points: &[Vec3A; MAX_WIDTH]) -> [Self; 3] {
-        let row = |k: usize| -> __m128 { points[k].into() };
-        // SAFETY: see the module documentation. Points k and k + 4 share a row; within each
-        // 128-bit half this is the 4 x 4 transpose, of which the w column is dropped.
-        unsafe {
-            let r0 = _mm256_set_m128(row(4), row(0));
-            let r1 = _mm256_set_m128(row(5), row(1));
-            let r2 = _mm256_set_m128(row(6), row(2));
-            let r3 = _mm256_set_m128(row(7), row(3));
-            let xy01 = _mm256_unpacklo_ps(r0, r1);
-            let xy23 = _mm256_unpacklo_ps(r2, r3);
-            let zw01 = _mm256_unpackhi_ps(r0, r1);
-            let zw23 = _mm256_unpackhi_ps(r2, r3);
-            [
-                F8(_mm256_shuffle_ps::<0x44>(xy01, xy23)),
-                F8(_mm256_shuffle_ps::<0xEE>(xy01, xy23)),
-                F8(_mm256_shuffle_ps::<0x44>(zw01, zw23)),
-            ]
-        }
+        // The w row is computed and dropped: the compiler leaves its shuffle out.
+        let [x, y, z, _] = transposed(|k| points[k].into());
+        [x, y, z]
+    }
+}
+
+/// Rows 0 to 7 (`row(k)`, four f32 each) by component: rows k and k + 4 share a register, and
+/// within each 128-bit half this is the 4 x 4 transpose.
+#[inline(always)]
+fn transposed(row: impl Fn(usize) -> __m128) -> [F8; 4] {
+    // SAFETY: see the module documentation.
+    unsafe {
+        let r0 = _mm256_set_m128(row(4), row(0));
+        let r1 = _mm256_set_m128(row(5), row(1));
+        let r2 = _mm256_set_m128(row(6), row(2));
+        let r3 = _mm256_set_m128(row(7), row(3));
+        let xy01 = _mm256_unpacklo_ps(r0, r1);
+        let xy23 = _mm256_unpacklo_ps(r2, r3);
+        let zw01 = _mm256_unpackhi_ps(r0, r1);
+        let zw23 = _mm256_unpackhi_ps(r2, r3);
+        [
+            F8(_mm256_shuffle_ps::<0x44>(xy01, xy23)),
+            F8(_mm256_shuffle_ps::<0xEE>(xy01, xy23)),
+            F8(_mm256_shuffle_ps::<0x44>(zw01, zw23)),
+            F8(_mm256_shuffle_ps::<0xEE>(zw01, zw23)),
+        ]
     }
 }

@@ -164,66 +164,40 @@ impl Lane for F16 {
 
     #[inline(always)]
     fn transpose4(rows: &[Vec4; MAX_WIDTH]) -> [Self; 4] {
-        let part = |k: usize| -> __m128 { rows[k].into() };
-        // SAFETY: see the module documentation. As `transpose`, keeping the w column.
-        unsafe {
-            let row = |k: usize| {
-                let r = _mm512_castps128_ps512(part(k));
-                let r = _mm512_insertf32x4::<1>(r, part(k + 4));
-                let r = _mm512_insertf32x4::<2>(r, part(k + 8));
-                _mm512_insertf32x4::<3>(r, part(k + 12))
-            };
-            let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
-            let xy01 = _mm512_unpacklo_ps(r0, r1);
-            let xy23 = _mm512_unpacklo_ps(r2, r3);
-            let zw01 = _mm512_unpackhi_ps(r0, r1);
-            let zw23 = _mm512_unpackhi_ps(r2, r3);
-            [
-                F16(_mm512_shuffle_ps::<0x44>(xy01, xy23)),
-                F16(_mm512_shuffle_ps::<0xEE>(xy01, xy23)),
-                F16(_mm512_shuffle_ps::<0x44>(zw01, zw23)),
-                F16(_mm512_shuffle_ps::<0xEE>(zw01, zw23)),
-            ]
-        }
+        transposed(|k| rows[k].into())
     }
 
     #[inline(always)]
     fn transpose(points: &[Vec3A; MAX_WIDTH]) -> [Self; 3] {
-        // SAFETY: see the module documentation. Row k holds points k, k + 4, k + 8 and k + 12
-        // in its four 128-bit parts; within each part this is the 4 x 4 transpose, of which
-        // the w column is dropped, so lane m of x is point m's x.
-        unsafe {
-            let (r0, r1, r2, r3) = (
-                row(points, 0),
-                row(points, 1),
-                row(points, 2),
-                row(points, 3),
-            );
-            let xy01 = _mm512_unpacklo_ps(r0, r1);
-            let xy23 = _mm512_unpacklo_ps(r2, r3);
-            let zw01 = _mm512_unpackhi_ps(r0, r1);
-            let zw23 = _mm512_unpackhi_ps(r2, r3);
-            [
-                F16(_mm512_shuffle_ps::<0x44>(xy01, xy23)),
-                F16(_mm512_shuffle_ps::<0xEE>(xy01, xy23)),
-                F16(_mm512_shuffle_ps::<0x44>(zw01, zw23)),
-            ]
-        }
+        // The w row is computed and dropped: the compiler leaves its shuffle out.
+        let [x, y, z, _] = transposed(|k| points[k].into());
+        [x, y, z]
     }
 }
 
-/// Points k, k + 4, k + 8 and k + 12 in the four 128-bit parts of one register.
-///
-/// # Safety
-/// Only on a CPU with AVX-512 F (see the module documentation).
+/// Rows 0 to 15 (`part(k)`, four f32 each) by component: register k holds rows k, k + 4,
+/// k + 8 and k + 12 in its four 128-bit parts, and within each part this is the 4 x 4
+/// transpose, so lane m of x is row m's x.
 #[inline(always)]
-unsafe fn row(points: &[Vec3A; MAX_WIDTH], k: usize) -> __m512 {
-    let part = |m: usize| -> __m128 { points[k + 4 * m].into() };
-    // SAFETY: the caller's promise.
+fn transposed(part: impl Fn(usize) -> __m128) -> [F16; 4] {
+    // SAFETY: see the module documentation.
     unsafe {
-        let r = _mm512_castps128_ps512(part(0));
-        let r = _mm512_insertf32x4::<1>(r, part(1));
-        let r = _mm512_insertf32x4::<2>(r, part(2));
-        _mm512_insertf32x4::<3>(r, part(3))
+        let row = |k: usize| {
+            let r = _mm512_castps128_ps512(part(k));
+            let r = _mm512_insertf32x4::<1>(r, part(k + 4));
+            let r = _mm512_insertf32x4::<2>(r, part(k + 8));
+            _mm512_insertf32x4::<3>(r, part(k + 12))
+        };
+        let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+        let xy01 = _mm512_unpacklo_ps(r0, r1);
+        let xy23 = _mm512_unpacklo_ps(r2, r3);
+        let zw01 = _mm512_unpackhi_ps(r0, r1);
+        let zw23 = _mm512_unpackhi_ps(r2, r3);
+        [
+            F16(_mm512_shuffle_ps::<0x44>(xy01, xy23)),
+            F16(_mm512_shuffle_ps::<0xEE>(xy01, xy23)),
+            F16(_mm512_shuffle_ps::<0x44>(zw01, zw23)),
+            F16(_mm512_shuffle_ps::<0xEE>(zw01, zw23)),
+        ]
     }
 }
