@@ -1,6 +1,6 @@
 //! The passes after the position solve: velocity from positions with wall contact, then
 //! vorticity confinement (eq. 12-13) and XSPH (eq. 14). Without vorticity confinement the
-//! density and XSPH share one pass ([`density_and_smoothing`]): the vorticity of every
+//! density and XSPH share one pass ([`Beside::SmoothedVelocity`]): the vorticity of every
 //! neighbour is what needs a pass of its own first.
 //!
 //! Both smoothing terms are weighted by the particle volume m / rho_0, the SPH form of the
@@ -34,15 +34,29 @@ pub(crate) fn update_velocities(
         });
 }
 
-/// Density (for the statistics) and vorticity omega (eq. 12) of every particle.
-pub(crate) fn density_and_vorticity(
+/// What the first post pass computes beside each particle's density.
+#[derive(Clone, Copy)]
+pub(crate) enum Beside {
+    /// Its vorticity omega (eq. 12), 1/s: for vorticity confinement, which needs every
+    /// neighbour's before it ([`confine_and_smooth`]).
+    Vorticity,
+    /// Its XSPH-smoothed velocity (eq. 14), m/s: all the post passes do when vorticity
+    /// confinement is off, in one pass, to the bit what [`confine_and_smooth`] gives then
+    /// (the same sums in the same order).
+    SmoothedVelocity,
+}
+
+/// Density (for the statistics) of every particle, and beside it what `beside` says.
+pub(crate) fn density_and(
+    beside: Beside,
     ctx: &Context,
     positions: &[Vec3A],
     velocity: &[Vec3A],
     lists: &NeighbourLists,
     out: &mut [(f32, Vec3A)],
 ) {
-    let kernel = DensityAndVorticity {
+    let kernel = DensityAnd {
+        beside,
         ctx,
         positions,
         velocity,
@@ -50,17 +64,29 @@ pub(crate) fn density_and_vorticity(
     map_particles(ctx.simd, out, lists, &kernel);
 }
 
-struct DensityAndVorticity<'a> {
+struct DensityAnd<'a> {
+    beside: Beside,
     ctx: &'a Context<'a>,
     positions: &'a [Vec3A],
     velocity: &'a [Vec3A],
 }
 
-impl ParticleKernel for DensityAndVorticity<'_> {
+impl ParticleKernel for DensityAnd<'_> {
     type Value = (f32, Vec3A);
 
     #[inline(always)]
     fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> (f32, Vec3A) {
+        match self.beside {
+            Beside::Vorticity => self.vorticity::<L>(i, neighbours),
+            Beside::SmoothedVelocity => self.smoothed::<L>(i, neighbours),
+        }
+    }
+}
+
+impl DensityAnd<'_> {
+    /// Density and vorticity (eq. 12).
+    #[inline(always)]
+    fn vorticity<L: Lane>(&self, i: usize, neighbours: &[u32]) -> (f32, Vec3A) {
         let (ctx, positions, velocity) = (self.ctx, self.positions, self.velocity);
         let k = &ctx.kernels;
         let lanes = LaneKernels::<L>::new(k);
@@ -84,6 +110,37 @@ impl ParticleKernel for DensityAndVorticity<'_> {
         let density = particle_density(ctx, p, density);
         let curl = Vec3A::new(cx.element_sum(), cy.element_sum(), cz.element_sum());
         (density, curl * ctx.volume)
+    }
+
+    /// Density and the XSPH-smoothed velocity (eq. 14).
+    #[inline(always)]
+    fn smoothed<L: Lane>(&self, i: usize, neighbours: &[u32]) -> (f32, Vec3A) {
+        let (ctx, positions, velocity) = (self.ctx, self.positions, self.velocity);
+        let k = &ctx.kernels;
+        let lanes = LaneKernels::<L>::new(k);
+        let want_xsph = ctx.xsph > 0.0;
+        let (p, v) = (positions[i], velocity[i]);
+        let mut density = L::ZERO;
+        let (mut ax, mut ay, mut az) = (L::ZERO, L::ZERO, L::ZERO);
+        for group in neighbours.chunks(L::WIDTH) {
+            let r = lanes.offsets(p, positions, group);
+            let w = lanes.poly6(r.r2);
+            density += w;
+            if want_xsph {
+                // (v_j - v_i) W_ij; the padding lanes have W = 0.
+                let dv = velocity_offsets::<L>(v, velocity, group);
+                ax -= dv.x * w;
+                ay -= dv.y * w;
+                az -= dv.z * w;
+            }
+        }
+        let density = particle_density(ctx, p, density);
+        let mut next = v;
+        if want_xsph {
+            let average = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());
+            next += average * (ctx.xsph * ctx.volume);
+        }
+        (density, next)
     }
 }
 
@@ -163,64 +220,6 @@ impl ParticleKernel for ConfineAndSmooth<'_> {
             next += average * (ctx.xsph * ctx.volume);
         }
         next
-    }
-}
-
-/// Density (for the statistics) and the XSPH-smoothed velocity (eq. 14) of every particle, in
-/// one pass: what [`density_and_vorticity`] and [`confine_and_smooth`] give together when
-/// vorticity confinement is off, to the bit (the same sums in the same order).
-pub(crate) fn density_and_smoothing(
-    ctx: &Context,
-    positions: &[Vec3A],
-    velocity: &[Vec3A],
-    lists: &NeighbourLists,
-    out: &mut [(f32, Vec3A)],
-) {
-    let kernel = DensityAndSmoothing {
-        ctx,
-        positions,
-        velocity,
-    };
-    map_particles(ctx.simd, out, lists, &kernel);
-}
-
-struct DensityAndSmoothing<'a> {
-    ctx: &'a Context<'a>,
-    positions: &'a [Vec3A],
-    velocity: &'a [Vec3A],
-}
-
-impl ParticleKernel for DensityAndSmoothing<'_> {
-    type Value = (f32, Vec3A);
-
-    #[inline(always)]
-    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> (f32, Vec3A) {
-        let (ctx, positions, velocity) = (self.ctx, self.positions, self.velocity);
-        let k = &ctx.kernels;
-        let lanes = LaneKernels::<L>::new(k);
-        let want_xsph = ctx.xsph > 0.0;
-        let (p, v) = (positions[i], velocity[i]);
-        let mut density = L::ZERO;
-        let (mut ax, mut ay, mut az) = (L::ZERO, L::ZERO, L::ZERO);
-        for group in neighbours.chunks(L::WIDTH) {
-            let r = lanes.offsets(p, positions, group);
-            let w = lanes.poly6(r.r2);
-            density += w;
-            if want_xsph {
-                // (v_j - v_i) W_ij; the padding lanes have W = 0.
-                let dv = velocity_offsets::<L>(v, velocity, group);
-                ax -= dv.x * w;
-                ay -= dv.y * w;
-                az -= dv.z * w;
-            }
-        }
-        let density = particle_density(ctx, p, density);
-        let mut next = v;
-        if want_xsph {
-            let average = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());
-            next += average * (ctx.xsph * ctx.volume);
-        }
-        (density, next)
     }
 }
 

@@ -408,7 +408,8 @@ impl World {
         s.density_vorticity.resize(n, (0.0, Vec3A::ZERO));
         s.velocity.resize(n, Vec3A::ZERO);
         if ctx.vorticity > 0.0 {
-            post::density_and_vorticity(
+            post::density_and(
+                post::Beside::Vorticity,
                 &ctx,
                 &s.predicted,
                 &self.velocity,
@@ -425,7 +426,8 @@ impl World {
             );
         } else {
             // One pass instead of two; its second half is the new velocity, not a vorticity.
-            post::density_and_smoothing(
+            post::density_and(
+                post::Beside::SmoothedVelocity,
                 &ctx,
                 &s.predicted,
                 &self.velocity,
