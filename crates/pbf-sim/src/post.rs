@@ -1,6 +1,6 @@
 //! The passes after the position solve: velocity from positions with wall contact, then
 //! vorticity confinement (eq. 12-13) and XSPH (eq. 14). Without vorticity confinement the
-//! density and XSPH share one pass ([`Beside::SmoothedVelocity`]): the vorticity of every
+//! density and XSPH share one pass ([`density_and_new_velocities`]): the vorticity of every
 //! neighbour is what needs a pass of its own first.
 //!
 //! Both smoothing terms are weighted by the particle volume m / rho_0, the SPH form of the
@@ -34,34 +34,62 @@ pub(crate) fn update_velocities(
         });
 }
 
-/// What the first post pass computes beside each particle's density.
-#[derive(Clone, Copy)]
-pub(crate) enum Beside {
-    /// Its vorticity omega (eq. 12), 1/s: for vorticity confinement, which needs every
-    /// neighbour's before it ([`confine_and_smooth`]).
-    Vorticity,
-    /// Its XSPH-smoothed velocity (eq. 14), m/s: all the post passes do when vorticity
-    /// confinement is off, in one pass, to the bit what [`confine_and_smooth`] gives then
-    /// (the same sums in the same order).
-    SmoothedVelocity,
-}
-
-/// Density (for the statistics) of every particle, and beside it what `beside` says.
-pub(crate) fn density_and(
-    beside: Beside,
+/// Density (for the statistics) of every particle into `density_vorticity`, and the new
+/// velocities after vorticity confinement (eq. 13) and XSPH (eq. 14), both from the same
+/// (Jacobi) velocities, into `out`.
+///
+/// With confinement, two passes: every neighbour's vorticity is needed before it. Without,
+/// one: density and XSPH together (to the bit what the two passes give then, the same sums in
+/// the same order), the vorticity half of `density_vorticity` left at zero.
+pub(crate) fn density_and_new_velocities(
     ctx: &Context,
     positions: &[Vec3A],
     velocity: &[Vec3A],
     lists: &NeighbourLists,
-    out: &mut [(f32, Vec3A)],
+    density_vorticity: &mut [(f32, Vec3A)],
+    out: &mut [Vec3A],
 ) {
-    let kernel = DensityAnd {
+    let first = |beside| DensityAnd {
         beside,
         ctx,
         positions,
         velocity,
     };
-    map_particles(ctx.simd, out, lists, &kernel);
+    if ctx.vorticity > 0.0 {
+        map_particles(
+            ctx.simd,
+            density_vorticity,
+            lists,
+            &first(Beside::Vorticity),
+        );
+        let kernel = ConfineAndSmooth {
+            ctx,
+            positions,
+            velocity,
+            density_vorticity,
+        };
+        map_particles(ctx.simd, out, lists, &kernel);
+    } else {
+        map_particles(
+            ctx.simd,
+            density_vorticity,
+            lists,
+            &first(Beside::SmoothedVelocity),
+        );
+        out.par_iter_mut()
+            .zip(density_vorticity.par_iter_mut())
+            .with_min_len(4096)
+            .for_each(|(v, (_, smoothed))| *v = std::mem::take(smoothed));
+    }
+}
+
+/// What the first pass computes beside each particle's density.
+#[derive(Clone, Copy)]
+enum Beside {
+    /// Its vorticity omega (eq. 12), 1/s, for [`ConfineAndSmooth`].
+    Vorticity,
+    /// Its XSPH-smoothed velocity (eq. 14), m/s: all that is left to do without confinement.
+    SmoothedVelocity,
 }
 
 struct DensityAnd<'a> {
@@ -90,22 +118,19 @@ impl DensityAnd<'_> {
         let (ctx, positions, velocity) = (self.ctx, self.positions, self.velocity);
         let k = &ctx.kernels;
         let lanes = LaneKernels::<L>::new(k);
-        let want_vorticity = ctx.vorticity > 0.0;
         let (p, v) = (positions[i], velocity[i]);
         let mut density = L::ZERO;
         let (mut cx, mut cy, mut cz) = (L::ZERO, L::ZERO, L::ZERO);
         for group in neighbours.chunks(L::WIDTH) {
             let r = lanes.offsets(p, positions, group);
             density += lanes.poly6(r.r2);
-            if want_vorticity {
-                // (v_i - v_j) x grad_i W_ij, a group at a time.
-                let dv = velocity_offsets::<L>(v, velocity, group);
-                let f = lanes.spiky_grad_factor(r.r2);
-                let (gx, gy, gz) = (r.x * f, r.y * f, r.z * f);
-                cx += dv.y * gz - dv.z * gy;
-                cy += dv.z * gx - dv.x * gz;
-                cz += dv.x * gy - dv.y * gx;
-            }
+            // (v_i - v_j) x grad_i W_ij, a group at a time.
+            let dv = velocity_offsets::<L>(v, velocity, group);
+            let f = lanes.spiky_grad_factor(r.r2);
+            let (gx, gy, gz) = (r.x * f, r.y * f, r.z * f);
+            cx += dv.y * gz - dv.z * gy;
+            cy += dv.z * gx - dv.x * gz;
+            cz += dv.x * gy - dv.y * gx;
         }
         let density = particle_density(ctx, p, density);
         let curl = Vec3A::new(cx.element_sum(), cy.element_sum(), cz.element_sum());
@@ -144,25 +169,8 @@ impl DensityAnd<'_> {
     }
 }
 
-/// New velocities: vorticity confinement (eq. 13) and XSPH (eq. 14), both from the same
-/// (Jacobi) velocities, written to `out`.
-pub(crate) fn confine_and_smooth(
-    ctx: &Context,
-    positions: &[Vec3A],
-    velocity: &[Vec3A],
-    density_vorticity: &[(f32, Vec3A)],
-    lists: &NeighbourLists,
-    out: &mut [Vec3A],
-) {
-    let kernel = ConfineAndSmooth {
-        ctx,
-        positions,
-        velocity,
-        density_vorticity,
-    };
-    map_particles(ctx.simd, out, lists, &kernel);
-}
-
+/// Vorticity confinement (eq. 13) and XSPH (eq. 14) from the density pass's vorticities: the
+/// second pass where confinement is on.
 struct ConfineAndSmooth<'a> {
     ctx: &'a Context<'a>,
     positions: &'a [Vec3A],
@@ -178,25 +186,19 @@ impl ParticleKernel for ConfineAndSmooth<'_> {
         let (ctx, positions, velocity) = (self.ctx, self.positions, self.velocity);
         let density_vorticity = self.density_vorticity;
         let lanes = LaneKernels::<L>::new(&ctx.kernels);
-        let want_vorticity = ctx.vorticity > 0.0;
         let want_xsph = ctx.xsph > 0.0;
         let (p, v) = (positions[i], velocity[i]);
-        if !want_vorticity && !want_xsph {
-            return v;
-        }
         let omega = density_vorticity[i].1;
         let omega_len = L::splat(omega.length());
         let (mut ex, mut ey, mut ez) = (L::ZERO, L::ZERO, L::ZERO);
         let (mut ax, mut ay, mut az) = (L::ZERO, L::ZERO, L::ZERO);
         for group in neighbours.chunks(L::WIDTH) {
             let r = lanes.offsets(p, positions, group);
-            if want_vorticity {
-                let other: L = gather(group, |j| density_vorticity[j].1.length());
-                let f = lanes.spiky_grad_factor(r.r2) * (other - omega_len);
-                ex = r.x.mul_add(f, ex);
-                ey = r.y.mul_add(f, ey);
-                ez = r.z.mul_add(f, ez);
-            }
+            let other: L = gather(group, |j| density_vorticity[j].1.length());
+            let f = lanes.spiky_grad_factor(r.r2) * (other - omega_len);
+            ex = r.x.mul_add(f, ex);
+            ey = r.y.mul_add(f, ey);
+            ez = r.z.mul_add(f, ez);
             if want_xsph {
                 // (v_j - v_i) W_ij; the padding lanes have W = 0.
                 let dv = velocity_offsets::<L>(v, velocity, group);
@@ -207,13 +209,11 @@ impl ParticleKernel for ConfineAndSmooth<'_> {
             }
         }
         let mut next = v;
-        if want_vorticity {
-            // N = eta / |eta|: toward higher vorticity; undefined (no force) where flat.
-            let eta = Vec3A::new(ex.element_sum(), ey.element_sum(), ez.element_sum()) * ctx.volume;
-            let eta_len = eta.length();
-            if eta_len > 1e-9 {
-                next += (eta / eta_len).cross(omega) * (ctx.vorticity * ctx.dt);
-            }
+        // N = eta / |eta|: toward higher vorticity; undefined (no force) where flat.
+        let eta = Vec3A::new(ex.element_sum(), ey.element_sum(), ez.element_sum()) * ctx.volume;
+        let eta_len = eta.length();
+        if eta_len > 1e-9 {
+            next += (eta / eta_len).cross(omega) * (ctx.vorticity * ctx.dt);
         }
         if want_xsph {
             let average = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());

@@ -79,8 +79,7 @@ struct Scratch {
     /// The predicted positions with each particle's lambda as the fourth component.
     lambda: Vec<Vec4>,
     /// Each particle's density and vorticity after the sub-step (only the density is read
-    /// after the post passes; without vorticity confinement the second half carried the
-    /// smoothed velocity and is zeroed once moved out).
+    /// after the post passes; the vorticity is 0 without confinement).
     density_vorticity: Vec<(f32, Vec3A)>,
     velocity: Vec<Vec3A>,
     permuted_ids: Vec<u32>,
@@ -407,39 +406,14 @@ impl World {
         let started = Instant::now();
         s.density_vorticity.resize(n, (0.0, Vec3A::ZERO));
         s.velocity.resize(n, Vec3A::ZERO);
-        if ctx.vorticity > 0.0 {
-            post::density_and(
-                post::Beside::Vorticity,
-                &ctx,
-                &s.predicted,
-                &self.velocity,
-                &self.neighbours,
-                &mut s.density_vorticity,
-            );
-            post::confine_and_smooth(
-                &ctx,
-                &s.predicted,
-                &self.velocity,
-                &s.density_vorticity,
-                &self.neighbours,
-                &mut s.velocity,
-            );
-        } else {
-            // One pass instead of two; its second half is the new velocity, not a vorticity.
-            post::density_and(
-                post::Beside::SmoothedVelocity,
-                &ctx,
-                &s.predicted,
-                &self.velocity,
-                &self.neighbours,
-                &mut s.density_vorticity,
-            );
-            s.velocity
-                .par_iter_mut()
-                .zip(s.density_vorticity.par_iter_mut())
-                .with_min_len(4096)
-                .for_each(|(v, (_, smoothed))| *v = std::mem::take(smoothed));
-        }
+        post::density_and_new_velocities(
+            &ctx,
+            &s.predicted,
+            &self.velocity,
+            &self.neighbours,
+            &mut s.density_vorticity,
+            &mut s.velocity,
+        );
         s.held.hold_velocities(&mut s.velocity);
         std::mem::swap(&mut self.velocity, &mut s.velocity);
         std::mem::swap(&mut self.position, &mut s.predicted);

@@ -29,8 +29,8 @@ pub const SUBSTEP_CANDIDATES: [u32; 9] = [1, 2, 3, 4, 5, 6, 8, 10, 12];
 /// more iterations at fewer sub-steps is the other way to buy a sane frame.
 pub const ITERATION_CANDIDATES: [u32; 5] = [4, 6, 8, 12, 16];
 
-/// One frame setting of the frame search.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+/// One frame setting of the frame search (all zeros: none).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct FrameSetting {
     /// Sub-steps per 1/60 s frame.
     pub substeps: u32,
@@ -181,12 +181,7 @@ pub fn run_size(
         }
         rejected.push(format!("{name}: {}", outcome.verdict));
     }
-    let no_setting = FrameSetting {
-        substeps: 0,
-        iterations: 0,
-        estimated_ms: 0.0,
-    };
-    let (setting, outcome) = chosen.unwrap_or((no_setting, FrameOutcome::default()));
+    let (setting, outcome) = chosen.unwrap_or_default();
     Ok(SizeReport {
         particles,
         threads,
