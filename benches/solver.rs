@@ -57,7 +57,9 @@ fn encode_frame_128k(bencher: Bencher, variant: &str) {
     } else {
         pbf_proto::Encoding::F32
     };
-    let channel = variant.ends_with("speed").then_some(&speeds[..]);
+    let channel = variant
+        .ends_with("speed")
+        .then_some((pbf_proto::Channel::Speed, &speeds[..]));
     bencher.bench_local(|| {
         pbf_proto::encode(
             world.step_count(),

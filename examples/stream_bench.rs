@@ -487,7 +487,7 @@ async fn frame_sizes(client: &Client) -> Result<Vec<SizeRow>> {
         if *encoding == Encoding::F32 && !speed {
             positions = last.positions.iter().map(|&p| Vec3A::from(p)).collect();
         }
-        if let Some(s) = &last.speeds {
+        if let Some(s) = &last.values {
             if speeds.is_empty() {
                 speeds = s.clone();
             }
@@ -503,8 +503,10 @@ async fn frame_sizes(client: &Client) -> Result<Vec<SizeRow>> {
         });
     }
     for row in &mut rows {
-        let channel = row.speed.then_some(&speeds[..]);
-        if channel.is_some_and(|s| s.len() != positions.len()) {
+        let channel = row
+            .speed
+            .then_some((pbf_proto::Channel::Speed, &speeds[..]));
+        if channel.is_some_and(|(_, s)| s.len() != positions.len()) {
             return Err("the frames' particle counts differ".into());
         }
         let mut times = Vec::new();

@@ -5,7 +5,8 @@
 
 use glam::Vec3A;
 use pbf_proto::frame::{
-    decode, encode, frame_len, Encoding, FrameError, FrameHeader, ParseEncodingError, HEADER_LEN,
+    decode, encode, frame_len, Channel, Encoding, FrameError, FrameHeader, ParseEncodingError,
+    HEADER_LEN,
 };
 use pbf_proto::messages::{Message, StageMs, PROTOCOL_VERSION, SUBPROTOCOL};
 use pbf_sim::{Container, Region, SimParams, StageTimes, StepStats};
@@ -90,20 +91,26 @@ fn golden_f32_frame() {
             time: 0.672,
             count: 2,
             encoding: Encoding::F32,
-            has_speed: false,
+            channel: None,
             bounds_min: [0.25, 0.125, -0.5],
             bounds_max: [1.0, 1.5, 2.0],
-            speed_scale: 0.0,
+            channel_scale: 0.0,
         }
     );
     assert_eq!(frame.positions, [[0.25, 1.5, -0.5], [1.0, 0.125, 2.0]]);
-    assert_eq!(frame.speeds, None);
+    assert_eq!(frame.values, None);
 }
 
 #[test]
 fn golden_q16_frame_with_speed() {
     let (step, time, positions, speeds) = golden_q16_input();
-    let bytes = encode(step, time, &positions, Some(&speeds), Encoding::Q16);
+    let bytes = encode(
+        step,
+        time,
+        &positions,
+        Some((Channel::Speed, &speeds[..])),
+        Encoding::Q16,
+    );
     assert_eq!(bytes, GOLDEN_Q16_SPEED);
     let frame = decode(&GOLDEN_Q16_SPEED).unwrap();
     assert_eq!(
@@ -113,15 +120,15 @@ fn golden_q16_frame_with_speed() {
             time: 0.112,
             count: 2,
             encoding: Encoding::Q16,
-            has_speed: true,
+            channel: Some(Channel::Speed),
             bounds_min: [0.0, 0.5, 1.0],
             bounds_max: [2.0, 1.5, 1.0],
-            speed_scale: 3.0,
+            channel_scale: 3.0,
         }
     );
     // The box's corners and a degenerate axis decode exactly.
     assert_eq!(frame.positions, [[0.0, 0.5, 1.0], [2.0, 1.5, 1.0]]);
-    let decoded = frame.speeds.unwrap();
+    let decoded = frame.values.unwrap();
     assert_eq!(decoded[1], 3.0);
     assert!((decoded[0] - 0.75).abs() <= 3.0 / 255.0, "{decoded:?}");
 }
@@ -190,7 +197,13 @@ fn cloud(n: usize) -> (Vec<Vec3A>, Vec<f32>) {
 #[test]
 fn f32_round_trip_is_exact() {
     let (positions, speeds) = cloud(10_000);
-    let bytes = encode(1234, 19.744, &positions, Some(&speeds), Encoding::F32);
+    let bytes = encode(
+        1234,
+        19.744,
+        &positions,
+        Some((Channel::Speed, &speeds[..])),
+        Encoding::F32,
+    );
     let frame = decode(&bytes).unwrap();
     assert_eq!(frame.header.step, 1234);
     assert_eq!(frame.header.time, 19.744);
@@ -203,8 +216,8 @@ fn f32_round_trip_is_exact() {
     assert_eq!(frame.header.bounds_min, lo.to_array());
     assert_eq!(frame.header.bounds_max, hi.to_array());
     let max_speed = speeds.iter().copied().fold(0.0, f32::max);
-    assert_eq!(frame.header.speed_scale, max_speed);
-    check_speeds(&speeds, &frame.speeds.unwrap(), max_speed);
+    assert_eq!(frame.header.channel_scale, max_speed);
+    check_speeds(&speeds, &frame.values.unwrap(), max_speed);
 }
 
 fn check_speeds(given: &[f32], decoded: &[f32], scale: f32) {
@@ -220,7 +233,13 @@ fn check_speeds(given: &[f32], decoded: &[f32], scale: f32) {
 #[test]
 fn q16_round_trip_is_within_one_step_per_axis() {
     let (positions, speeds) = cloud(10_000);
-    let bytes = encode(5, 0.08, &positions, Some(&speeds), Encoding::Q16);
+    let bytes = encode(
+        5,
+        0.08,
+        &positions,
+        Some((Channel::Speed, &speeds[..])),
+        Encoding::Q16,
+    );
     let frame = decode(&bytes).unwrap();
     let header = frame.header;
     let bound: [f32; 3] =
@@ -240,7 +259,7 @@ fn q16_round_trip_is_within_one_step_per_axis() {
             "axis {a}: {worst:?} vs {bound:?}"
         );
     }
-    check_speeds(&speeds, &frame.speeds.unwrap(), header.speed_scale);
+    check_speeds(&speeds, &frame.values.unwrap(), header.channel_scale);
 }
 
 #[test]
@@ -267,18 +286,30 @@ fn q16_values_follow_the_spec_formula() {
 fn speed_channel_scale_and_zero_speeds() {
     let positions = [Vec3A::ZERO, Vec3A::ONE, Vec3A::X];
     // The scale is the largest speed and stands for 255.
-    let bytes = encode(0, 0.0, &positions, Some(&[1.0, 0.0, 2.0]), Encoding::F32);
+    let bytes = encode(
+        0,
+        0.0,
+        &positions,
+        Some((Channel::Speed, &[1.0, 0.0, 2.0])),
+        Encoding::F32,
+    );
     assert_eq!(&bytes[bytes.len() - 3..], [128, 0, 255]);
     let frame = decode(&bytes).unwrap();
-    assert_eq!(frame.header.speed_scale, 2.0);
-    check_speeds(&[1.0, 0.0, 2.0], frame.speeds.as_ref().unwrap(), 2.0);
+    assert_eq!(frame.header.channel_scale, 2.0);
+    check_speeds(&[1.0, 0.0, 2.0], frame.values.as_ref().unwrap(), 2.0);
     // A world at rest: scale 0, every byte 0, every speed decodes to 0.
-    let bytes = encode(0, 0.0, &positions, Some(&[0.0; 3]), Encoding::Q16);
+    let bytes = encode(
+        0,
+        0.0,
+        &positions,
+        Some((Channel::Speed, &[0.0; 3])),
+        Encoding::Q16,
+    );
     assert_eq!(&bytes[bytes.len() - 3..], [0, 0, 0]);
     let frame = decode(&bytes).unwrap();
-    assert!(frame.header.has_speed);
-    assert_eq!(frame.header.speed_scale, 0.0);
-    assert_eq!(frame.speeds.unwrap(), [0.0; 3]);
+    assert_eq!(frame.header.channel, Some(Channel::Speed));
+    assert_eq!(frame.header.channel_scale, 0.0);
+    assert_eq!(frame.values.unwrap(), [0.0; 3]);
 }
 
 #[test]
@@ -286,7 +317,13 @@ fn a_frame_of_zero_particles() {
     for encoding in Encoding::ALL {
         for speed in [false, true] {
             let speeds: &[f32] = &[];
-            let bytes = encode(3, 0.048, &[], speed.then_some(speeds), encoding);
+            let bytes = encode(
+                3,
+                0.048,
+                &[],
+                speed.then_some((Channel::Speed, speeds)),
+                encoding,
+            );
             assert_eq!(bytes.len(), HEADER_LEN, "{encoding} speed={speed}");
             assert_eq!(bytes.len(), frame_len(0, encoding, speed));
             let frame = decode(&bytes).unwrap();
@@ -294,9 +331,9 @@ fn a_frame_of_zero_particles() {
             assert_eq!(frame.header.encoding, encoding);
             assert_eq!(frame.header.bounds_min, [0.0; 3]);
             assert_eq!(frame.header.bounds_max, [0.0; 3]);
-            assert_eq!(frame.header.speed_scale, 0.0);
+            assert_eq!(frame.header.channel_scale, 0.0);
             assert!(frame.positions.is_empty());
-            assert_eq!(frame.speeds, speed.then(Vec::new));
+            assert_eq!(frame.values, speed.then(Vec::new));
         }
     }
 }
@@ -329,7 +366,7 @@ fn q16_positions_take_half_the_bytes_of_f32() {
     for n in [1, 2, 1000, 128 * 1024] {
         let (positions, speeds) = cloud(n);
         for speed in [false, true] {
-            let channel = speed.then_some(&speeds[..]);
+            let channel = speed.then_some((Channel::Speed, &speeds[..]));
             let f = encode(0, 0.0, &positions, channel, Encoding::F32);
             let q = encode(0, 0.0, &positions, channel, Encoding::Q16);
             let speed_bytes = if speed { n } else { 0 };
@@ -350,9 +387,15 @@ fn q16_positions_take_half_the_bytes_of_f32() {
 }
 
 #[test]
-#[should_panic(expected = "one speed per particle")]
+#[should_panic(expected = "one value per particle")]
 fn a_speed_channel_of_the_wrong_length_panics() {
-    encode(0, 0.0, &[Vec3A::ZERO; 3], Some(&[1.0, 2.0]), Encoding::F32);
+    encode(
+        0,
+        0.0,
+        &[Vec3A::ZERO; 3],
+        Some((Channel::Speed, &[1.0, 2.0])),
+        Encoding::F32,
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -395,8 +438,8 @@ fn unknown_kind() {
 
 #[test]
 fn reserved_bits_set() {
-    // Flag bits 1-7.
-    for bit in 1..8 {
+    // Flag bits 2-7 (bit 1 is the stretch channel).
+    for bit in 2..8 {
         assert_eq!(
             decode(&golden_with(7, 1 << bit)),
             Err(FrameError::ReservedBitsSet),
@@ -482,6 +525,14 @@ fn trailing_bytes() {
     let mut bytes = GOLDEN_Q16_SPEED.to_vec();
     bytes[7] = 0;
     assert_eq!(decode(&bytes), Err(FrameError::TrailingBytes));
+    // Both channel flags: refused before the length is looked at.
+    bytes[7] = 0b11;
+    assert_eq!(decode(&bytes), Err(FrameError::TwoChannels));
+    // The stretch flag reads the same bytes as a stretch channel.
+    bytes[7] = 0b10;
+    let stretch = decode(&bytes).unwrap();
+    assert_eq!(stretch.header.channel, Some(Channel::Stretch));
+    assert_eq!(stretch.values.unwrap()[1], 3.0);
 }
 
 #[test]
@@ -491,6 +542,7 @@ fn errors_say_what_is_wrong() {
         (FrameError::UnsupportedVersion(2), "version 2"),
         (FrameError::UnknownKind(9), "kind 9"),
         (FrameError::ReservedBitsSet, "reserved"),
+        (FrameError::TwoChannels, "one channel"),
         (FrameError::UnknownEncoding(7), "encoding 7"),
         (
             FrameError::Truncated {

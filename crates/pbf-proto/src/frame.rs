@@ -2,20 +2,21 @@
 //!
 //! A frame is a fixed 64-byte little-endian header followed by the particle positions, as
 //! `f32` x 3 or as `u16` x 3 quantized inside the frame's bounding box, and optionally one `u8`
-//! speed per particle. [`encode`] writes a frame in one pass into a buffer of exactly its size;
+//! per particle of one [`Channel`]: the speed, or the conformation model's stretch. [`encode`] writes a frame in one pass into a buffer of exactly its size;
 //! [`decode`] checks every header field and the length and gives the positions back.
 //!
 //! The encoder's arithmetic is specified in binary32 (`f32`) so that any encoder following
 //! PROTOCOL.md writes the same bytes: q16 uses `s = 65535 / (max - min)` per axis and
-//! `q = floor((v - min) * s + 0.5)`; the speed channel `k = 255 / scale` and
-//! `q = floor(min(speed * k, 255) + 0.5)`.
+//! `q = floor((v - min) * s + 0.5)`; a channel `k = 255 / scale` and
+//! `q = floor(min(value * k, 255) + 0.5)`.
 //!
 //! ```
 //! use glam::Vec3A;
-//! use pbf_proto::frame::{decode, encode, Encoding};
+//! use pbf_proto::frame::{decode, encode, Channel, Encoding};
 //!
 //! let positions = [Vec3A::new(0.0, 0.0, 0.0), Vec3A::new(1.0, 2.0, 3.0)];
-//! let bytes = encode(7, 0.112, &positions, Some(&[0.5, 2.0]), Encoding::Q16);
+//! let speeds = [0.5, 2.0];
+//! let bytes = encode(7, 0.112, &positions, Some((Channel::Speed, &speeds)), Encoding::Q16);
 //! assert_eq!(bytes.len(), 64 + 2 * 6 + 2);
 //! let frame = decode(&bytes).unwrap();
 //! assert_eq!(frame.header.step, 7);
@@ -37,12 +38,15 @@ pub const FRAME_VERSION: u16 = 1;
 pub const KIND_PARTICLES: u8 = 1;
 /// Flag bit 0: a speed channel (one `u8` per particle) follows the positions.
 pub const FLAG_SPEED: u8 = 0b0000_0001;
+/// Flag bit 1: a stretch channel (one `u8` per particle) follows the positions. At most one of
+/// bits 0 and 1 is set: a frame carries one channel.
+pub const FLAG_STRETCH: u8 = 0b0000_0010;
 /// Length of the fixed header, bytes; the payload starts at this offset.
 pub const HEADER_LEN: usize = 64;
 /// The largest quantized coordinate: `u16::MAX`, which stands for the box's upper corner.
 pub const Q16_STEPS: f32 = 65535.0;
-/// The largest quantized speed: `u8::MAX`, which stands for the frame's speed scale.
-pub const SPEED_STEPS: f32 = 255.0;
+/// The largest quantized channel value: `u8::MAX`, which stands for the frame's channel scale.
+pub const CHANNEL_STEPS: f32 = 255.0;
 
 // Header offsets (PROTOCOL.md, "Header").
 const OFF_VERSION: usize = 4;
@@ -55,7 +59,7 @@ const OFF_ENCODING: usize = 28;
 const OFF_RESERVED_A: usize = 29;
 const OFF_MIN: usize = 32;
 const OFF_MAX: usize = 44;
-const OFF_SPEED_SCALE: usize = 56;
+const OFF_CHANNEL_SCALE: usize = 56;
 const OFF_RESERVED_B: usize = 60;
 
 /// How positions are written in a frame's payload.
@@ -114,6 +118,66 @@ impl fmt::Display for Encoding {
     }
 }
 
+/// What the optional per-particle channel after the positions holds (PROTOCOL.md 4.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Channel {
+    /// Flag bit 0: each particle's speed |v|, m/s.
+    Speed,
+    /// Flag bit 1: each particle's stretch tr(c) - 3, dimensionless, where c is its
+    /// conformation tensor (0 at rest, and for a fluid without the conformation model).
+    Stretch,
+}
+
+impl Channel {
+    /// Every channel, in flag-bit order.
+    pub const ALL: [Channel; 2] = [Channel::Speed, Channel::Stretch];
+
+    /// The header's flag bit for this channel.
+    pub const fn flag(self) -> u8 {
+        match self {
+            Channel::Speed => FLAG_SPEED,
+            Channel::Stretch => FLAG_STRETCH,
+        }
+    }
+
+    /// The name used in JSON and in the stream's `channel` query: `"speed"` or `"stretch"`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Channel::Speed => "speed",
+            Channel::Stretch => "stretch",
+        }
+    }
+}
+
+impl fmt::Display for Channel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for Channel {
+    type Err = ParseChannelError;
+
+    /// Exactly `"speed"` or `"stretch"` (lowercase, as in JSON).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Channel::ALL
+            .into_iter()
+            .find(|c| c.as_str() == s)
+            .ok_or_else(|| ParseChannelError {
+                value: s.to_string(),
+            })
+    }
+}
+
+/// A string that names no [`Channel`].
+#[derive(Clone, Debug, PartialEq, Eq, Error)]
+#[error("unknown channel {value:?}: expected \"speed\" or \"stretch\"")]
+pub struct ParseChannelError {
+    /// The refused text.
+    pub value: String,
+}
+
 /// A string that names no [`Encoding`].
 #[derive(Clone, Debug, PartialEq, Eq, Error)]
 #[error("unknown encoding {value:?}: expected \"f32\" or \"q16\"")]
@@ -137,7 +201,8 @@ impl FromStr for Encoding {
 }
 
 /// Why bytes are not a valid frame. Checks run in this order: length of the header, magic,
-/// version, kind, reserved flag bits, encoding, reserved bytes, then the payload's length.
+/// version, kind, reserved flag bits, two channel flags, encoding, reserved bytes, then the
+/// payload's length.
 #[derive(Clone, Debug, PartialEq, Eq, Error)]
 pub enum FrameError {
     /// The first four bytes are not `PBFF`.
@@ -149,9 +214,12 @@ pub enum FrameError {
     /// The header's kind is not [`KIND_PARTICLES`].
     #[error("unknown frame kind {0}: version 1 knows kind 1 (particles)")]
     UnknownKind(u8),
-    /// A reserved flag bit (1-7) or a reserved header byte is not zero.
-    #[error("reserved header bits are set: flag bits 1-7 and the reserved bytes must be zero")]
+    /// A reserved flag bit (2-7) or a reserved header byte is not zero.
+    #[error("reserved header bits are set: flag bits 2-7 and the reserved bytes must be zero")]
     ReservedBitsSet,
+    /// Flag bits 0 and 1 are both set: a frame carries at most one channel.
+    #[error("flag bits 0 (speed) and 1 (stretch) are both set: a frame carries one channel")]
+    TwoChannels,
     /// The header's encoding byte is neither 0 (f32) nor 1 (q16).
     #[error("unknown position encoding {0}: 0 is f32, 1 is q16")]
     UnknownEncoding(u8),
@@ -179,27 +247,27 @@ pub struct FrameHeader {
     pub count: u32,
     /// How the positions are written.
     pub encoding: Encoding,
-    /// Whether a speed channel follows the positions (flag bit 0).
-    pub has_speed: bool,
+    /// The channel that follows the positions, if any (flag bit 0 or 1).
+    pub channel: Option<Channel>,
     /// Lower corner of the particles' bounding box [x, y, z], metres (finite coordinates only;
     /// 0 on an axis with none).
     pub bounds_min: [f32; 3],
     /// Upper corner of the particles' bounding box [x, y, z], metres.
     pub bounds_max: [f32; 3],
-    /// The speed that the channel's 255 stands for, m/s: the frame's largest finite speed.
-    /// 0 without a speed channel.
-    pub speed_scale: f32,
+    /// The value that the channel's 255 stands for (m/s for speed): the frame's largest
+    /// finite value. 0 without a channel.
+    pub channel_scale: f32,
 }
 
 impl FrameHeader {
-    /// Payload bytes after the header: positions, then the speed channel if flagged.
+    /// Payload bytes after the header: positions, then the channel if flagged.
     pub fn payload_len(&self) -> usize {
-        frame_len(self.count as usize, self.encoding, self.has_speed) - HEADER_LEN
+        self.frame_len() - HEADER_LEN
     }
 
     /// The whole frame's length, bytes.
     pub fn frame_len(&self) -> usize {
-        frame_len(self.count as usize, self.encoding, self.has_speed)
+        frame_len(self.count as usize, self.encoding, self.channel.is_some())
     }
 
     /// The 64 header bytes.
@@ -208,7 +276,7 @@ impl FrameHeader {
         b[..4].copy_from_slice(&MAGIC);
         b[OFF_VERSION..OFF_VERSION + 2].copy_from_slice(&FRAME_VERSION.to_le_bytes());
         b[OFF_KIND] = KIND_PARTICLES;
-        b[OFF_FLAGS] = if self.has_speed { FLAG_SPEED } else { 0 };
+        b[OFF_FLAGS] = self.channel.map_or(0, Channel::flag);
         b[OFF_STEP..OFF_STEP + 8].copy_from_slice(&self.step.to_le_bytes());
         b[OFF_TIME..OFF_TIME + 8].copy_from_slice(&self.time.to_le_bytes());
         b[OFF_COUNT..OFF_COUNT + 4].copy_from_slice(&self.count.to_le_bytes());
@@ -218,7 +286,8 @@ impl FrameHeader {
             b[lo..lo + 4].copy_from_slice(&self.bounds_min[a].to_le_bytes());
             b[hi..hi + 4].copy_from_slice(&self.bounds_max[a].to_le_bytes());
         }
-        b[OFF_SPEED_SCALE..OFF_SPEED_SCALE + 4].copy_from_slice(&self.speed_scale.to_le_bytes());
+        b[OFF_CHANNEL_SCALE..OFF_CHANNEL_SCALE + 4]
+            .copy_from_slice(&self.channel_scale.to_le_bytes());
         b
     }
 
@@ -243,9 +312,15 @@ impl FrameHeader {
             return Err(FrameError::UnknownKind(b[OFF_KIND]));
         }
         let flags = b[OFF_FLAGS];
-        if flags & !FLAG_SPEED != 0 {
+        if flags & !(FLAG_SPEED | FLAG_STRETCH) != 0 {
             return Err(FrameError::ReservedBitsSet);
         }
+        let channel = match (flags & FLAG_SPEED != 0, flags & FLAG_STRETCH != 0) {
+            (false, false) => None,
+            (true, false) => Some(Channel::Speed),
+            (false, true) => Some(Channel::Stretch),
+            (true, true) => return Err(FrameError::TwoChannels),
+        };
         let encoding = Encoding::from_code(b[OFF_ENCODING])
             .ok_or(FrameError::UnknownEncoding(b[OFF_ENCODING]))?;
         let reserved = b[OFF_RESERVED_A..OFF_MIN]
@@ -260,75 +335,77 @@ impl FrameHeader {
             time: f64::from_le_bytes(b[OFF_TIME..OFF_TIME + 8].try_into().expect("8 bytes")),
             count: u32::from_le_bytes(b[OFF_COUNT..OFF_COUNT + 4].try_into().expect("4 bytes")),
             encoding,
-            has_speed: flags & FLAG_SPEED != 0,
+            channel,
             bounds_min: std::array::from_fn(|a| f32_at(OFF_MIN + 4 * a)),
             bounds_max: std::array::from_fn(|a| f32_at(OFF_MAX + 4 * a)),
-            speed_scale: f32_at(OFF_SPEED_SCALE),
+            channel_scale: f32_at(OFF_CHANNEL_SCALE),
         })
     }
 }
 
-/// A decoded frame: its header, the positions and, when flagged, the speeds.
+/// A decoded frame: its header, the positions and, when flagged, the channel's values.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DecodedFrame {
     /// The frame's header.
     pub header: FrameHeader,
     /// Positions [x, y, z], metres: exact for f32, within (max - min) / 65535 per axis for q16.
     pub positions: Vec<[f32; 3]>,
-    /// Speeds, m/s (`q / 255 x speed_scale`, within `speed_scale / 510`), when the frame has a
-    /// speed channel.
-    pub speeds: Option<Vec<f32>>,
+    /// The channel's values (`q / 255 x channel_scale`, within `channel_scale / 510`), in its
+    /// unit (m/s for speed), when the frame has a channel (`header.channel` says which).
+    pub values: Option<Vec<f32>>,
 }
 
 /// Length in bytes of a frame of `count` particles: 64 + count x (12 for f32, 6 for q16)
-/// + count when a speed channel follows (saturating at `usize::MAX`).
-pub fn frame_len(count: usize, encoding: Encoding, speed: bool) -> usize {
-    let per_particle = encoding.position_bytes() + usize::from(speed);
+/// + count when a channel follows (saturating at `usize::MAX`).
+pub fn frame_len(count: usize, encoding: Encoding, channel: bool) -> usize {
+    let per_particle = encoding.position_bytes() + usize::from(channel);
     count
         .saturating_mul(per_particle)
         .saturating_add(HEADER_LEN)
 }
 
-/// Encodes one frame of `positions` (metres) and, when given, one speed per particle (m/s).
+/// Encodes one frame of `positions` (metres) and, when given, one channel value per particle
+/// (m/s for [`Channel::Speed`], dimensionless for [`Channel::Stretch`]).
 ///
 /// The header's bounding box is that of the positions' finite coordinates, per axis (0 on an
-/// axis with none, as for 0 particles); the speed scale is the largest finite speed (0 when all
-/// are 0). The frame is written in one pass into a buffer allocated at its exact length.
+/// axis with none, as for 0 particles); the channel scale is the largest finite value (0 when
+/// none is above 0). The frame is written in one pass into a buffer allocated at its exact
+/// length.
 ///
 /// Non-finite values are written, never refused (a diverged world still streams): f32 carries
 /// them verbatim; q16 writes NaN and -inf as 0 and +inf as 65535 (0 on a degenerate axis); the
-/// speed channel writes NaN and +inf as 255 and negative speeds as 0 (all bytes are 0 when the
+/// channel writes NaN and +inf as 255 and negative values as 0 (all bytes are 0 when the
 /// scale is 0).
 ///
 /// # Panics
-/// If `speeds` does not hold one value per position, or if there are more than `u32::MAX`
+/// If the channel does not hold one value per position, or if there are more than `u32::MAX`
 /// particles.
 pub fn encode(
     step: u64,
     time: f64,
     positions: &[Vec3A],
-    speeds: Option<&[f32]>,
+    channel: Option<(Channel, &[f32])>,
     encoding: Encoding,
 ) -> Vec<u8> {
     let count = u32::try_from(positions.len()).expect("at most u32::MAX particles per frame");
-    if let Some(speeds) = speeds {
+    if let Some((which, values)) = channel {
         assert_eq!(
-            speeds.len(),
+            values.len(),
             positions.len(),
-            "the speed channel needs one speed per particle"
+            "the {which} channel needs one value per particle"
         );
     }
     let (lo, hi) = bounding_box(positions);
-    let speed_scale = speeds.map_or(0.0, max_finite_speed);
+    let channel_scale = channel.map_or(0.0, |(_, values)| max_finite(values));
     let header = FrameHeader {
         step,
         time,
         count,
         encoding,
-        has_speed: speeds.is_some(),
+        channel: channel.map(|(which, _)| which),
         bounds_min: lo.to_array(),
         bounds_max: hi.to_array(),
-        speed_scale,
+        channel_scale,
     };
     let len = header.frame_len();
     let mut out = Vec::with_capacity(len);
@@ -337,8 +414,8 @@ pub fn encode(
         Encoding::F32 => write_f32(&mut out, positions),
         Encoding::Q16 => write_q16(&mut out, positions, lo, hi),
     }
-    if let Some(speeds) = speeds {
-        write_speeds(&mut out, speeds, speed_scale);
+    if let Some((_, values)) = channel {
+        write_channel(&mut out, values, channel_scale);
     }
     debug_assert_eq!(out.len(), len);
     out
@@ -360,7 +437,7 @@ pub fn decode(bytes: &[u8]) -> Result<DecodedFrame, FrameError> {
     }
     let n = header.count as usize;
     let split = HEADER_LEN + n * header.encoding.position_bytes();
-    let (position_bytes, speed_bytes) = (&bytes[HEADER_LEN..split], &bytes[split..]);
+    let (position_bytes, channel_bytes) = (&bytes[HEADER_LEN..split], &bytes[split..]);
     let positions = match header.encoding {
         Encoding::F32 => position_bytes
             .chunks_exact(12)
@@ -387,9 +464,9 @@ pub fn decode(bytes: &[u8]) -> Result<DecodedFrame, FrameError> {
                 .collect()
         }
     };
-    let speeds = header.has_speed.then(|| {
-        let unit = f64::from(header.speed_scale) / f64::from(SPEED_STEPS);
-        speed_bytes
+    let values = header.channel.is_some().then(|| {
+        let unit = f64::from(header.channel_scale) / f64::from(CHANNEL_STEPS);
+        channel_bytes
             .iter()
             .map(|&q| (f64::from(q) * unit) as f32)
             .collect()
@@ -397,7 +474,7 @@ pub fn decode(bytes: &[u8]) -> Result<DecodedFrame, FrameError> {
     Ok(DecodedFrame {
         header,
         positions,
-        speeds,
+        values,
     })
 }
 
@@ -451,12 +528,12 @@ fn bounding_box(positions: &[Vec3A]) -> (Vec3A, Vec3A) {
     (Vec3A::from(lo), Vec3A::from(hi))
 }
 
-/// The largest finite speed, 0 when there is none above 0.
-fn max_finite_speed(speeds: &[f32]) -> f32 {
+/// The largest finite value, 0 when there is none above 0.
+fn max_finite(values: &[f32]) -> f32 {
     // Eight independent lanes; NaN and +inf fail the comparisons and are skipped.
     let keep = |acc: f32, v: f32| if v > acc && v < f32::INFINITY { v } else { acc };
     let mut acc = [0.0f32; 8];
-    let chunks = speeds.chunks_exact(8);
+    let chunks = values.chunks_exact(8);
     let rest = chunks.remainder();
     for chunk in chunks {
         for (a, &v) in acc.iter_mut().zip(chunk) {
@@ -502,18 +579,18 @@ fn write_q16(out: &mut Vec<u8>, positions: &[Vec3A], lo: Vec3A, hi: Vec3A) {
     }
 }
 
-fn write_speeds(out: &mut Vec<u8>, speeds: &[f32], scale: f32) {
+fn write_channel(out: &mut Vec<u8>, values: &[f32], scale: f32) {
     if scale > 0.0 {
-        let k = SPEED_STEPS / scale;
+        let k = CHANNEL_STEPS / scale;
         // f32::min maps NaN to 255; `as` saturates negative values to 0.
         out.extend(
-            speeds
+            values
                 .iter()
-                .map(|&s| ((s * k).min(SPEED_STEPS) + 0.5) as u8),
+                .map(|&s| ((s * k).min(CHANNEL_STEPS) + 0.5) as u8),
         );
     } else {
-        // No finite speed above 0: every byte is 0 (and decodes to 0 whatever it were).
-        out.resize(out.len() + speeds.len(), 0);
+        // No finite value above 0: every byte is 0 (and decodes to 0 whatever it were).
+        out.resize(out.len() + values.len(), 0);
     }
 }
 
@@ -525,8 +602,8 @@ mod tests {
     fn header_offsets_tile_64_bytes() {
         assert_eq!(OFF_RESERVED_A + 3, OFF_MIN);
         assert_eq!(OFF_MIN + 12, OFF_MAX);
-        assert_eq!(OFF_MAX + 12, OFF_SPEED_SCALE);
-        assert_eq!(OFF_SPEED_SCALE + 4, OFF_RESERVED_B);
+        assert_eq!(OFF_MAX + 12, OFF_CHANNEL_SCALE);
+        assert_eq!(OFF_CHANNEL_SCALE + 4, OFF_RESERVED_B);
         assert_eq!(OFF_RESERVED_B + 4, HEADER_LEN);
     }
 
@@ -554,8 +631,37 @@ mod tests {
     fn non_finite_speeds_are_fast() {
         let positions = [Vec3A::ZERO; 4];
         let speeds = [f32::NAN, f32::INFINITY, -1.0, 2.0];
-        let frame = decode(&encode(0, 0.0, &positions, Some(&speeds), Encoding::F32)).unwrap();
-        assert_eq!(frame.header.speed_scale, 2.0);
-        assert_eq!(frame.speeds.unwrap(), [2.0, 2.0, 0.0, 2.0]);
+        let frame = decode(&encode(
+            0,
+            0.0,
+            &positions,
+            Some((Channel::Speed, &speeds)),
+            Encoding::F32,
+        ))
+        .unwrap();
+        assert_eq!(frame.header.channel_scale, 2.0);
+        assert_eq!(frame.values.unwrap(), [2.0, 2.0, 0.0, 2.0]);
+    }
+
+    #[test]
+    fn a_stretch_channel_is_flag_bit_1_and_both_bits_are_refused() {
+        let positions = [Vec3A::ZERO, Vec3A::ONE];
+        let bytes = encode(
+            3,
+            0.5,
+            &positions,
+            Some((Channel::Stretch, &[0.0, 0.5])),
+            Encoding::Q16,
+        );
+        assert_eq!(bytes[OFF_FLAGS], FLAG_STRETCH);
+        let frame = decode(&bytes).unwrap();
+        assert_eq!(frame.header.channel, Some(Channel::Stretch));
+        assert_eq!(frame.header.channel_scale, 0.5);
+        assert_eq!(frame.values.unwrap(), [0.0, 0.5]);
+        let mut both = bytes.clone();
+        both[OFF_FLAGS] = FLAG_SPEED | FLAG_STRETCH;
+        assert_eq!(decode(&both), Err(FrameError::TwoChannels));
+        assert_eq!("stretch".parse(), Ok(Channel::Stretch));
+        assert!("density".parse::<Channel>().is_err());
     }
 }

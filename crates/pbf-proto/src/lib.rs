@@ -6,7 +6,7 @@
 //! check its worked example byte for byte.
 //!
 //! # Layout
-//! - [`frame`]: the binary frame: [`encode`], [`decode`], [`FrameHeader`], [`Encoding`],
+//! - [`frame`]: the binary frame: [`encode`], [`decode`], [`FrameHeader`], [`Encoding`], [`Channel`],
 //!   [`FrameError`].
 //! - [`messages`]: the JSON messages, [`Message`], and the protocol's version and
 //!   subprotocol name.
@@ -21,7 +21,7 @@ pub mod messages;
 pub mod overrides;
 
 pub use frame::{
-    decode, encode, frame_len, DecodedFrame, Encoding, FrameError, FrameHeader, ParseEncodingError,
-    HEADER_LEN,
+    decode, encode, frame_len, Channel, DecodedFrame, Encoding, FrameError, FrameHeader,
+    ParseChannelError, ParseEncodingError, HEADER_LEN,
 };
 pub use messages::{Message, StageMs, PROTOCOL_VERSION, SUBPROTOCOL};
