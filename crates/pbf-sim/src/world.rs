@@ -238,8 +238,24 @@ impl World {
             checkpoint: Checkpoint::default(),
         };
         world.reserve(count);
+        world.fit_conformations();
         world.measure(StageTimes::default());
         Ok(world)
+    }
+
+    /// Gives every particle a conformation tensor (new ones at I) when some particle follows
+    /// the conformation model, and none when no particle does, as each sub-step does: so that
+    /// [`World::conformations`] matches [`World::positions`] from the start and right after a
+    /// change of parameters, not only after a step.
+    fn fit_conformations(&mut self) {
+        let viscoelastic = ParticleRheology::of_params(&self.params).is_viscoelastic()
+            || self
+                .block_rheology
+                .iter()
+                .flatten()
+                .any(ParticleRheology::is_viscoelastic);
+        let n = if viscoelastic { self.position.len() } else { 0 };
+        self.conformation.resize(n, IDENTITY);
     }
 
     fn reserve(&mut self, count: usize) {
@@ -683,6 +699,7 @@ impl World {
             params.smoothing_radius,
         );
         self.params = params;
+        self.fit_conformations();
         Ok(())
     }
 
@@ -738,8 +755,9 @@ impl World {
     }
 
     /// Each particle's conformation tensor (xx, yy, zz, xy, xz, yz; dimensionless, the
-    /// identity at rest), in the same order as [`World::positions`]. Empty while no particle
-    /// follows the conformation model (`rheology` newtonian and no viscoelastic block).
+    /// identity at rest), one per particle in the same order as [`World::positions`], from
+    /// the world's creation on. Empty while no particle follows the conformation model
+    /// (`rheology` newtonian and no viscoelastic block).
     pub fn conformations(&self) -> &[Conformation] {
         &self.conformation
     }
