@@ -106,13 +106,7 @@ fn main() {
                 world.step();
                 if let Some(recorder) = &recorder {
                     recorder
-                        .record(FrameIn {
-                            step: world.step_count(),
-                            time: world.time(),
-                            positions: world.positions().to_vec(),
-                            velocities: Some(world.velocities().to_vec()),
-                            stats: world.stats().clone(),
-                        })
+                        .record(FrameIn::of_world(&world, true))
                         .expect("the frame is taken");
                 }
                 totals[index].step_ms.push(t.elapsed().as_secs_f64() * 1e3);
@@ -185,6 +179,7 @@ fn main() {
                     time: i as f64 * 0.01,
                     positions: world.positions().to_vec(),
                     velocities: Some(world.velocities().to_vec()),
+                    conformations: None,
                     stats: world.stats().clone(),
                 })
                 .expect("the frame is taken");

@@ -3,8 +3,10 @@
 
 Reads an MCAP file with the Python `mcap` package (1.6.0) and decodes `/particles` through the
 file's own protobuf FileDescriptorSet with `mcap-protobuf-support` (0.6.0), then prints one JSON
-object: schemas, channels, message counts per topic, metadata, and every frame's log time,
-sequence, point count and positions.
+object: schemas, channels, message counts per topic, metadata, every frame's log time,
+sequence, point count and positions, and for `/conformation` (a point cloud with the tensor's
+fields) every message's sequence, fields, positions, largest stretch and how far its `stretch`
+is from tr(c) - 3 computed here.
 
     python tests/mcap_read.py FILE [--stream]
 
@@ -31,10 +33,48 @@ def read_all(messages):
         yield item
 
 
+def column(cloud, name, count):
+    """The float32 field `name` of every point of a decoded PointCloud."""
+    offset = next(field.offset for field in cloud.fields if field.name == name)
+    stride = cloud.point_stride
+    return [struct.unpack_from("<f", cloud.data, i * stride + offset)[0] for i in range(count)]
+
+
+def conformation(message, cloud):
+    """A `/conformation` message: its fields, points, and its stretch checked against the trace."""
+    count = len(cloud.data) // cloud.point_stride
+    names = [field.name for field in cloud.fields]
+    axes = [column(cloud, axis, count) for axis in "xyz"]
+    stretch = column(cloud, "stretch", count)
+    xx, yy, zz = (column(cloud, name, count) for name in ("c_xx", "c_yy", "c_zz"))
+    trace_error = max(
+        (abs(s - (a + b + c - 3.0)) for s, a, b, c in zip(stretch, xx, yy, zz)), default=0.0
+    )
+    return {
+        "sequence": message.sequence,
+        "log_time": message.log_time,
+        "fields": names,
+        "stride": cloud.point_stride,
+        "float32": all(field.type == 7 for field in cloud.fields),
+        "points": count,
+        "positions": [list(p) for p in zip(*axes)],
+        "stretch_max": max(stretch, default=0.0),
+        "trace_error": trace_error,
+    }
+
+
 def main() -> int:
     path = sys.argv[1]
     stream = "--stream" in sys.argv[2:]
-    out = {"schemas": {}, "channels": {}, "counts": {}, "metadata": {}, "frames": [], "stats": []}
+    out = {
+        "schemas": {},
+        "channels": {},
+        "counts": {},
+        "metadata": {},
+        "frames": [],
+        "stats": [],
+        "conformation": [],
+    }
     with open(path, "rb") as f:
         reader = NonSeekingReader(f) if stream else make_reader(f, decoder_factories=[DecoderFactory()])
         factory = DecoderFactory()
@@ -60,12 +100,15 @@ def main() -> int:
                 "schema": schema.name,
             }
             out["counts"][channel.topic] = out["counts"].get(channel.topic, 0) + 1
-            if channel.topic == "/particles":
+            if channel.topic in ("/particles", "/conformation"):
                 decoder = decoders.get(schema.id)
                 if decoder is None:
                     decoder = factory.decoder_for(channel.message_encoding, schema)
                     decoders[schema.id] = decoder
                 cloud = decoder(message.data)
+            if channel.topic == "/conformation":
+                out["conformation"].append(conformation(message, cloud))
+            elif channel.topic == "/particles":
                 names = [field.name for field in cloud.fields]
                 offsets = {field.name: field.offset for field in cloud.fields}
                 types = {field.name: field.type for field in cloud.fields}

@@ -603,6 +603,20 @@ fn bounds_in_the_document_are_the_code_s() {
         .cloned()
         .expect("an encoding parameter");
     assert_eq!(encoding["schema"]["enum"], json!(["f32", "q16"]));
+    let channel = operations(&doc)[&(
+        "/api/v1/sessions/{id}/stream".to_string(),
+        "get".to_string(),
+    )]["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "channel")
+        .cloned()
+        .expect("a channel parameter");
+    assert_eq!(
+        channel["schema"]["enum"],
+        json!(["speed", "stretch", "none"])
+    );
     let format = operations(&doc)[&(
         "/api/v1/sessions/{id}/surface".to_string(),
         "get".to_string(),

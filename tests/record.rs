@@ -171,6 +171,11 @@ async fn a_recording_reads_back_with_both_readers_as_the_stream_sent_it() {
             "protobuf"
         );
         assert_eq!(read["channels"]["/stats"]["message_encoding"], "json");
+        assert!(
+            read["channels"].get("/conformation").is_none(),
+            "a Newtonian run has no tensors to record: {}",
+            read["channels"]
+        );
         assert_eq!(read["counts"]["/particles"], STEPS + 1);
         assert_eq!(read["counts"]["/stats"], STEPS + 1);
         assert!(read["counts"]["/params"].as_u64().unwrap() >= 1);
@@ -693,5 +698,201 @@ async fn a_replay_shows_the_parameters_recorded_where_it_seeks() {
         .await;
     assert_eq!(stepped["step"], start + 31);
     assert_eq!(stepped["params"]["iterations"], 3, "{stepped}");
+    server.stop_within(STOP_WITHIN).await;
+}
+
+/// Every `/conformation` message of a recording, by step: its points and the stretch and
+/// tensors, read with the crate's reader.
+type Tensors = BTreeMap<u64, (Vec<[f32; 3]>, Vec<f32>, Vec<[f32; 6]>)>;
+
+fn recorded_tensors(path: &Path) -> Tensors {
+    let recording = Recording::open(path).unwrap();
+    let mut tensors = BTreeMap::new();
+    let mut last_topic = None;
+    for message in recording.messages_from(0).unwrap() {
+        let message = message.unwrap();
+        if message.topic == Topic::Particles && last_topic == Some(Topic::Conformation) {
+            // The frame follows its tensors directly.
+            assert!(tensors.contains_key(&u64::from(message.sequence)));
+        }
+        last_topic = Some(message.topic);
+        let Entry::Conformation { step, cloud } = message.decode().unwrap() else {
+            continue;
+        };
+        let points = cloud.positions.iter().map(|p| p.to_array()).collect();
+        assert!(
+            tensors
+                .insert(step, (points, cloud.stretch, cloud.tensors))
+                .is_none(),
+            "step {step} twice"
+        );
+    }
+    tensors
+}
+
+/// The stretch channel's values a frame of these points and stretches carries (what a viewer
+/// decodes): the server's encoding of them, decoded.
+fn as_streamed(positions: &[[f32; 3]], stretch: &[f32]) -> Vec<f32> {
+    let points: Vec<glam::Vec3A> = positions.iter().map(|&p| p.into()).collect();
+    let bytes = frame::encode(
+        0,
+        0.0,
+        &points,
+        Some((frame::Channel::Stretch, stretch)),
+        frame::Encoding::F32,
+    );
+    frame::decode(&bytes).unwrap().values.unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_viscoelastic_recording_carries_its_tensors_and_a_replay_streams_their_stretch() {
+    let dir = Scratch::new("record-conformation");
+    let server = TestServer::in_dir(&dir.0).await;
+    let steps = 60;
+    let (status, session) = server
+        .post(
+            "/sessions",
+            json!({"scene": "report2018", "pace": "realtime", "max_steps": steps,
+                   "params": {"rheology": "conformation", "elastic_modulus": 2000,
+                              "relaxation_time": 0.5},
+                   "record": {"name": "gel"}}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{session}");
+    let id = session["id"].as_str().unwrap().to_string();
+
+    // The live stream's stretch channel, by step.
+    let mut socket = server.connect(&id, "?channel=stretch").await;
+    let mut streamed = BTreeMap::new();
+    while let Some(received) = receive(&mut socket, Duration::from_secs(10)).await {
+        match received {
+            Received::Frame(f) => {
+                assert_eq!(f.header.channel, Some(frame::Channel::Stretch));
+                streamed.insert(f.header.step, (f.positions, f.values.unwrap()));
+            }
+            Received::Text(t) if t["type"] == "state" && t["state"] == "finished" => break,
+            Received::Text(_) => {}
+        }
+    }
+    server.recording_state(&id, "finished").await;
+    let path = dir.0.join("gel.mcap");
+    let frames = recorded_frames(&path);
+    let tensors = recorded_tensors(&path);
+
+    // Every frame has its tensors, at its points; the stretch is tr(c) - 3, and the drop's
+    // fall and splash strain it.
+    assert_eq!(
+        tensors.keys().collect::<Vec<_>>(),
+        frames.keys().collect::<Vec<_>>()
+    );
+    for (step, (points, stretch, c)) in &tensors {
+        assert_eq!(
+            points, &frames[step].1,
+            "step {step}: tensors at other points"
+        );
+        assert_eq!(stretch.len(), c.len());
+        for (s, c) in stretch.iter().zip(c) {
+            assert_eq!(*s, c[0] + c[1] + c[2] - 3.0, "step {step}");
+        }
+    }
+    assert!(tensors[&0].1.iter().all(|&s| s == 0.0), "at rest at first");
+    let most = tensors[&steps].1.iter().copied().fold(0.0, f32::max);
+    assert!(most > 1e-3, "the splash left a stretch of at most {most}");
+
+    // The live stream sent what the recording holds.
+    let mut compared = 0;
+    for (step, (positions, values)) in &streamed {
+        if let Some((points, stretch, _)) = tensors.get(step) {
+            assert_eq!(positions, points, "step {step}");
+            assert_eq!(values, &as_streamed(points, stretch), "step {step}");
+            compared += 1;
+        }
+    }
+    assert!(compared >= 10, "only {compared} streamed frames to compare");
+
+    // The independent reader sees a point cloud with the tensor's fields.
+    if let Some(read) = python_read(&path) {
+        assert_eq!(
+            read["channels"]["/conformation"]["schema"],
+            "foxglove.PointCloud"
+        );
+        assert_eq!(read["counts"]["/conformation"], steps + 1);
+        for c in read["conformation"].as_array().unwrap() {
+            assert_eq!(
+                c["fields"],
+                json!(["x", "y", "z", "stretch", "c_xx", "c_yy", "c_zz", "c_xy", "c_xz", "c_yz"])
+            );
+            assert_eq!(c["stride"], 40);
+            assert_eq!(c["float32"], true);
+            let step = c["sequence"].as_u64().unwrap();
+            let points: Vec<[f32; 3]> = serde_json::from_value(c["positions"].clone()).unwrap();
+            assert_eq!(points, tensors[&step].0, "step {step}: Python != Rust");
+            let most = tensors[&step].1.iter().copied().fold(0.0, f32::max);
+            assert_eq!(c["stretch_max"].as_f64().unwrap() as f32, most);
+            // In f64 here, in f32 in the recorder: a few units in the last place apart.
+            assert!(
+                c["trace_error"].as_f64().unwrap() < 1e-5,
+                "{}",
+                c["trace_error"]
+            );
+        }
+    }
+
+    // A replay streams the recorded stretch: each frame as the live session sent it.
+    let (status, replay) = server
+        .post("/replays", json!({"recording": "gel.mcap", "paused": true}))
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{replay}");
+    let rid = replay["id"].as_str().unwrap().to_string();
+    let mut socket = server.connect(&rid, "?channel=stretch").await;
+    let mut replayed = 0;
+    for seek in [steps, 0, 37] {
+        let (status, sought) = server
+            .post(&format!("/replays/{rid}/seek"), json!({ "step": seek }))
+            .await;
+        assert_eq!(status, StatusCode::OK, "{sought}");
+        let shown = loop {
+            match receive(&mut socket, Duration::from_secs(5)).await {
+                Some(Received::Frame(f)) if f.header.step == seek => break f,
+                Some(_) => {}
+                None => panic!("no frame after the seek to {seek}"),
+            }
+        };
+        let (points, stretch, _) = &tensors[&seek];
+        assert_eq!(shown.header.channel, Some(frame::Channel::Stretch));
+        assert_eq!(&shown.positions, points);
+        assert_eq!(
+            shown.values.unwrap(),
+            as_streamed(points, stretch),
+            "step {seek}"
+        );
+        replayed += 1;
+    }
+    // Playing through: every frame carries its own step's stretch.
+    server
+        .post(&format!("/replays/{rid}/seek"), json!({"step": 0}))
+        .await;
+    server
+        .call(
+            reqwest::Method::PATCH,
+            &format!("/replays/{rid}"),
+            Some(json!({"speed": 10})),
+        )
+        .await;
+    server
+        .post(&format!("/sessions/{rid}/resume"), json!({}))
+        .await;
+    while let Some(received) = receive(&mut socket, Duration::from_secs(10)).await {
+        match received {
+            Received::Frame(f) => {
+                let (points, stretch, _) = &tensors[&f.header.step];
+                assert_eq!(f.values.unwrap(), as_streamed(points, stretch));
+                replayed += 1;
+            }
+            Received::Text(t) if t["type"] == "state" && t["state"] == "finished" => break,
+            Received::Text(_) => {}
+        }
+    }
+    assert!(replayed > 10, "{replayed} replayed frames compared");
     server.stop_within(STOP_WITHIN).await;
 }

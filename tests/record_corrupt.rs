@@ -210,6 +210,7 @@ fn write_recording(path: &Path, frames: u64, points: usize, compression: bool) {
                 time: step as f64 * 0.01,
                 velocities: Some(positions.iter().map(|p| *p * 2.0).collect()),
                 positions,
+                conformations: None,
                 stats: StepStats::default(),
             })
             .unwrap();
@@ -1131,6 +1132,7 @@ fn write_bomb(path: &Path, points: usize) {
             time: 0.0,
             positions: vec![Vec3A::ZERO; points],
             velocities: None,
+            conformations: None,
             stats: StepStats::default(),
         })
         .unwrap();

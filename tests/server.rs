@@ -4,10 +4,11 @@
 use std::time::{Duration, Instant};
 
 use futures_util::{SinkExt, StreamExt};
-use pbf_proto::frame;
+use pbf_proto::frame::{self, Channel};
 use pbf_server::{ServerConfig, ServerLimits};
 use reqwest::StatusCode;
 use serde_json::{json, Value};
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
 mod common;
@@ -87,7 +88,7 @@ async fn create_stream_and_decode_frames_inside_the_container() {
     for _ in 0..3 {
         let decoded = next_frame(&mut socket).await;
         assert_eq!(decoded.positions.len(), 512);
-        assert!(decoded.speeds.as_ref().is_some_and(|s| s.len() == 512));
+        assert!(decoded.values.as_ref().is_some_and(|s| s.len() == 512));
         let (lo, hi) = (&container["min"], &container["max"]);
         for p in &decoded.positions {
             for a in [0, 2] {
@@ -1059,13 +1060,53 @@ async fn a_viewer_who_opens_a_paused_session_gets_its_frame_in_every_variant() {
     let at_pause = paused["step"].as_u64().unwrap();
     // Nobody watched while it ran: no variant was encoded. Each one asked for now gets the
     // paused step, without a step being taken.
-    for query in ["", "?encoding=q16", "?speed=1", "?encoding=q16&speed=1"] {
+    for (query, channel) in [
+        ("", None),
+        ("?encoding=q16", None),
+        ("?speed=1", Some(Channel::Speed)),
+        ("?encoding=q16&speed=1", Some(Channel::Speed)),
+        ("?channel=speed", Some(Channel::Speed)),
+        ("?encoding=q16&channel=stretch", Some(Channel::Stretch)),
+        ("?channel=stretch", Some(Channel::Stretch)),
+    ] {
         let mut socket = server.connect(&id, query).await;
         next_text(&mut socket, "hello").await;
         let frame = next_frame(&mut socket).await;
         assert_eq!(frame.header.step, at_pause, "{query}");
         assert_eq!(frame.positions.len(), 512, "{query}");
-        assert_eq!(frame.speeds.is_some(), query.contains("speed"), "{query}");
+        assert_eq!(frame.header.channel, channel, "{query}");
+        if channel == Some(Channel::Stretch) {
+            // A Newtonian fluid is unstretched everywhere.
+            assert_eq!(frame.values.unwrap(), vec![0.0; 512], "{query}");
+        }
+    }
+    // A channel the protocol does not know, or two at once, is refused before the upgrade.
+    for (query, named) in [
+        ("?channel=density", "density"),
+        ("?channel=stretch&speed=1", "speed = 1"),
+    ] {
+        let request = format!("{}/sessions/{id}/stream{query}", server.ws_base)
+            .into_client_request()
+            .unwrap();
+        let refused = tokio_tungstenite::connect_async(request).await.unwrap_err();
+        let tokio_tungstenite::tungstenite::Error::Http(response) = refused else {
+            panic!("{query}: {refused}")
+        };
+        assert_eq!(
+            response.status(),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "{query}"
+        );
+        let body: Value = serde_json::from_slice(response.body().as_deref().unwrap()).unwrap();
+        assert_eq!(
+            error_shape(&body),
+            ("invalid_parameter", Some("channel")),
+            "{body}"
+        );
+        assert!(
+            body["error"]["message"].as_str().unwrap().contains(named),
+            "{body}"
+        );
     }
     server.stop().await;
 }

@@ -13,15 +13,17 @@ use super::{load_scene_and_params, thread_pool};
 
 #[derive(clap::Args)]
 pub(crate) struct RunArgs {
-    /// A preset name (report2018, dam_break, honey_drop, honey_pour, honey_coil) or a scene JSON file.
+    /// A preset name (report2018, dam_break, honey_drop, honey_pour, honey_coil,
+    /// viscoelastic_drop) or a scene JSON file.
     #[arg(long, default_value = "honey_drop")]
     scene: String,
     /// A JSON file of parameters; any subset, over the preset's (or Table 1 for a file scene)
     /// and over --material; a `material` key in it works too.
     #[arg(long)]
     params: Option<PathBuf>,
-    /// A material (honey_20c, honey_30c, honey_40c, water): its density (kg/m³) and viscosity
-    /// (Pa·s) over the preset's parameters; fields of --params override it.
+    /// A material (honey_20c, honey_30c, honey_40c, water, bouncy_gel, polymer_honey,
+    /// modelling_dough): its density (kg/m³) and viscosity (Pa·s), and a viscoelastic one's
+    /// rheology, over the preset's parameters; fields of --params override it.
     #[arg(long)]
     material: Option<String>,
     /// Particle count for a preset (it fills to it).
@@ -96,13 +98,7 @@ pub(crate) fn run(args: RunArgs) -> Result<()> {
                 .step_count()
                 .is_multiple_of(u64::from(recorder.every()))
             {
-                recorder.record(FrameIn {
-                    step: world.step_count(),
-                    time: world.time(),
-                    positions: world.positions().to_vec(),
-                    velocities: Some(world.velocities().to_vec()),
-                    stats: world.stats().clone(),
-                })?;
+                recorder.record(FrameIn::of_world(world, true))?;
             }
         }
         Ok(())

@@ -9,8 +9,9 @@
 //!   helpers the types point at), `metrics` (the counters), `interrupts` (how a command
 //!   reaches a runner in the middle of a long step), `settle`, `listener` (the accept loop:
 //!   connection cap, header deadline).
-//! - The session core, which knows no HTTP: `session` (the live runner thread, its commands
-//!   and its published frames), `session_views` (what a snapshot shows of a recording and a
+//! - The session core, which knows no HTTP: `session` (the live runner thread and its
+//!   commands), `frames` (its latest encoded frames, one `watch` cell per stream variant),
+//!   `session_views` (what a snapshot shows of a recording and a
 //!   replay), `session_error` (what a runner refuses), `replay_runner` (the replay runner
 //!   thread), `manager` (sessions by id, and the limits).
 //! - Shared by the handlers: `state` (`AppState`), `extract` (the JSON body reader),
@@ -30,6 +31,7 @@ pub mod config;
 pub mod cors;
 pub mod error;
 pub mod extract;
+pub mod frames;
 pub mod guard;
 mod interrupts;
 pub mod listener;

@@ -324,18 +324,23 @@ fn insert_new(schemas: &mut Map<String, Value>, name: String, schema: Value) {
                    it closes with a close frame when the session is deleted or the server stops. \
                    Messages are specified in proto/PROTOCOL.md. The checks run in this order: \
                    the host and the origin (403), the token (401), the upgrade headers (400, \
-                   426, plain text from the framework), the session (404), the encoding (422), \
-                   the viewer limit (429). A viewer that takes no message for 10 s, or sends \
-                   nothing (not even a pong to the stream's pings, every 15 s) for 45 s, is \
-                   dropped; messages from viewers are limited to 4 KiB.",
+                   426, plain text from the framework), the session (404), the encoding and \
+                   the channel (422), the viewer limit (429). A viewer that takes no message \
+                   for 10 s, or sends nothing (not even a pong to the stream's pings, every \
+                   15 s) for 45 s, is dropped; messages from viewers are limited to 4 KiB.",
     params(
         ("id" = String, Path, description = "Session id", example = "s1"),
         ("encoding" = inline(Option<schemas::EncodingName>), Query,
             description = "Position encoding of the binary frames: `f32` (default) or `q16`",
             example = "q16"),
+        ("channel" = inline(Option<schemas::ChannelName>), Query,
+            description = "The per-particle channel after the positions (PROTOCOL.md 4.4): \
+                           `speed` (m/s), `stretch` (tr(c) - 3 of the conformation model; 0 \
+                           for a Newtonian fluid) or `none` (default)",
+            example = "stretch"),
         ("speed" = Option<String>, Query,
-            description = "`1` or `true` adds the per-particle speed channel; any other value \
-                           or none leaves it out",
+            description = "`1` or `true` is `channel=speed` (the first spelling); any other \
+                           value or none leaves it to `channel`",
             example = "1")
     ),
     responses(
@@ -348,7 +353,9 @@ fn insert_new(schemas: &mut Map<String, Value>, name: String, schema: Value) {
                                       the framework, not an ErrorBody",
             body = String, content_type = "text/plain"),
         (status = 404, description = "No session with that id", body = ErrorBody),
-        (status = 422, description = "`encoding` is neither `f32` nor `q16` (field `encoding`)",
+        (status = 422, description = "`encoding` is neither `f32` nor `q16` (field `encoding`), \
+                                      or `channel` names no channel or asks for `stretch` \
+                                      with `speed=1` (field `channel`)",
             body = ErrorBody),
         (status = 426, description = "The connection cannot be upgraded (e.g. HTTP/1.0): plain \
                                       text from the framework, not an ErrorBody",

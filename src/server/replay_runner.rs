@@ -2,7 +2,8 @@
 //!
 //! The replay runner owns an open [`Recording`] and a cursor of its messages. It publishes
 //! each `/particles` frame through the same `Frames` cells as a live runner when its
-//! simulated time is due on the wall clock (scaled by the speed), applies `/stats` and
+//! simulated time is due on the wall clock (scaled by the speed), with the stretch of the
+//! frame's `/conformation` message when the recording has one, applies `/stats` and
 //! `/params` as they come (statistics and `params` messages for the viewers), and obeys the
 //! same commands: pause, resume, step (frames), reset (back to the first frame), seek, speed
 //! and loop. Viewers cannot tell it from a live session but by `kind`.
@@ -15,9 +16,10 @@ use std::time::{Duration, Instant};
 use glam::Vec3A;
 use tokio::sync::{broadcast, watch};
 
+use super::frames::{Frames, Fresh};
 use super::session::{
-    lock, transition, Command, Event, FrameCopy, Frames, Pace, Rate, Reply, RunOptions, SeekTo,
-    Session, SessionKind, SessionState, Snapshot,
+    lock, transition, Command, Event, FrameCopy, Pace, Rate, Reply, RunOptions, SeekTo, Session,
+    SessionKind, SessionState, Snapshot,
 };
 use super::session_error::SessionError;
 use super::session_views::ReplayView;
@@ -111,7 +113,8 @@ pub fn start(
         base: (Instant::now(), 0),
         rate: Rate::default(),
         shown: None,
-        fresh: [false; 4],
+        stretch: None,
+        fresh: Fresh::default(),
     };
     // The first frame is there before anybody asks.
     runner.seek_ns(runner.recording.first_time_ns)?;
@@ -166,12 +169,25 @@ struct ReplayRunner {
     rate: Rate,
     /// The frame shown.
     shown: Option<Shown>,
+    /// The stretch of the `/conformation` message read last, with its step: it precedes its
+    /// frame, which takes it.
+    stretch: Option<(u64, Vec<f32>)>,
     /// Which stream variants have the frame shown.
-    fresh: [bool; 4],
+    fresh: Fresh,
 }
 
-/// The frame a replay shows: step, simulated time (s), positions (m), speeds (m/s).
-type Shown = (u64, f64, Vec<Vec3A>, Option<Vec<f32>>);
+/// The frame a replay shows.
+struct Shown {
+    step: u64,
+    /// Simulated time, s.
+    time: f64,
+    /// Positions, m.
+    positions: Vec<Vec3A>,
+    /// Speeds, m/s, when recorded.
+    speeds: Option<Vec<f32>>,
+    /// tr(c) - 3 per particle, when the recording has the frame's tensors.
+    stretch: Option<Vec<f32>>,
+}
 
 /// How often a waiting replay looks for viewers who joined and lack the frame shown.
 const REFRESH: Duration = Duration::from_millis(50);
@@ -206,9 +222,15 @@ impl ReplayRunner {
 
     /// Publishes the frame shown to the variants that lack it (viewers who just joined).
     fn refresh(&mut self) {
-        if let Some((step, time, positions, speeds)) = &self.shown {
-            self.frames
-                .publish_cloud(&mut self.fresh, *step, *time, positions, speeds.as_deref());
+        if let Some(shown) = &self.shown {
+            self.frames.publish_cloud(
+                &mut self.fresh,
+                shown.step,
+                shown.time,
+                &shown.positions,
+                shown.speeds.as_deref(),
+                shown.stretch.as_deref(),
+            );
         }
     }
 
@@ -286,6 +308,7 @@ impl ReplayRunner {
                 lock(&self.snapshot).params = self.params.clone();
                 let _ = self.events.send(Event::Params(*params));
             }
+            Ok(Entry::Conformation { step, cloud }) => self.stretch = Some((step, cloud.stretch)),
             _ => {}
         }
     }
@@ -313,8 +336,20 @@ impl ReplayRunner {
         };
         let time = time_ns as f64 * 1e-9;
         let particles = cloud.positions.len();
-        self.shown = Some((step, time, cloud.positions, cloud.speeds));
-        self.fresh = [false; 4];
+        // The tensors read just before, when they are this frame's.
+        let stretch = self
+            .stretch
+            .take()
+            .filter(|(of, values)| *of == step && values.len() == particles)
+            .map(|(_, values)| values);
+        self.shown = Some(Shown {
+            step,
+            time,
+            positions: cloud.positions,
+            speeds: cloud.speeds,
+            stretch,
+        });
+        self.fresh = Fresh::default();
         self.refresh();
         self.shown_time_ns = time_ns;
         self.rate.tick();
@@ -334,6 +369,7 @@ impl ReplayRunner {
                 .map_err(SessionError::from)?,
         );
         self.deferred.clear();
+        self.stretch = None;
         // The parameters in force there: the last change logged before, or the initial ones.
         let in_force = self
             .recording
@@ -369,7 +405,7 @@ impl ReplayRunner {
         let (reply, outcome): (Reply, Result<(), SessionError>) = match command {
             Command::Positions(reply) => {
                 let (step, time, positions) = match &self.shown {
-                    Some((step, time, positions, _)) => (*step, *time, positions.clone()),
+                    Some(shown) => (shown.step, shown.time, shown.positions.clone()),
                     None => (0, 0.0, Vec::new()),
                 };
                 let _ = reply.send(FrameCopy {

@@ -12,7 +12,7 @@ use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, Schema, Type};
 use utoipa::openapi::{Ref, RefOr};
 
 use pbf_proto::overrides::MATERIAL_KEY;
-use pbf_proto::Encoding;
+use pbf_proto::{Channel, Encoding};
 use pbf_sim::{Material, Preset};
 
 /// The schema of a `SimParams` field: a reference to the embedded `proto/params.schema.json`.
@@ -186,3 +186,19 @@ impl utoipa::PartialSchema for EncodingName {
 }
 
 impl utoipa::ToSchema for EncodingName {}
+
+/// The stream's `channel` query parameter: the names of [`Channel::ALL`], or `none`.
+pub(crate) struct ChannelName;
+
+impl utoipa::PartialSchema for ChannelName {
+    fn schema() -> RefOr<Schema> {
+        let names = Channel::ALL.iter().map(|c| c.as_str()).chain(["none"]);
+        ObjectBuilder::new()
+            .schema_type(Type::String)
+            .enum_values(Some(names))
+            .default(Some("none".into()))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for ChannelName {}

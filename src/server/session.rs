@@ -7,17 +7,16 @@ use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use axum::body::Bytes;
 use serde::{Deserialize, Serialize};
 use tokio::sync::{broadcast, oneshot, watch};
 use utoipa::ToSchema;
 
+use super::frames::{ChannelScratch, Frames, Fresh};
 use super::interrupts::Interrupts;
 use super::metrics::Metrics;
 use super::session_error::SessionError;
 use super::session_views::{RecordingView, ReplayView};
 use super::settle::SettleWatch;
-use pbf_proto::Encoding;
 use pbf_record::{FrameIn, Recorder, RecorderStatus};
 use pbf_sim::{Interrupted, Limits, Scene, SimParams, StepStats, World, WorldStatus};
 
@@ -200,86 +199,6 @@ pub(crate) type Reply = oneshot::Sender<Result<Snapshot, SessionError>>;
 /// The recording status a session shows: the recorder's, in progress or the last one.
 pub(crate) type RecordingCell = Arc<Mutex<Option<Arc<Mutex<RecorderStatus>>>>>;
 
-/// The latest frame of each stream variant (encoding x speed channel).
-pub struct Frames {
-    cells: [watch::Sender<Bytes>; 4],
-}
-
-impl Frames {
-    pub(crate) fn new() -> Self {
-        Self {
-            cells: std::array::from_fn(|_| watch::channel(Bytes::new()).0),
-        }
-    }
-
-    fn index(encoding: Encoding, speed: bool) -> usize {
-        let e = match encoding {
-            Encoding::F32 => 0,
-            Encoding::Q16 => 2,
-        };
-        e + speed as usize
-    }
-
-    /// A receiver of the latest frames of that variant.
-    pub fn subscribe(&self, encoding: Encoding, speed: bool) -> watch::Receiver<Bytes> {
-        self.cells[Self::index(encoding, speed)].subscribe()
-    }
-
-    /// Encodes a recorded frame for every variant somebody watches that has not had it yet
-    /// (`fresh`, cleared for a new frame), and publishes it. A replay calls it again while
-    /// it waits, so a viewer who joins a paused replay gets the frame shown. Without recorded
-    /// speeds, the speed variants get frames without them.
-    pub(crate) fn publish_cloud(
-        &self,
-        fresh: &mut [bool; 4],
-        step: u64,
-        time: f64,
-        positions: &[glam::Vec3A],
-        speeds: Option<&[f32]>,
-    ) {
-        for encoding in [Encoding::F32, Encoding::Q16] {
-            for speed in [false, true] {
-                let index = Self::index(encoding, speed);
-                let cell = &self.cells[index];
-                if fresh[index] || cell.receiver_count() == 0 {
-                    continue;
-                }
-                let channel = if speed { speeds } else { None };
-                let bytes = pbf_proto::frame::encode(step, time, positions, channel, encoding);
-                cell.send_replace(Bytes::from(bytes));
-                fresh[index] = true;
-            }
-        }
-    }
-
-    /// Encodes the world once per variant somebody watches that has not had it yet (`fresh`,
-    /// all false for a new step), and publishes it. The speeds are computed once, and only
-    /// when a speed variant needs them.
-    fn publish(&self, world: &World, speeds: &mut Vec<f32>, fresh: &mut [bool; 4]) {
-        let wanted = |speed: bool| {
-            [Encoding::F32, Encoding::Q16].into_iter().any(|encoding| {
-                let index = Self::index(encoding, speed);
-                !fresh[index] && self.cells[index].receiver_count() > 0
-            })
-        };
-        let speed_wanted = wanted(true);
-        if !speed_wanted && !wanted(false) {
-            return;
-        }
-        if speed_wanted {
-            speeds.clear();
-            speeds.extend(world.velocities().iter().map(|v| v.length()));
-        }
-        self.publish_cloud(
-            fresh,
-            world.step_count(),
-            world.time(),
-            world.positions(),
-            speed_wanted.then_some(&speeds[..]),
-        );
-    }
-}
-
 /// The async side's handle on a session.
 pub struct Session {
     /// Session id.
@@ -367,8 +286,8 @@ impl Session {
             frames: frames.clone(),
             events: events.clone(),
             scene: scene.clone(),
-            speeds: Vec::new(),
-            fresh: [false; 4],
+            scratch: ChannelScratch::default(),
+            fresh: Fresh::default(),
             metrics,
             recorder: None,
             recording: recording.clone(),
@@ -494,10 +413,10 @@ struct Runner {
     frames: Arc<Frames>,
     events: broadcast::Sender<Event>,
     scene: Scene,
-    speeds: Vec<f32>,
+    scratch: ChannelScratch,
     /// Per frame variant: the current step was published to it. A variant first watched while
     /// the session is idle (paused, finished) is published on the next idle tick.
-    fresh: [bool; 4],
+    fresh: Fresh,
     metrics: Arc<Metrics>,
     recorder: Option<Recorder>,
     recording: RecordingCell,
@@ -516,9 +435,9 @@ const IDLE_PUBLISH_EVERY: Duration = Duration::from_millis(100);
 impl Runner {
     /// Publishes the current step to every watched variant.
     fn publish_step(&mut self) {
-        self.fresh = [false; 4];
+        self.fresh = Fresh::default();
         self.frames
-            .publish(&self.world, &mut self.speeds, &mut self.fresh);
+            .publish(&self.world, &mut self.scratch, &mut self.fresh);
     }
 
     fn run(mut self, inbox: mpsc::Receiver<Command>) {
@@ -554,7 +473,7 @@ impl Runner {
                 match inbox.recv_timeout(IDLE_PUBLISH_EVERY) {
                     Err(mpsc::RecvTimeoutError::Timeout) => {
                         self.frames
-                            .publish(&self.world, &mut self.speeds, &mut self.fresh);
+                            .publish(&self.world, &mut self.scratch, &mut self.fresh);
                         continue;
                     }
                     other => other.map_err(|_| true),
@@ -680,15 +599,7 @@ impl Runner {
         let Some(recorder) = &self.recorder else {
             return;
         };
-        let frame = FrameIn {
-            step: self.world.step_count(),
-            time: self.world.time(),
-            positions: self.world.positions().to_vec(),
-            velocities: recorder
-                .wants_speed()
-                .then(|| self.world.velocities().to_vec()),
-            stats: self.world.stats().clone(),
-        };
+        let frame = FrameIn::of_world(&self.world, recorder.wants_speed());
         if recorder.record(frame).is_err() {
             self.stop_recording();
         }

@@ -18,7 +18,7 @@ use super::error::{ApiError, ErrorCode};
 use super::session::{Event, Session};
 use super::state::AppState;
 use pbf_proto::messages::Message as Wire;
-use pbf_proto::Encoding;
+use pbf_proto::{Channel, Encoding};
 
 /// The largest message (and frame) a viewer may send, bytes. Viewers have nothing to say (the
 /// stream takes no messages), so anything larger than a short text is refused by the library
@@ -39,7 +39,10 @@ pub struct StreamQuery {
     /// `f32` (default) or `q16`.
     #[serde(default)]
     pub encoding: Option<String>,
-    /// `1` or `true` adds the per-particle speed channel.
+    /// `speed` or `stretch` adds that per-particle channel (PROTOCOL.md 4.4).
+    #[serde(default)]
+    pub channel: Option<String>,
+    /// `1` or `true` adds the speed channel: the same as `channel=speed`.
     #[serde(default)]
     pub speed: Option<String>,
     /// The bearer token, for browsers that cannot set headers on a WebSocket.
@@ -67,7 +70,7 @@ pub async fn stream(
             .with_field("encoding")
         })?,
     };
-    let speed = matches!(query.speed.as_deref(), Some("1" | "true"));
+    let channel = channel_of(&query)?;
     let limit = state.config.limits.max_viewers;
     // Count the viewer now, so that the limit holds across concurrent upgrades.
     if session.viewers.fetch_add(1, Ordering::SeqCst) >= limit {
@@ -90,16 +93,53 @@ pub async fn stream(
             }
         })
         .on_upgrade(move |socket| async move {
-            serve_viewer(socket, session.clone(), encoding, speed, shutdown, metrics).await;
+            serve_viewer(
+                socket,
+                session.clone(),
+                encoding,
+                channel,
+                shutdown,
+                metrics,
+            )
+            .await;
             session.viewers.fetch_sub(1, Ordering::SeqCst);
         }))
+}
+
+/// The channel the query asks for: `channel=speed|stretch`, or `speed=1` (the older spelling
+/// of `channel=speed`). Both, disagreeing, are refused.
+fn channel_of(query: &StreamQuery) -> Result<Option<Channel>, ApiError> {
+    let invalid = |message: String| {
+        ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            ErrorCode::InvalidParameter,
+            message,
+        )
+        .with_field("channel")
+    };
+    let named = match query.channel.as_deref() {
+        None | Some("") | Some("none") => None,
+        Some(text) => Some(text.parse::<Channel>().map_err(|_| {
+            invalid(format!(
+                "channel = {text:?}: allowed speed, stretch or none"
+            ))
+        })?),
+    };
+    let speed = matches!(query.speed.as_deref(), Some("1" | "true"));
+    match (named, speed) {
+        (Some(Channel::Stretch), true) => Err(invalid(
+            "channel = \"stretch\" with speed = 1: a frame carries one channel".into(),
+        )),
+        (None, true) => Ok(Some(Channel::Speed)),
+        (named, _) => Ok(named),
+    }
 }
 
 async fn serve_viewer(
     socket: WebSocket,
     session: std::sync::Arc<Session>,
     encoding: Encoding,
-    speed: bool,
+    channel: Option<Channel>,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
     metrics: std::sync::Arc<super::metrics::Metrics>,
 ) {
@@ -123,7 +163,7 @@ async fn serve_viewer(
     if send_json(&mut sink, &hello).await.is_err() {
         return;
     }
-    let mut frames = session.frames.subscribe(encoding, speed);
+    let mut frames = session.frames.subscribe(encoding, channel);
     frames.mark_changed();
     let mut events = session.events.subscribe();
     let mut deleted = session.deleted.subscribe();

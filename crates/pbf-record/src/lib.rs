@@ -4,12 +4,15 @@
 //! server drives this module from its runner threads and off its async workers.
 //!
 //! # A recording
-//! One MCAP file (zstd chunks, summary and index when finished) with three channels and one
-//! metadata record:
+//! One MCAP file (zstd chunks, summary and index when finished) with three channels, a fourth
+//! for viscoelastic runs, and one metadata record:
 //! - [`PARTICLES_TOPIC`]: `foxglove.PointCloud` in protobuf ([`pointcloud`]), one message per
 //!   recorded step; the message's `sequence` is the step (mod 2³²), its `log_time` and
 //!   `publish_time` the simulated time in nanoseconds.
 //! - [`STATS_TOPIC`]: the step's statistics as JSON (schema [`STATS_SCHEMA`]), same log time.
+//! - [`CONFORMATION_TOPIC`], only while the world carries conformation tensors: each
+//!   particle's tensor and stretch as a `foxglove.PointCloud` ([`conformation`]), written just
+//!   before the step's `/particles` message, same log time and sequence.
 //! - [`PARAMS_TOPIC`]: the parameters as JSON (schema: `proto/params.schema.json`), at the
 //!   start and at every change, logged at the simulated time from which they apply.
 //! - Metadata [`METADATA_NAME`]: `scene` and `params` (JSON), `session`, `server_version`,
@@ -17,6 +20,7 @@
 //!
 //! # Layout
 //! - [`names`]: file names a client may choose. [`pointcloud`]: the protobuf encoding.
+//!   [`conformation`]: the tensors' message, a point cloud with more fields.
 //! - [`writer`]: the recorder and its writer thread. [`reader`]: open, seek and read back.
 //! - [`recover`]: an unfinished file into a finished, indexed one. [`catalog`]: the data
 //!   directory's listing. [`error`]: [`RecordError`].
@@ -29,6 +33,7 @@
 
 pub mod bounded;
 pub mod catalog;
+pub mod conformation;
 pub mod error;
 pub mod names;
 pub mod pointcloud;
@@ -44,6 +49,8 @@ pub use writer::{FrameIn, RecordOptions, Recorder, RecorderState, RecorderStatus
 pub const PARTICLES_TOPIC: &str = "/particles";
 /// The statistics' topic.
 pub const STATS_TOPIC: &str = "/stats";
+/// The conformation tensors' topic (viscoelastic runs only).
+pub const CONFORMATION_TOPIC: &str = "/conformation";
 /// The parameters' topic.
 pub const PARAMS_TOPIC: &str = "/params";
 /// The name of the metadata record this server writes.

@@ -26,6 +26,7 @@
 use glam::Vec3A;
 
 use super::error::RecordError;
+use super::PARTICLES_TOPIC;
 
 /// The schema's name in the MCAP file.
 pub const SCHEMA_NAME: &str = "foxglove.PointCloud";
@@ -79,10 +80,35 @@ fn packed_field(name: &str, offset: u32) -> Vec<u8> {
 /// (simulated time, ns), frame [`FRAME_ID`], the identity pose, and one point per position with
 /// its speed when `speeds` is given (same length as `positions`).
 pub fn encode(out: &mut Vec<u8>, timestamp_ns: u64, positions: &[Vec3A], speeds: Option<&[f32]>) {
+    match speeds {
+        Some(speeds) => encode_columns(out, timestamp_ns, positions, &[("speed", speeds)]),
+        None => encode_columns(out, timestamp_ns, positions, &[]),
+    }
+}
+
+/// Writes one `foxglove.PointCloud` into `out` (cleared first) as [`encode`] does, with any
+/// float32 fields after `x`, `y` and `z`: `(name, one value per position)`, packed in that
+/// order (a stride of 12 + 4 x columns bytes).
+///
+/// # Panics
+/// If a column does not hold one value per position.
+pub fn encode_columns(
+    out: &mut Vec<u8>,
+    timestamp_ns: u64,
+    positions: &[Vec3A],
+    columns: &[(&str, &[f32])],
+) {
+    for (name, values) in columns {
+        assert_eq!(
+            values.len(),
+            positions.len(),
+            "the {name} field needs one value per point"
+        );
+    }
     out.clear();
-    let stride: u32 = if speeds.is_some() { 16 } else { 12 };
+    let stride = 12 + 4 * columns.len() as u32;
     let data_len = positions.len() * stride as usize;
-    out.reserve(data_len + 128);
+    out.reserve(data_len + 128 + 16 * columns.len());
     // 1: timestamp {seconds: int64 = 1, nanos: int32 = 2}
     let mut ts = Vec::with_capacity(12);
     key(&mut ts, 1, VARINT);
@@ -107,24 +133,35 @@ pub fn encode(out: &mut Vec<u8>, timestamp_ns: u64, positions: &[Vec3A], speeds:
     for (name, offset) in [("x", 0), ("y", 4), ("z", 8)] {
         len_field(out, 5, &packed_field(name, offset));
     }
-    if speeds.is_some() {
-        len_field(out, 5, &packed_field("speed", 12));
+    for (i, (name, _)) in columns.iter().enumerate() {
+        len_field(out, 5, &packed_field(name, 12 + 4 * i as u32));
     }
     // 6: data
     key(out, 6, LEN);
     varint(out, data_len as u64);
-    match speeds {
-        Some(speeds) => {
-            for (p, s) in positions.iter().zip(speeds) {
+    match columns {
+        // The recorder's two shapes, without the per-point loop over columns.
+        [] => {
+            for p in positions {
+                for v in [p.x, p.y, p.z] {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+        }
+        [(_, speeds)] => {
+            for (p, s) in positions.iter().zip(speeds.iter()) {
                 for v in [p.x, p.y, p.z, *s] {
                     out.extend_from_slice(&v.to_le_bytes());
                 }
             }
         }
-        None => {
-            for p in positions {
+        _ => {
+            for (i, p) in positions.iter().enumerate() {
                 for v in [p.x, p.y, p.z] {
                     out.extend_from_slice(&v.to_le_bytes());
+                }
+                for (_, values) in columns {
+                    out.extend_from_slice(&values[i].to_le_bytes());
                 }
             }
         }
@@ -142,15 +179,27 @@ pub struct Cloud {
     pub speeds: Option<Vec<f32>>,
 }
 
-fn malformed(why: impl Into<String>) -> RecordError {
+/// A decoded cloud with the fields asked of [`decode_columns`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ColumnCloud {
+    /// The timestamp, ns.
+    pub timestamp_ns: u64,
+    /// Point positions, m.
+    pub positions: Vec<Vec3A>,
+    /// Each field asked for, in the order asked, when the cloud has it.
+    pub columns: Vec<Option<Vec<f32>>>,
+}
+
+fn malformed_in(topic: &'static str, why: impl Into<String>) -> RecordError {
     RecordError::Malformed {
-        topic: "/particles",
+        topic,
         why: why.into(),
     }
 }
 
 struct Fields<'a> {
     bytes: &'a [u8],
+    topic: &'static str,
 }
 
 enum Value<'a> {
@@ -159,25 +208,36 @@ enum Value<'a> {
 }
 
 impl<'a> Fields<'a> {
+    fn inner(&self, bytes: &'a [u8]) -> Fields<'a> {
+        Fields {
+            bytes,
+            topic: self.topic,
+        }
+    }
+
+    fn malformed(&self, why: impl Into<String>) -> RecordError {
+        malformed_in(self.topic, why)
+    }
+
     fn read_varint(&mut self) -> Result<u64, RecordError> {
         let mut v = 0u64;
         for shift in (0..64).step_by(7) {
             let (&b, rest) = self
                 .bytes
                 .split_first()
-                .ok_or_else(|| malformed("truncated varint"))?;
+                .ok_or_else(|| self.malformed("truncated varint"))?;
             self.bytes = rest;
             v |= u64::from(b & 0x7f) << shift;
             if b < 0x80 {
                 return Ok(v);
             }
         }
-        Err(malformed("varint longer than 10 bytes"))
+        Err(self.malformed("varint longer than 10 bytes"))
     }
 
     fn take(&mut self, n: usize) -> Result<&'a [u8], RecordError> {
         if self.bytes.len() < n {
-            return Err(malformed("truncated field"));
+            return Err(self.malformed("truncated field"));
         }
         let (head, rest) = self.bytes.split_at(n);
         self.bytes = rest;
@@ -202,29 +262,51 @@ impl<'a> Fields<'a> {
                     let n = self.read_varint()? as usize;
                     Value::Bytes(self.take(n)?)
                 }
-                other => return Err(malformed(format!("unsupported wire type {other}"))),
+                other => return Err(self.malformed(format!("unsupported wire type {other}"))),
             };
             Ok((k >> 3, value))
         })())
     }
 }
 
-/// Decodes a cloud that has float32 `x`, `y`, `z` and optionally `speed` fields.
+/// Decodes a cloud that has float32 `x`, `y`, `z` and optionally `speed` fields (a
+/// `/particles` message).
 ///
 /// Any bytes give a cloud or [`RecordError::Malformed`]: every length is checked against what
 /// is left of the payload, offsets and the stride against each other, and the points allocated
 /// are at most the payload's size over 12 bytes (a point of three float32).
 pub fn decode(bytes: &[u8]) -> Result<Cloud, RecordError> {
-    let mut fields = Fields { bytes };
+    let mut cloud = decode_columns(bytes, &["speed"], PARTICLES_TOPIC)?;
+    Ok(Cloud {
+        timestamp_ns: cloud.timestamp_ns,
+        positions: cloud.positions,
+        speeds: cloud.columns.pop().flatten(),
+    })
+}
+
+/// Decodes a cloud that has float32 `x`, `y`, `z` fields and any of the float32 fields
+/// `names` (at most eight); errors name `topic`.
+///
+/// Any bytes give a cloud or [`RecordError::Malformed`], with the checks of [`decode`]: each
+/// column allocated is at most the payload's size over 12 bytes, as the positions are.
+pub fn decode_columns(
+    bytes: &[u8],
+    names: &[&str],
+    topic: &'static str,
+) -> Result<ColumnCloud, RecordError> {
+    assert!(names.len() <= 8, "at most eight columns");
+    let mut fields = Fields { bytes, topic };
     let mut timestamp_ns = 0u64;
     let mut stride = 0u64;
-    let mut offsets: [Option<u64>; 4] = [None; 4];
+    // x, y, z, then the names asked for.
+    let mut offsets: Vec<Option<u64>> = vec![None; 3 + names.len()];
     let mut data: &[u8] = &[];
+    let malformed = |why: &str| malformed_in(topic, why);
     let out_of_range = || malformed("the timestamp is out of range");
     while let Some(field) = fields.next_field() {
         match field? {
             (1, Value::Bytes(ts)) => {
-                let mut ts = Fields { bytes: ts };
+                let mut ts = fields.inner(ts);
                 while let Some(f) = ts.next_field() {
                     let ns = match f? {
                         (1, Value::Int(s)) => {
@@ -238,7 +320,7 @@ pub fn decode(bytes: &[u8]) -> Result<Cloud, RecordError> {
             }
             (4, Value::Int(s)) => stride = s,
             (5, Value::Bytes(f)) => {
-                let mut f = Fields { bytes: f };
+                let mut f = fields.inner(f);
                 let (mut name, mut offset, mut kind) = (&b""[..], 0u64, 0u64);
                 while let Some(x) = f.next_field() {
                     match x? {
@@ -252,8 +334,10 @@ pub fn decode(bytes: &[u8]) -> Result<Cloud, RecordError> {
                     b"x" => 0,
                     b"y" => 1,
                     b"z" => 2,
-                    b"speed" => 3,
-                    _ => continue,
+                    _ => match names.iter().position(|n| n.as_bytes() == name) {
+                        Some(i) => 3 + i,
+                        None => continue,
+                    },
                 };
                 if kind != FLOAT32 {
                     return Err(malformed("a field is not float32"));
@@ -264,20 +348,20 @@ pub fn decode(bytes: &[u8]) -> Result<Cloud, RecordError> {
             _ => {}
         }
     }
-    let [Some(ox), Some(oy), Some(oz), speed] = offsets else {
+    let (Some(ox), Some(oy), Some(oz)) = (offsets[0], offsets[1], offsets[2]) else {
         return Err(malformed("x, y and z fields are required"));
     };
     // Offsets and the stride come from the payload: a field's end is computed in u64 without
     // wrapping, and every field must end inside the stride, which is at least 12 bytes, so
-    // the points cost at most 16/12 of the payload (20/12 with speeds).
-    let widest_end = [Some(ox), Some(oy), Some(oz), speed]
-        .into_iter()
+    // the points cost at most 16/12 of the payload and each column 4/12 more.
+    let widest_end = offsets
+        .iter()
         .flatten()
         .map(|o| o.saturating_add(4))
         .max()
         .unwrap_or(4);
     let bad_stride = || {
-        malformed(format!(
+        malformed(&format!(
             "point_stride {stride} does not fit the fields or {} data bytes",
             data.len()
         ))
@@ -303,11 +387,14 @@ pub fn decode(bytes: &[u8]) -> Result<Cloud, RecordError> {
         .clone()
         .map(|p| Vec3A::new(f32_at(p, ox), f32_at(p, oy), f32_at(p, oz)))
         .collect();
-    let speeds = speed.map(|o| points.map(|p| f32_at(p, at(o))).collect());
-    Ok(Cloud {
+    let columns = offsets[3..]
+        .iter()
+        .map(|o| o.map(|o| points.clone().map(|p| f32_at(p, at(o))).collect()))
+        .collect();
+    Ok(ColumnCloud {
         timestamp_ns,
         positions,
-        speeds,
+        columns,
     })
 }
 

@@ -24,9 +24,10 @@ use super::bounded::{
     check_metadata_index, corrupt, guarded, parse_checked, read_summary, LinearRecords, MAGIC,
     MAX_RECORD_BYTES,
 };
+use super::conformation::{self, ConformationCloud};
 use super::error::RecordError;
 use super::pointcloud::{self, Cloud};
-use super::{METADATA_NAME, PARAMS_TOPIC, PARTICLES_TOPIC, STATS_TOPIC};
+use super::{CONFORMATION_TOPIC, METADATA_NAME, PARAMS_TOPIC, PARTICLES_TOPIC, STATS_TOPIC};
 use pbf_sim::{Scene, SimParams};
 
 /// Which of the recording's topics a message is on.
@@ -38,6 +39,8 @@ pub enum Topic {
     Stats,
     /// `/params`.
     Params,
+    /// `/conformation`.
+    Conformation,
     /// Anything else (ignored).
     Other,
 }
@@ -48,6 +51,7 @@ impl Topic {
             PARTICLES_TOPIC => Topic::Particles,
             STATS_TOPIC => Topic::Stats,
             PARAMS_TOPIC => Topic::Params,
+            CONFORMATION_TOPIC => Topic::Conformation,
             _ => Topic::Other,
         }
     }
@@ -60,7 +64,7 @@ pub struct RawMessage {
     pub topic: Topic,
     /// Simulated time, ns.
     pub log_time: u64,
-    /// The step (mod 2³²) for `/particles` and `/stats`; 0 for `/params`.
+    /// The step (mod 2³²) for `/particles`, `/stats` and `/conformation`; 0 for `/params`.
     pub sequence: u32,
     /// The payload.
     pub data: Vec<u8>,
@@ -82,6 +86,13 @@ pub enum Entry {
     Stats(Value),
     /// The parameters from this time on.
     Params(Box<SimParams>),
+    /// A frame's conformation tensors (it precedes the frame).
+    Conformation {
+        /// The step (mod 2³²).
+        step: u64,
+        /// The tensors, with the frame's positions.
+        cloud: ConformationCloud,
+    },
     /// A message of another topic.
     Other,
 }
@@ -107,6 +118,10 @@ impl RawMessage {
                     why: e.to_string(),
                 },
             )?)),
+            Topic::Conformation => Entry::Conformation {
+                step: u64::from(self.sequence),
+                cloud: conformation::decode(&self.data)?,
+            },
             Topic::Other => Entry::Other,
         })
     }
@@ -729,6 +744,7 @@ mod tests {
                     time: step as f64 * 0.01,
                     positions: vec![Vec3A::splat(step as f32); 4000],
                     velocities: None,
+                    conformations: None,
                     stats: StepStats::default(),
                 })
                 .unwrap();

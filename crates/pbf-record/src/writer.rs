@@ -1,6 +1,7 @@
 //! The recorder: a writer thread per recording, fed through a bounded channel.
 //!
-//! The session's runner hands every recorded frame (positions, velocities, statistics) to
+//! The session's runner hands every recorded frame (positions, velocities, conformation
+//! tensors when the world has them, statistics) to
 //! [`Recorder::record`], which blocks while the channel is full: a slow disk slows the solver
 //! down, a frame is never dropped. The writer thread encodes each frame once
 //! (`foxglove.PointCloud`, [`super::pointcloud`]), compresses chunks with zstd on its own
@@ -26,11 +27,13 @@ use serde::Serialize;
 
 use super::error::RecordError;
 use super::names::utc_stamp;
-use super::pointcloud;
+use super::{conformation, pointcloud};
 use super::{
-    METADATA_NAME, PARAMS_SCHEMA, PARAMS_TOPIC, PARTICLES_TOPIC, STATS_SCHEMA, STATS_TOPIC,
+    CONFORMATION_TOPIC, METADATA_NAME, PARAMS_SCHEMA, PARAMS_TOPIC, PARTICLES_TOPIC, STATS_SCHEMA,
+    STATS_TOPIC,
 };
-use pbf_sim::{Scene, SimParams, StepStats};
+use pbf_sim::conformation::Conformation;
+use pbf_sim::{Scene, SimParams, StepStats, World};
 
 /// How a recording is written.
 #[derive(Clone, Debug, PartialEq)]
@@ -78,7 +81,7 @@ pub struct RecordingStart {
 }
 
 /// One recorded frame, as the runner hands it over (the writer encodes it).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct FrameIn {
     /// Steps taken.
     pub step: u64,
@@ -88,8 +91,28 @@ pub struct FrameIn {
     pub positions: Vec<Vec3A>,
     /// Particle velocities, m/s, when the recording keeps speeds.
     pub velocities: Option<Vec<Vec3A>>,
+    /// Each particle's conformation tensor, when the world carries them (the `/conformation`
+    /// message; same order as `positions`).
+    pub conformations: Option<Vec<Conformation>>,
     /// The step's statistics (the `/stats` message).
     pub stats: StepStats,
+}
+
+impl FrameIn {
+    /// The world's state now: its step, time, positions, statistics, velocities when `speeds`,
+    /// and its conformation tensors when it carries them.
+    pub fn of_world(world: &World, speeds: bool) -> FrameIn {
+        let tensors = world.conformations();
+        FrameIn {
+            step: world.step_count(),
+            time: world.time(),
+            positions: world.positions().to_vec(),
+            velocities: speeds.then(|| world.velocities().to_vec()),
+            conformations: (!tensors.is_empty() && tensors.len() == world.positions().len())
+                .then(|| tensors.to_vec()),
+            stats: world.stats().clone(),
+        }
+    }
 }
 
 /// Where a recording is in its life.
@@ -264,6 +287,7 @@ impl Recorder {
                         bytes,
                         options,
                         cloud: Vec::new(),
+                        tensors: Vec::new(),
                         speeds: Vec::new(),
                         first_time: None,
                     }
@@ -387,11 +411,12 @@ fn json<T: Serialize>(value: &T) -> String {
     serde_json::to_string(value).unwrap_or_default()
 }
 
-/// The three channels' ids.
+/// The channels' ids; `/conformation`'s once its first message is written.
 struct Channels {
     particles: u16,
     stats: u16,
     params: u16,
+    conformation: Option<u16>,
 }
 
 impl Channels {
@@ -413,7 +438,30 @@ impl Channels {
             )?,
             stats: writer.add_channel(stats, STATS_TOPIC, "json", &none)?,
             params: writer.add_channel(params, PARAMS_TOPIC, "json", &none)?,
+            conformation: None,
         })
+    }
+
+    /// The `/conformation` channel, added the first time a frame carries tensors: a Newtonian
+    /// recording has no such channel at all.
+    fn conformation(&mut self, writer: &mut mcap::Writer<Counted>) -> Result<u16, RecordError> {
+        if let Some(id) = self.conformation {
+            return Ok(id);
+        }
+        // The same schema as /particles: mcap's writer hands back the id it already has.
+        let cloud = writer.add_schema(
+            pointcloud::SCHEMA_NAME,
+            pointcloud::SCHEMA_ENCODING,
+            pointcloud::DESCRIPTOR,
+        )?;
+        let id = writer.add_channel(
+            cloud,
+            CONFORMATION_TOPIC,
+            pointcloud::MESSAGE_ENCODING,
+            &BTreeMap::new(),
+        )?;
+        self.conformation = Some(id);
+        Ok(id)
     }
 }
 
@@ -429,6 +477,7 @@ struct WriterThread {
     bytes: Arc<AtomicU64>,
     options: RecordOptions,
     cloud: Vec<u8>,
+    tensors: Vec<u8>,
     speeds: Vec<f32>,
     first_time: Option<f64>,
 }
@@ -514,6 +563,18 @@ impl WriterThread {
 
     fn frame(&mut self, frame: FrameIn) -> Result<(), RecordError> {
         let t = time_ns(frame.time);
+        if let Some(tensors) = &frame.conformations {
+            // Before the particles, so that a reader meets a frame's tensors before its frame.
+            let channel = match self.writer.as_mut() {
+                Some(w) => self.channels.conformation(w)?,
+                None => return Ok(()),
+            };
+            let mut bytes = std::mem::take(&mut self.tensors);
+            conformation::encode(&mut bytes, t, &frame.positions, tensors);
+            let written = self.write(channel, frame.step as u32, t, &bytes);
+            self.tensors = bytes;
+            written?;
+        }
         let speeds = match (&frame.velocities, self.options.speed) {
             (Some(v), true) => {
                 self.speeds.clear();
@@ -590,8 +651,7 @@ mod tests {
             positions: (0..2000)
                 .map(|i| Vec3A::splat(i as f32 * step as f32))
                 .collect(),
-            velocities: None,
-            stats: StepStats::default(),
+            ..Default::default()
         }
     }
 
