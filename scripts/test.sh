@@ -183,7 +183,7 @@ browser_tests() {
     header "browser_tests: node --test tests/browser/*.test.mjs"
     cargo build --release --bin pbf-server
     (cd "$ROOT/tests/browser" && node --test frame.test.mjs viewer.test.mjs surface.test.mjs)
-    echo "screenshots: $ROOT/target/browser/ (demo.png; surface.png, spheres.png, speed.png of the settled block; dam_break_surface.png)"
+    echo "screenshots: $ROOT/target/browser/ (demo.png; viscoelastic_stretch.png; surface.png, spheres.png, speed.png of the settled block; dam_break_surface.png)"
 }
 
 main() {

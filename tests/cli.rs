@@ -194,6 +194,33 @@ fn run_dam_break_text_names_the_particle_count() {
 // Bad input: one `error:` line naming the problem
 // ---------------------------------------------------------------------------------------------
 
+/// The help's lists of presets and materials are prose: each name the solver knows must be in
+/// them.
+#[test]
+fn the_help_names_every_preset_and_material() {
+    let run = succeeds(&["run", "--help"]);
+    let bench = succeeds(&["bench", "--help"]);
+    for preset in pbf_sim::Preset::ALL {
+        assert!(
+            run.contains(preset.name()),
+            "run --help lacks {}",
+            preset.name()
+        );
+        assert!(
+            bench.contains(preset.name()),
+            "bench --help lacks {}",
+            preset.name()
+        );
+    }
+    for material in pbf_sim::Material::ALL {
+        assert!(
+            run.contains(material.name()),
+            "run --help lacks {}",
+            material.name()
+        );
+    }
+}
+
 #[test]
 fn an_unknown_scene_lists_the_presets() {
     let line = fails(&["run", "--scene", "no_such_scene", "--steps", "1"]);

@@ -22,7 +22,8 @@ pub(crate) struct BenchArgs {
     #[arg(long)]
     steps: Option<usize>,
     /// Instead of the dam-break sizes, run this scene from its start and time every step: a
-    /// preset name (report2018, dam_break, honey_drop, honey_pour, honey_coil) or a scene JSON file.
+    /// preset name (report2018, dam_break, honey_drop, honey_pour, honey_coil,
+    /// viscoelastic_drop) or a scene JSON file.
     #[arg(long, conflicts_with_all = ["viscosity", "mesh"])]
     scene: Option<String>,
     /// With --scene: untimed steps before the timed ones (to time a later stage of the flow).

@@ -28,7 +28,8 @@ test('the f32 example decodes to its particles', () => {
   assert.equal(frame.encoding, 'f32');
   assert.deepEqual(frame.min, [0.25, 0.125, -0.5]);
   assert.deepEqual(frame.max, [1.0, 1.5, 2.0]);
-  assert.equal(frame.speeds, null);
+  assert.equal(frame.channel, null);
+  assert.equal(frame.values, null);
   assert.deepEqual([...frame.positions], [0.25, 1.5, -0.5, 1.0, 0.125, 2.0]);
 });
 
@@ -37,8 +38,9 @@ test('the q16 example decodes within the quantisation bound', () => {
   assert.equal(frame.step, 7);
   assert.equal(frame.count, 2);
   assert.equal(frame.encoding, 'q16');
-  assert.equal(frame.speedScale, 3);
-  assert.deepEqual([...frame.speeds], [0x40, 0xff]);
+  assert.equal(frame.channel, 'speed');
+  assert.equal(frame.channelScale, 3);
+  assert.deepEqual([...frame.values], [0x40, 0xff]);
   const metres = positionsInMetres(frame);
   const expected = [0, 0.5, 1, 2, 1.5, 1];
   expected.forEach((value, i) => {
@@ -46,7 +48,15 @@ test('the q16 example decodes within the quantisation bound', () => {
     assert.ok(Math.abs(metres[i] - value) <= bound, `coordinate ${i}: ${metres[i]} vs ${value}`);
   });
   assert.equal(dequantize(frame, 65535, 0), 2);
-  assert.ok(Math.abs((frame.speeds[0] / 255) * frame.speedScale - 0.75) <= 3 / 510 + 1e-6);
+  assert.ok(Math.abs((frame.values[0] / 255) * frame.channelScale - 0.75) <= 3 / 510 + 1e-6);
+});
+
+test('flag bit 1 reads the same bytes as a stretch channel', () => {
+  const bytes = new Uint8Array(example('q16').slice(0));
+  bytes[7] = 2;
+  const frame = decodeFrame(bytes.buffer);
+  assert.equal(frame.channel, 'stretch');
+  assert.deepEqual([...frame.values], [0x40, 0xff]);
 });
 
 function refusedWith(code, change) {
@@ -60,7 +70,9 @@ test('each malformed frame is refused with its reason', () => {
   refusedWith('BadMagic', (b) => { b[0] = 0x51; });
   refusedWith('UnsupportedVersion', (b) => { b[4] = 2; });
   refusedWith('UnknownKind', (b) => { b[6] = 2; });
-  refusedWith('ReservedBitsSet', (b) => { b[7] = 2; });
+  refusedWith('ReservedBitsSet', (b) => { b[7] = 4; });
+  refusedWith('ReservedBitsSet', (b) => { b[7] = 0x81; });
+  refusedWith('TwoChannels', (b) => { b[7] = 3; });
   refusedWith('UnknownEncoding', (b) => { b[28] = 2; });
   refusedWith('ReservedBitsSet', (b) => { b[30] = 1; });
   refusedWith('ReservedBitsSet', (b) => { b[63] = 1; });

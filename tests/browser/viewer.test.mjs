@@ -98,7 +98,7 @@ test('q16 streams and draws in every draw mode', { timeout: 90000 }, async () =>
   await page.waitForFunction(() => window.pbfViewer.encoding === 'q16' && window.pbfViewer.connection === 'open', null, { timeout: 10000 });
   let received = await page.evaluate(() => window.pbfViewer.framesReceived);
   await framesAfter(page, received + 5);
-  for (const mode of ['surface', 'speed', 'spheres']) {
+  for (const mode of ['surface', 'speed', 'stretch', 'spheres']) {
     await page.selectOption('#draw-mode', mode);
     await page.waitForFunction((m) => window.pbfViewer.drawMode === m && window.pbfViewer.connection === 'open', mode, { timeout: 10000 });
     received = await page.evaluate(() => window.pbfViewer.framesReceived);
@@ -106,7 +106,11 @@ test('q16 streams and draws in every draw mode', { timeout: 90000 }, async () =>
     await afterTwoFrames(page);
     const census = await page.evaluate(() => window.pbfViewer.census());
     assert.ok(census.drawn > census.width * census.height * 0.01, `${mode}: drawn pixels ${census.drawn}`);
-    if (mode !== 'speed') assert.ok(census.honey > census.width * census.height * 0.01, `${mode}: honey pixels ${census.honey}`);
+    // The channel asked for arrives; the demo's honey is Newtonian, so unstretched.
+    const channel = await page.evaluate(() => [window.pbfViewer.lastFrameChannel, window.pbfViewer.lastFrameChannelScale]);
+    assert.deepEqual(channel, mode === 'speed' || mode === 'stretch' ? [mode, channel[1]] : [null, 0]);
+    if (mode === 'stretch') assert.equal(channel[1], 0);
+    if (mode !== 'speed' && mode !== 'stretch') assert.ok(census.honey > census.width * census.height * 0.01, `${mode}: honey pixels ${census.honey}`);
   }
   assert.deepEqual(problems, []);
   await page.close();
@@ -326,6 +330,17 @@ test('the create form and the tuning panel offer and PATCH the viscoelastic rheo
     assert.equal(session.params.rheology, 'conformation');
     assert.equal(session.params.elastic_modulus, 4000);
     await waitInPage(page, (wanted) => window.pbfViewer.sessionId === wanted && window.pbfViewer.framesReceived > 0, id);
+
+    // Drawn by stretch: the stream's stretch channel arrives, and the drop's impact strains
+    // the materials (a stretch above 0 somewhere), which the legend names.
+    await page.selectOption('#draw-mode', 'stretch');
+    await waitInPage(page, () => window.pbfViewer.lastFrameChannel === 'stretch' && window.pbfViewer.lastFrameChannelScale > 0.01);
+    assert.match(await page.locator('#colour-legend').innerText(), /stretch/);
+    await afterTwoFrames(page);
+    const census = await page.evaluate(() => window.pbfViewer.census());
+    assert.ok(census.drawn > census.width * census.height * 0.005, `stretch: drawn pixels ${census.drawn}`);
+    mkdirSync(screenshotDir, { recursive: true });
+    await page.screenshot({ path: join(screenshotDir, 'viscoelastic_stretch.png') });
 
     // (c) The tuning panel: conformation in force, the viscoelastic controls enabled, the
     // material recognised as the bouncy gel (its rheology and three values match).

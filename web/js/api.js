@@ -93,11 +93,11 @@ export class Api {
 
   /** The WebSocket URL of a session's stream (the token goes in the query: browsers cannot
    * set headers on a WebSocket). */
-  streamUrl(id, { encoding = 'f32', speed = false } = {}) {
+  streamUrl(id, { encoding = 'f32', channel = null } = {}) {
     const url = new URL(`${this.base}/sessions/${encodeURIComponent(id)}/stream`);
     url.protocol = url.protocol === 'https:' ? 'wss:' : 'ws:';
     url.searchParams.set('encoding', encoding);
-    if (speed) url.searchParams.set('speed', '1');
+    if (channel) url.searchParams.set('channel', channel);
     if (this.token) url.searchParams.set('token', this.token);
     return url.toString();
   }

@@ -21,16 +21,16 @@ export class FrameError extends Error {
 }
 
 /**
- * Decodes one frame. The payload is not copied: `positions` and `speeds` are views into
+ * Decodes one frame. The payload is not copied: `positions` and `values` are views into
  * `buffer`.
  *
  * @param {ArrayBuffer} buffer one binary WebSocket message
  * @returns {{step: number, time: number, count: number, encoding: 'f32'|'q16',
- *   min: number[], max: number[], speedScale: number,
- *   positions: Float32Array|Uint16Array, speeds: Uint8Array|null}}
+ *   min: number[], max: number[], channel: 'speed'|'stretch'|null, channelScale: number,
+ *   positions: Float32Array|Uint16Array, values: Uint8Array|null}}
  *   `positions` holds 3 values per particle (x, y, z): metres for f32, quantised for q16
- *   (decode with `dequantize`); `speeds` one byte per particle (speed = byte / 255 * speedScale
- *   m/s) or null without the speed channel.
+ *   (decode with `dequantize`); `values` one byte per particle of the channel (value = byte /
+ *   255 * channelScale: m/s for speed, tr(c) - 3 for stretch) or null without a channel.
  */
 export function decodeFrame(buffer) {
   if (buffer.byteLength < HEADER_BYTES) {
@@ -48,7 +48,8 @@ export function decodeFrame(buffer) {
   const kind = bytes[6];
   if (kind !== 1) throw new FrameError('UnknownKind', `frame kind ${kind}`);
   const flags = bytes[7];
-  if ((flags & 0xfe) !== 0) throw new FrameError('ReservedBitsSet', 'reserved flag bits set');
+  if ((flags & 0xfc) !== 0) throw new FrameError('ReservedBitsSet', 'reserved flag bits set');
+  if (flags === 3) throw new FrameError('TwoChannels', 'flag bits 0 and 1 are both set: a frame carries one channel');
   const encodingByte = bytes[28];
   if (encodingByte !== ENCODING_F32 && encodingByte !== ENCODING_Q16) {
     throw new FrameError('UnknownEncoding', `encoding ${encodingByte}`);
@@ -57,9 +58,9 @@ export function decodeFrame(buffer) {
     if (bytes[offset] !== 0) throw new FrameError('ReservedBitsSet', `reserved byte ${offset} is not zero`);
   }
   const count = view.getUint32(24, true);
-  const hasSpeed = (flags & 1) === 1;
+  const channel = flags === 1 ? 'speed' : flags === 2 ? 'stretch' : null;
   const perParticle = encodingByte === ENCODING_F32 ? 12 : 6;
-  const expected = HEADER_BYTES + count * perParticle + (hasSpeed ? count : 0);
+  const expected = HEADER_BYTES + count * perParticle + (channel ? count : 0);
   if (buffer.byteLength < expected) {
     throw new FrameError('Truncated', `frame of ${buffer.byteLength} bytes, expected ${expected}`);
   }
@@ -71,7 +72,7 @@ export function decodeFrame(buffer) {
   const positions = encodingByte === ENCODING_F32
     ? new Float32Array(buffer, HEADER_BYTES, 3 * count)
     : new Uint16Array(buffer, HEADER_BYTES, 3 * count);
-  const speeds = hasSpeed
+  const values = channel
     ? new Uint8Array(buffer, HEADER_BYTES + count * perParticle, count)
     : null;
   return {
@@ -82,9 +83,10 @@ export function decodeFrame(buffer) {
     encoding: encodingByte === ENCODING_F32 ? 'f32' : 'q16',
     min,
     max,
-    speedScale: view.getFloat32(56, true),
+    channel,
+    channelScale: view.getFloat32(56, true),
     positions,
-    speeds,
+    values,
   };
 }
 

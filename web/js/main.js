@@ -6,7 +6,7 @@
 import { Api, ApiError } from './api.js';
 import { OrbitCamera } from './camera.js';
 import { RecordControl, RecordingList } from './recording.js';
-import { DRAW_MODES, Renderer } from './renderer.js';
+import { DRAW_MODES, Renderer, STRETCH_RANGE, channelOf } from './renderer.js';
 import { CreateForm, SessionBar } from './sessions.js';
 import { FrameCounter, StatsOverlay } from './stats.js';
 import { SessionStream } from './stream.js';
@@ -44,6 +44,9 @@ const state = {
   materials: [],
   frameCount: 0,
   lastFrameStep: null,
+  /** The channel of the last frame ('speed', 'stretch' or null) and its largest value. */
+  lastFrameChannel: null,
+  lastFrameChannelScale: 0,
   recentSteps: [],
   draws: [],
   errors: [],
@@ -68,8 +71,12 @@ window.pbfViewer = {
   get recentSteps() { return [...state.recentSteps]; },
   get particles() { return state.frameCount; },
   get encoding() { return state.encoding; },
-  /** 'surface', 'spheres' or 'speed'. */
+  /** 'surface', 'spheres', 'speed' or 'stretch'. */
   get drawMode() { return state.drawMode; },
+  /** The channel of the last frame received: 'speed', 'stretch' or null. */
+  get lastFrameChannel() { return state.lastFrameChannel; },
+  /** The largest channel value of the last frame received (m/s, or tr(c) - 3), 0 without one. */
+  get lastFrameChannelScale() { return state.lastFrameChannelScale; },
   /** Whether this browser can draw the liquid surface (float render targets). */
   get surfaceAvailable() { return renderer?.surface != null; },
   get errors() { return [...state.errors]; },
@@ -218,7 +225,7 @@ function select(id) {
 function openStream() {
   const id = state.sessionId;
   state.stream = new SessionStream(
-    () => api.streamUrl(id, { encoding: state.encoding, speed: state.drawMode === 'speed' }),
+    () => api.streamUrl(id, { encoding: state.encoding, channel: channelOf(state.drawMode) }),
     async () => {
       try {
         await api.getSession(id);
@@ -238,6 +245,7 @@ function openStream() {
         // Top of the speed colours: the speed of a fall from the top of the walls, sqrt(2 g H).
         const g = Math.hypot(...hello.params.gravity);
         renderer.speedRange = Math.max(Math.sqrt(2 * g * (max[1] - min[1])), 0.1);
+        renderer.stretchRange = STRETCH_RANGE;
         showLegend();
         // A small scene in a big container (a thin stream, a coil) names the region worth
         // seeing: frame that, not the container.
@@ -248,6 +256,13 @@ function openStream() {
       },
       onFrame(frame) {
         renderer.setFrame(frame);
+        state.lastFrameChannel = frame.channel;
+        state.lastFrameChannelScale = frame.channelScale;
+        // Stretch colours keep their meaning: the top only rises, to the largest stretch seen.
+        if (frame.channel === 'stretch' && frame.channelScale > renderer.stretchRange) {
+          renderer.stretchRange = frame.channelScale;
+          showLegend();
+        }
         state.frameCount = frame.count;
         state.lastFrameStep = frame.step;
         state.recentSteps.push(frame.step);
@@ -319,10 +334,10 @@ function wireControls() {
   });
   $('#draw-mode').addEventListener('change', (event) => {
     state.drawModeChosen = true;
-    const neededSpeeds = state.drawMode === 'speed';
+    const channelBefore = channelOf(state.drawMode);
     setDrawMode(event.target.value);
-    // The speed channel is only sent to viewers that ask for it.
-    if ((state.drawMode === 'speed') !== neededSpeeds) state.stream?.reconnect();
+    // A channel is only sent to viewers that ask for it.
+    if (channelOf(state.drawMode) !== channelBefore) state.stream?.reconnect();
   });
   window.addEventListener('keydown', (event) => {
     if (event.target.closest('input, select, textarea, dialog')) return;
@@ -391,8 +406,10 @@ function setDrawMode(mode) {
 
 function showLegend() {
   const legend = $('#colour-legend');
-  legend.hidden = state.drawMode !== 'speed';
-  legend.textContent = `0 m/s (violet) to ${renderer.speedRange.toFixed(1)} m/s (yellow), the speed of a fall from the top of the walls`;
+  legend.hidden = channelOf(state.drawMode) === null;
+  legend.textContent = state.drawMode === 'stretch'
+    ? `stretch tr(c) − 3: 0, at rest (violet) to ${renderer.stretchRange.toFixed(2)} (yellow), the most seen; 0 for a Newtonian fluid`
+    : `0 m/s (violet) to ${renderer.speedRange.toFixed(1)} m/s (yellow), the speed of a fall from the top of the walls`;
 }
 
 function updateOverlay() {

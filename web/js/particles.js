@@ -18,25 +18,25 @@ const ROW = 1024;
 /** The texture units the particle textures are bound to (the passes' own start at 0). */
 const UNIT_F32 = 5;
 const UNIT_Q16 = 6;
-const UNIT_SPEEDS = 7;
+const UNIT_VALUES = 7;
 
 /** The vertex shader of every particle pass. Outputs the quad corner (-1..1), the centre in
- * view space and the speed in m/s. */
+ * view space and the channel's value (speed in m/s, or stretch). */
 export const PARTICLE_VS = `#version 300 es
 uniform highp sampler2D u_positions_f32;  // metres
 uniform highp usampler2D u_positions_q16; // 0..65535 across the frame's box
-uniform sampler2D u_speeds;               // 0..1 of u_speed_scale
+uniform sampler2D u_values;               // 0..1 of u_channel_scale
 uniform bool u_q16;
-uniform bool u_has_speeds;
+uniform bool u_has_values;
 uniform mat4 u_view;
 uniform mat4 u_projection;
 uniform vec3 u_box_min;
 uniform vec3 u_box_size;
 uniform float u_radius;
-uniform float u_speed_scale;
+uniform float u_channel_scale;
 out vec2 v_corner;
 out vec3 v_centre;
-out float v_speed;
+out float v_value;
 const vec2 CORNERS[6] = vec2[6](vec2(-1, -1), vec2(1, -1), vec2(-1, 1), vec2(-1, 1), vec2(1, -1), vec2(1, 1));
 void main() {
   int particle = gl_VertexID / 6;
@@ -47,7 +47,7 @@ void main() {
   vec4 centre = u_view * vec4(world, 1.0);
   v_corner = CORNERS[gl_VertexID - particle * 6];
   v_centre = centre.xyz;
-  v_speed = u_has_speeds ? texelFetch(u_speeds, texel, 0).r * u_speed_scale : 0.0;
+  v_value = u_has_values ? texelFetch(u_values, texel, 0).r * u_channel_scale : 0.0;
   gl_Position = u_projection * (centre + vec4(v_corner * u_radius, 0.0, 0.0));
 }`;
 
@@ -65,7 +65,7 @@ export class ParticleBuffers {
     this.textures = {
       f32: { texture: gl.createTexture(), unit: UNIT_F32, rows: 0, internalFormat: gl.RGB32F, format: gl.RGB, type: gl.FLOAT },
       q16: { texture: gl.createTexture(), unit: UNIT_Q16, rows: 0, internalFormat: gl.RGB16UI, format: gl.RGB_INTEGER, type: gl.UNSIGNED_SHORT },
-      speeds: { texture: gl.createTexture(), unit: UNIT_SPEEDS, rows: 0, internalFormat: gl.R8, format: gl.RED, type: gl.UNSIGNED_BYTE },
+      values: { texture: gl.createTexture(), unit: UNIT_VALUES, rows: 0, internalFormat: gl.R8, format: gl.RED, type: gl.UNSIGNED_BYTE },
     };
     for (const t of Object.values(this.textures)) this.allocate(t, 1);
     this.emptyVao = gl.createVertexArray();
@@ -103,7 +103,7 @@ export class ParticleBuffers {
     this.count = frame.count;
     if (frame.count === 0) return;
     this.fill(this.textures[frame.encoding], frame.positions, 3, frame.count);
-    if (frame.speeds) this.fill(this.textures.speeds, frame.speeds, 1, frame.count);
+    if (frame.values) this.fill(this.textures.values, frame.values, 1, frame.count);
   }
 
   /** True when there is something to draw. */
@@ -125,15 +125,15 @@ export class ParticleBuffers {
     }
     gl.uniform1i(p.u_positions_f32, UNIT_F32);
     gl.uniform1i(p.u_positions_q16, UNIT_Q16);
-    gl.uniform1i(p.u_speeds, UNIT_SPEEDS);
+    gl.uniform1i(p.u_values, UNIT_VALUES);
     gl.uniform1i(p.u_q16, q16 ? 1 : 0);
-    gl.uniform1i(p.u_has_speeds, this.frame.speeds ? 1 : 0);
+    gl.uniform1i(p.u_has_values, this.frame.values ? 1 : 0);
     gl.uniformMatrix4fv(p.u_view, false, view);
     gl.uniformMatrix4fv(p.u_projection, false, projection);
     gl.uniform3fv(p.u_box_min, min);
     gl.uniform3fv(p.u_box_size, [0, 1, 2].map((a) => max[a] - min[a]));
     gl.uniform1f(p.u_radius, radius);
-    gl.uniform1f(p.u_speed_scale, this.frame.speedScale);
+    gl.uniform1f(p.u_channel_scale, this.frame.channelScale);
     gl.bindVertexArray(this.emptyVao);
     gl.drawArrays(gl.TRIANGLES, 0, 6 * this.count);
     gl.bindVertexArray(null);

@@ -1,9 +1,11 @@
-// WebGL2 drawing, in one of three modes:
+// WebGL2 drawing, in one of four modes:
 //  - `surface`: the fluid as a liquid (surface.js: screen-space fluid rendering, honey's
 //    colour, refraction of the floor), over the shaded floor, inside the glass edges;
 //  - `spheres`: every particle as a lit sphere impostor in honey amber (its depth written per
 //    pixel, so spheres intersect correctly);
-//  - `speed`: the same spheres coloured by speed.
+//  - `speed`: the same spheres coloured by speed;
+//  - `stretch`: coloured by the conformation model's stretch tr(c) - 3 (how strained a
+//    viscoelastic material is; 0 for a Newtonian fluid).
 // The particles' textures and their vertex shader are particles.js; the floor and the glass,
 // stage.js; small WebGL helpers, gl.js.
 
@@ -16,16 +18,16 @@ const SPHERE_FS = `#version 300 es
 precision highp float;
 in vec2 v_corner;
 in vec3 v_centre;
-in float v_speed;
+in float v_value;
 uniform mat4 u_projection;
 uniform float u_radius;
 uniform int u_colour_mode;
-uniform float u_speed_range;
+uniform float u_value_range;
 uniform vec3 u_light;
 out vec4 colour;
 
 // A perceptually even blue-to-yellow map (after viridis), t in [0, 1].
-vec3 speedColour(float t) {
+vec3 valueColour(float t) {
   t = clamp(t, 0.0, 1.0);
   vec3 c0 = vec3(0.267, 0.005, 0.329);
   vec3 c1 = vec3(0.128, 0.567, 0.551);
@@ -46,7 +48,7 @@ void main() {
   float specular = pow(max(dot(normal, normalize(u_light + toEye)), 0.0), 48.0);
   float rim = pow(1.0 - max(dot(normal, toEye), 0.0), 3.0);
   vec3 base = u_colour_mode == 1
-    ? speedColour(v_speed / u_speed_range)
+    ? valueColour(v_value / u_value_range)
     : vec3(0.80, 0.45, 0.06); // honey amber
   // Honey glows where light passes through it: a warm term that does not fade to black.
   vec3 glow = u_colour_mode == 1 ? vec3(0.0) : vec3(0.35, 0.12, 0.0) * (1.0 - diffuse);
@@ -59,7 +61,17 @@ void main() {
 export const CLEAR_COLOUR = [0.075, 0.082, 0.1, 1];
 
 /** The draw modes, in the order the control lists them. */
-export const DRAW_MODES = ['surface', 'spheres', 'speed'];
+export const DRAW_MODES = ['surface', 'spheres', 'speed', 'stretch'];
+
+/** The least stretch the top of the stretch colours stands for: about the most a resting gel
+ * or dough of the viscoelastic_drop preset keeps (0.45 to 0.65 after 1 to 10 s). The viewer
+ * raises it to the largest stretch a frame has shown. */
+export const STRETCH_RANGE = 0.5;
+
+/** The stream channel a draw mode needs (PROTOCOL.md 4.4), or null. */
+export function channelOf(mode) {
+  return mode === 'speed' || mode === 'stretch' ? mode : null;
+}
 
 /** Draws frames into a canvas. Throws when the browser has no WebGL2. */
 export class Renderer {
@@ -80,8 +92,10 @@ export class Renderer {
     this.surface = FluidSurface.supported(gl) ? new FluidSurface(gl) : null;
     /** One of DRAW_MODES. */
     this.drawMode = this.surface ? 'surface' : 'spheres';
-    /** Speed that the top of the colour map stands for, m/s. */
+    /** Speed that the top of the colour map stands for in `speed`, m/s. */
     this.speedRange = 5;
+    /** Stretch tr(c) - 3 that the top of the colour map stands for in `stretch`. */
+    this.stretchRange = STRETCH_RANGE;
     /** Particle spacing, m: the spheres are half of it in radius, the surface's splats
      * SPLAT_RADIUS of it (surface.js). */
     this.spacing = 0.1;
@@ -143,8 +157,10 @@ export class Renderer {
     if (this.particles.drawable) {
       const p = this.spheres;
       gl.useProgram(p.program);
-      gl.uniform1i(p.u_colour_mode, this.drawMode === 'speed' ? 1 : 0);
-      gl.uniform1f(p.u_speed_range, Math.max(this.speedRange, 1e-6));
+      const channel = channelOf(this.drawMode);
+      const range = channel === 'stretch' ? this.stretchRange : this.speedRange;
+      gl.uniform1i(p.u_colour_mode, channel ? 1 : 0);
+      gl.uniform1f(p.u_value_range, Math.max(range, 1e-6));
       gl.uniform3fv(p.u_light, [0, 1, 2].map((row) => view[row] * KEY_LIGHT[0] + view[4 + row] * KEY_LIGHT[1] + view[8 + row] * KEY_LIGHT[2]));
       this.particles.draw(p, view, projection, this.spacing / 2);
     }
