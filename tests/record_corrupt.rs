@@ -204,13 +204,19 @@ fn write_recording(path: &Path, frames: u64, points: usize, compression: bool) {
             recorder.params(step as f64 * 0.01, &changed).unwrap();
         }
         let positions = positions(points, step);
+        // Tensors too (a viscoelastic run's /conformation), so that their decoder meets the
+        // mutations as well.
+        let tensors = positions
+            .iter()
+            .map(|p| [1.0 + p.x, 1.0, 1.0 - p.y, p.z, 0.0, 0.5 * p.x])
+            .collect();
         recorder
             .record(FrameIn {
                 step,
                 time: step as f64 * 0.01,
                 velocities: Some(positions.iter().map(|p| *p * 2.0).collect()),
                 positions,
-                conformations: None,
+                conformations: Some(tensors),
                 stats: StepStats::default(),
             })
             .unwrap();
