@@ -133,8 +133,9 @@ rust_tests() {
 # operation (examples, boundary values, random data and chains of calls through the
 # document's links) for API_FUZZ_SECONDS (90) against the release binary. A server error
 # (5xx), a status the document does not list, a response that breaks its schema or an
-# undocumented content type fails the run. The WebSocket route is tested elsewhere
-# (tests/server.rs, tests/reliability.rs): Schemathesis speaks plain HTTP.
+# undocumented content type fails the run. The WebSocket routes are tested elsewhere
+# (the stream in tests/server.rs and tests/reliability.rs, Foxglove's in
+# tests/browser/foxglove.test.mjs): Schemathesis speaks plain HTTP.
 api_fuzz_tests() {
     local seconds="${API_FUZZ_SECONDS:-90}"
     header "api_fuzz_tests: schemathesis over /api/v1/openapi.json for ${seconds} s"
@@ -159,7 +160,7 @@ api_fuzz_tests() {
     (cd "$work" && "$PBF_TEST_PYTHON" -c 'import sys; from schemathesis.cli import schemathesis; sys.exit(schemathesis())' \
         run "$url/api/v1/openapi.json" --url "$url" \
         --checks not_a_server_error,status_code_conformance,content_type_conformance,response_schema_conformance \
-        --exclude-path-regex '/stream$' --max-time "$seconds" --workers 2 --no-color \
+        --exclude-path-regex '/(stream|foxglove)$' --max-time "$seconds" --workers 2 --no-color \
         --report junit --report-junit-path "$ROOT/target/schemathesis.xml") || rc=$?
     kill -TERM "$pid" 2>/dev/null || true
     wait "$pid" || true
@@ -176,13 +177,14 @@ rust_doc_tests() {
     cargo test --release --no-fail-fast --doc
 }
 
-# The viewer: its frame decoder in Node, then the page in a real headless Chromium against the
-# release binary that rust_tests built. `node --test` takes the files, not the directory (a
+# The viewer: its frame decoder in Node, the Foxglove endpoint against the npm client
+# @foxglove/ws-protocol, then the page in a real headless Chromium, all against the release
+# binary that rust_tests built. `node --test` takes the files, not the directory (a
 # bare directory breaks on Node 22+).
 browser_tests() {
     header "browser_tests: node --test tests/browser/*.test.mjs"
     cargo build --release --bin pbf-server
-    (cd "$ROOT/tests/browser" && node --test frame.test.mjs viewer.test.mjs surface.test.mjs)
+    (cd "$ROOT/tests/browser" && node --test frame.test.mjs foxglove.test.mjs viewer.test.mjs surface.test.mjs)
     echo "screenshots: $ROOT/target/browser/ (demo.png; viscoelastic_stretch.png; surface.png, spheres.png, speed.png of the settled block; dam_break_surface.png)"
 }
 

@@ -116,6 +116,7 @@ fn expected_routes() -> BTreeMap<&'static str, BTreeSet<&'static str>> {
         ("/api/v1/sessions/{id}/step", &["post"]),
         ("/api/v1/sessions/{id}/reset", &["post"]),
         ("/api/v1/sessions/{id}/stream", &["get"]),
+        ("/api/v1/foxglove", &["get"]),
         ("/api/v1/sessions/{id}/surface", &["get"]),
         ("/api/v1/sessions/{id}/recording", &["post", "delete"]),
         ("/api/v1/recordings", &["get"]),
@@ -153,9 +154,11 @@ fn every_route_has_its_methods() {
 }
 
 /// Responses answered by the framework (axum) before a handler runs, as plain text.
-const PLAIN_TEXT_ERRORS: [(&str, &str); 2] = [
+const PLAIN_TEXT_ERRORS: [(&str, &str); 4] = [
     ("/api/v1/sessions/{id}/stream", "400"),
     ("/api/v1/sessions/{id}/stream", "426"),
+    ("/api/v1/foxglove", "400"),
+    ("/api/v1/foxglove", "426"),
 ];
 
 #[test]
@@ -592,41 +595,25 @@ fn bounds_in_the_document_are_the_code_s() {
         count["maximum"].as_u64(),
         Some(pbf_server::sessions::MAX_STEP_COUNT)
     );
-    let encoding = operations(&doc)[&(
-        "/api/v1/sessions/{id}/stream".to_string(),
-        "get".to_string(),
-    )]["parameters"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["name"] == "encoding")
-        .cloned()
-        .expect("an encoding parameter");
+    let operations = operations(&doc);
+    let parameter = |path: &str, name: &str| {
+        operations[&(path.to_string(), "get".to_string())]["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"] == name)
+            .cloned()
+            .unwrap_or_else(|| panic!("{path} has no {name} parameter"))
+    };
+    let stream = "/api/v1/sessions/{id}/stream";
+    let encoding = parameter(stream, "encoding");
     assert_eq!(encoding["schema"]["enum"], json!(["f32", "q16"]));
-    let channel = operations(&doc)[&(
-        "/api/v1/sessions/{id}/stream".to_string(),
-        "get".to_string(),
-    )]["parameters"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["name"] == "channel")
-        .cloned()
-        .expect("a channel parameter");
+    let channel = parameter(stream, "channel");
     assert_eq!(
         channel["schema"]["enum"],
         json!(["speed", "stretch", "none"])
     );
-    let format = operations(&doc)[&(
-        "/api/v1/sessions/{id}/surface".to_string(),
-        "get".to_string(),
-    )]["parameters"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["name"] == "format")
-        .cloned()
-        .expect("a format parameter");
+    let format = parameter("/api/v1/sessions/{id}/surface", "format");
     let names: Vec<&str> = pbf_surface::MeshFormat::ALL
         .iter()
         .map(|f| f.name())

@@ -400,6 +400,19 @@ async fn public_read_opens_the_gets_and_keeps_the_token_on_changes() {
     assert_eq!(server.get("/recordings").await.0, StatusCode::OK);
     let (status, _) = server.post("/sessions", json!({})).await;
     assert_eq!(status, StatusCode::UNAUTHORIZED);
+    // The Foxglove endpoint is a GET, but it changes parameters: it keeps the token.
+    let mut request = format!("{}/foxglove", server.ws_base)
+        .into_client_request()
+        .unwrap();
+    request.headers_mut().insert(
+        "Sec-WebSocket-Protocol",
+        "foxglove.websocket.v1".parse().unwrap(),
+    );
+    let refused = tokio_tungstenite::connect_async(request).await.unwrap_err();
+    let tokio_tungstenite::tungstenite::Error::Http(response) = refused else {
+        panic!("{refused}")
+    };
+    assert_eq!(response.status(), StatusCode::UNAUTHORIZED);
     server.stop().await;
 }
 

@@ -71,6 +71,9 @@ pub(crate) struct ServeArgs {
     /// Connections at once (WebSockets included); more are closed when accepted.
     #[arg(long, env = "PBF_MAX_CONNECTIONS", default_value_t = ServerLimits::default().max_connections)]
     max_connections: usize,
+    /// Foxglove clients connected at once (`/api/v1/foxglove`); one more is refused with 429.
+    #[arg(long, env = "PBF_MAX_FOXGLOVE_CLIENTS", default_value_t = ServerLimits::default().max_foxglove_clients)]
+    max_foxglove_clients: usize,
     /// Seconds a client has to send a request's headers; a slower one is disconnected.
     #[arg(long, env = "PBF_HEADER_TIMEOUT", default_value_t = ServerLimits::default().header_timeout_s,
           value_parser = clap::value_parser!(u64).range(1..=3600))]
@@ -96,6 +99,7 @@ pub(crate) fn serve(args: ServeArgs) -> Result<()> {
             max_recording_bytes: args.max_recording_bytes,
             max_surface_jobs: args.max_surface_jobs,
             max_connections: args.max_connections,
+            max_foxglove_clients: args.max_foxglove_clients,
             header_timeout_s: args.header_timeout,
         },
         token: args.token.clone(),

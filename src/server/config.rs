@@ -27,6 +27,9 @@ pub struct ServerLimits {
     /// Connections at once, WebSockets included; one more is closed when accepted. Default
     /// 512.
     pub max_connections: usize,
+    /// Foxglove clients connected at once (`GET /api/v1/foxglove`); one more is refused
+    /// with 429. Default 8.
+    pub max_foxglove_clients: usize,
     /// Seconds a client has to send a request's headers (from the request's first byte, or
     /// the connection's opening); a slower one is disconnected. Default 10.
     pub header_timeout_s: u64,
@@ -44,6 +47,7 @@ impl Default for ServerLimits {
             max_recording_bytes: 10 << 30,
             max_surface_jobs: 1,
             max_connections: 512,
+            max_foxglove_clients: 8,
             header_timeout_s: 10,
         }
     }

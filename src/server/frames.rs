@@ -1,6 +1,7 @@
 //! A session's latest encoded frames, one `watch` cell per stream variant: the position
-//! encoding (f32, q16) times the channel (none, speed, stretch). A frame is encoded once per
-//! variant somebody watches, and only when somebody does; a slow viewer skips frames.
+//! encoding (f32, q16) times the channel (none, speed, stretch), and the `foxglove.PointCloud`
+//! the Foxglove endpoint sends (the recordings' encoding). A frame is encoded once per variant
+//! somebody watches, and only when somebody does; a slow viewer skips frames.
 
 use axum::body::Bytes;
 use tokio::sync::watch;
@@ -9,8 +10,21 @@ use pbf_proto::{Channel, Encoding};
 use pbf_sim::conformation::stretch;
 use pbf_sim::World;
 
-/// How many stream variants there are: 2 encodings x (no channel, speed, stretch).
-pub(crate) const VARIANTS: usize = 6;
+/// How many variants there are: 2 encodings x (no channel, speed, stretch), then the cloud.
+pub(crate) const VARIANTS: usize = 7;
+
+/// The cloud's place in [`Fresh`].
+const CLOUD: usize = 6;
+
+/// A frame as a `foxglove.PointCloud` (x, y, z, and speed when known), with its simulated
+/// time: the Foxglove endpoint's `/sessions/{id}/particles` message.
+#[derive(Clone, Debug, Default)]
+pub struct CloudFrame {
+    /// Simulated time, ns (the message's timestamp).
+    pub time_ns: u64,
+    /// The protobuf message; empty before the first frame.
+    pub bytes: Bytes,
+}
 
 /// Which variants have the frame shown (cleared for a new frame).
 pub(crate) type Fresh = [bool; VARIANTS];
@@ -22,9 +36,10 @@ pub(crate) struct ChannelScratch {
     stretch: Vec<f32>,
 }
 
-/// The latest frame of each stream variant.
+/// The latest frame of each stream variant, and as a point cloud.
 pub struct Frames {
-    cells: [watch::Sender<Bytes>; VARIANTS],
+    cells: [watch::Sender<Bytes>; 6],
+    cloud: watch::Sender<CloudFrame>,
 }
 
 /// Every channel choice, in cell order.
@@ -34,6 +49,7 @@ impl Frames {
     pub(crate) fn new() -> Self {
         Self {
             cells: std::array::from_fn(|_| watch::channel(Bytes::new()).0),
+            cloud: watch::channel(CloudFrame::default()).0,
         }
     }
 
@@ -58,12 +74,24 @@ impl Frames {
         self.cells[Self::index(encoding, channel)].subscribe()
     }
 
-    /// Whether some variant with this channel is watched and lacks the frame.
+    /// A receiver of the latest frames as point clouds.
+    pub fn subscribe_cloud(&self) -> watch::Receiver<CloudFrame> {
+        self.cloud.subscribe()
+    }
+
+    /// Whether the cloud is watched and lacks the frame.
+    fn cloud_wanted(&self, fresh: &Fresh) -> bool {
+        !fresh[CLOUD] && self.cloud.receiver_count() > 0
+    }
+
+    /// Whether some variant with this channel is watched and lacks the frame (the cloud
+    /// counts for the speed, which it carries).
     fn wanted(&self, channel: Option<Channel>, fresh: &Fresh) -> bool {
-        Encoding::ALL.into_iter().any(|encoding| {
+        let stream = Encoding::ALL.into_iter().any(|encoding| {
             let index = Self::index(encoding, channel);
             !fresh[index] && self.cells[index].receiver_count() > 0
-        })
+        });
+        stream || (channel == Some(Channel::Speed) && self.cloud_wanted(fresh))
     }
 
     /// Encodes a frame for every variant somebody watches that has not had it yet (`fresh`,
@@ -96,6 +124,16 @@ impl Frames {
                 fresh[index] = true;
             }
         }
+        if self.cloud_wanted(fresh) {
+            let time_ns = pbf_record::writer::time_ns(time);
+            let mut bytes = Vec::new();
+            pbf_record::pointcloud::encode(&mut bytes, time_ns, positions, speeds);
+            self.cloud.send_replace(CloudFrame {
+                time_ns,
+                bytes: Bytes::from(bytes),
+            });
+            fresh[CLOUD] = true;
+        }
     }
 
     /// Encodes the world once per variant somebody watches that has not had it yet (`fresh`,
@@ -103,7 +141,7 @@ impl Frames {
     /// and only when a variant of theirs is watched. A world without conformation tensors (a
     /// Newtonian fluid) has a stretch of 0 everywhere.
     pub(crate) fn publish(&self, world: &World, scratch: &mut ChannelScratch, fresh: &mut Fresh) {
-        if !CHANNELS.into_iter().any(|c| self.wanted(c, fresh)) {
+        if !CHANNELS.into_iter().any(|c| self.wanted(c, fresh)) && !self.cloud_wanted(fresh) {
             return;
         }
         let speed_wanted = self.wanted(Some(Channel::Speed), fresh);

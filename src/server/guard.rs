@@ -9,7 +9,8 @@
 //!   `--cors-origin`. Browsers send it on every cross-site request that could change
 //!   something (and on every WebSocket); other clients send none.
 //! - With `--token`, every API route but the health check and the OpenAPI document needs it,
-//!   reads too (`--public-read` leaves GETs open), and `/metrics` too. It comes as
+//!   reads too (`--public-read` leaves GETs open, but for the Foxglove endpoint, which also
+//!   changes parameters), and `/metrics` too. It comes as
 //!   `Authorization: Bearer <token>`, or on a GET as `?token=` (a download link, a WebSocket).
 
 use axum::extract::{Request, State};
@@ -78,6 +79,9 @@ fn token_of(request: &Request) -> Option<String> {
     })
 }
 
+/// The Foxglove endpoint's path: a WebSocket that writes as well as reads.
+pub const FOXGLOVE_PATH: &str = "/api/v1/foxglove";
+
 /// Whether the route at `path` needs the token for `method` under this configuration.
 fn needs_token(state: &AppState, method: &Method, path: &str) -> bool {
     if state.config.token.is_none() || *method == Method::OPTIONS {
@@ -85,7 +89,8 @@ fn needs_token(state: &AppState, method: &Method, path: &str) -> bool {
     }
     let api = path.starts_with("/api/v1/");
     let open = matches!(path, "/api/v1/healthz" | "/api/v1/openapi.json");
-    let reads = matches!(*method, Method::GET | Method::HEAD);
+    // The Foxglove endpoint is a GET that changes parameters (`setParameters`): never open.
+    let reads = matches!(*method, Method::GET | Method::HEAD) && path != FOXGLOVE_PATH;
     if reads && state.config.public_read {
         return false;
     }

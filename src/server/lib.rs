@@ -5,7 +5,8 @@
 //! # Layout, from the bottom up
 //! Each layer imports only the layers below it (`farm-studio look src/server` finds no circle).
 //! - Foundations: `config` (limits and token), `error` (the one JSON error shape and its
-//!   `ErrorCode`s; every other error becomes an `ApiError` there), `schemas` (the schema
+//!   `ErrorCode`s; every other error becomes an `ApiError` there), `channel_ids` (small
+//!   stable numbers per session, for the Foxglove channels), `schemas` (the schema
 //!   helpers the types point at), `metrics` (the counters), `interrupts` (how a command
 //!   reaches a runner in the middle of a long step), `settle`, `listener` (the accept loop:
 //!   connection cap, header deadline).
@@ -15,9 +16,11 @@
 //!   replay), `session_error` (what a runner refuses), `replay_runner` (the replay runner
 //!   thread), `manager` (sessions by id, and the limits).
 //! - Shared by the handlers: `state` (`AppState`), `extract` (the JSON body reader),
-//!   `recording_plan` (checking and starting a recording, locating a recording file).
+//!   `recording_plan` (checking and starting a recording, locating a recording file),
+//!   `params_change` (a session's parameters from a JSON subset: PATCH and Foxglove).
 //! - Handlers, one resource each: `sessions`, `recordings`, `replays`, `stream` (the
-//!   WebSocket), `surface` (a session's frame as a surface mesh), `presets`, `materials`,
+//!   WebSocket), `foxglove` (the Foxglove WebSocket endpoint; its messages in
+//!   `foxglove_wire`), `surface` (a session's frame as a surface mesh), `presets`, `materials`,
 //!   `web` (the embedded browser viewer), `metrics_page` (`GET /metrics`); `openapi`
 //!   assembles their document.
 //! - Middleware: `guard` (host, origin, token), `cors`.
@@ -27,10 +30,13 @@
 // it an error.
 #![warn(missing_docs)]
 
+pub mod channel_ids;
 pub mod config;
 pub mod cors;
 pub mod error;
 pub mod extract;
+pub mod foxglove;
+pub mod foxglove_wire;
 pub mod frames;
 pub mod guard;
 mod interrupts;
@@ -40,6 +46,7 @@ pub mod materials;
 pub mod metrics;
 pub mod metrics_page;
 pub mod openapi;
+pub mod params_change;
 pub mod presets;
 pub mod recording_plan;
 pub mod recordings;
@@ -89,6 +96,7 @@ pub fn app(state: AppState) -> Router {
         .route("/sessions/{id}/step", post(sessions::step))
         .route("/sessions/{id}/reset", post(sessions::reset))
         .route("/sessions/{id}/stream", get(stream::stream))
+        .route("/foxglove", get(foxglove::foxglove))
         .route("/sessions/{id}/surface", get(surface::surface))
         .route("/presets", get(presets::list))
         .route("/materials", get(materials::list))
@@ -158,6 +166,8 @@ pub async fn serve(
         manager: manager.clone(),
         config: Arc::new(config),
         shutdown: stop_rx,
+        foxglove_clients: Default::default(),
+        foxglove_channels: Default::default(),
     };
     let graceful = async move {
         shutdown.await;

@@ -4,6 +4,8 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, RwLock};
 
+use tokio::sync::watch;
+
 use super::config::ServerLimits;
 use super::error::ApiError;
 use super::metrics::Metrics;
@@ -23,6 +25,9 @@ pub struct SessionManager {
     /// Replays being opened (counted against `max_replays` before they are in the table, so
     /// that concurrent requests cannot all pass the check).
     replays_opening: AtomicUsize,
+    /// Counts the changes of the table (a session added or removed), for whoever lists the
+    /// sessions as they come and go (the Foxglove endpoint's channels).
+    changes: watch::Sender<u64>,
 }
 
 impl SessionManager {
@@ -34,7 +39,17 @@ impl SessionManager {
             limits,
             metrics: Arc::new(Metrics::default()),
             replays_opening: AtomicUsize::new(0),
+            changes: watch::channel(0).0,
         }
+    }
+
+    /// A receiver that sees a new value whenever a session is added or removed.
+    pub fn watch_changes(&self) -> watch::Receiver<u64> {
+        self.changes.subscribe()
+    }
+
+    fn changed(&self) {
+        self.changes.send_modify(|n| *n += 1);
     }
 
     /// The particles left of `max_total_particles` once the live sessions other than
@@ -93,6 +108,8 @@ impl SessionManager {
             paused,
         )?;
         sessions.insert(id, session.clone());
+        drop(sessions);
+        self.changed();
         Ok(session)
     }
 
@@ -128,6 +145,8 @@ impl SessionManager {
         self.replays_opening.fetch_sub(1, Ordering::SeqCst);
         let session = started?;
         sessions.insert(id, session.clone());
+        drop(sessions);
+        self.changed();
         Ok(session)
     }
 
@@ -189,16 +208,22 @@ impl SessionManager {
 
     /// Removes a session from the table (its runner is stopped by the caller).
     pub fn remove(&self, id: &str) -> Result<Arc<Session>, ApiError> {
-        self.sessions
+        let removed = self
+            .sessions
             .write()
             .unwrap_or_else(|p| p.into_inner())
             .remove(id)
-            .ok_or_else(|| ApiError::no_session(id))
+            .ok_or_else(|| ApiError::no_session(id))?;
+        self.changed();
+        Ok(removed)
     }
 
     /// Removes every session (shutdown).
     pub fn drain(&self) -> Vec<Arc<Session>> {
         let mut sessions = self.sessions.write().unwrap_or_else(|p| p.into_inner());
-        std::mem::take(&mut *sessions).into_values().collect()
+        let drained = std::mem::take(&mut *sessions).into_values().collect();
+        drop(sessions);
+        self.changed();
+        drained
     }
 }

@@ -90,6 +90,7 @@ const SCENE_SCHEMA: &str = include_str!("../../proto/scene.schema.json");
         replays::seek,
         replays::patch_replay,
         stream,
+        foxglove,
         api_healthz,
         serve,
         sessions::healthz
@@ -367,6 +368,51 @@ fn insert_new(schemas: &mut Map<String, Value>, name: String, schema: Value) {
 )]
 #[allow(dead_code)]
 fn stream() {}
+
+/// `GET /api/v1/foxglove`, for the document only: the handler is `foxglove::foxglove`.
+#[utoipa::path(
+    get,
+    path = "/api/v1/foxglove",
+    tag = "sessions",
+    operation_id = "foxglove",
+    summary = "Connect Foxglove (WebSocket)",
+    description = "Upgrades to a WebSocket of the Foxglove protocol (ws-protocol; subprotocol \
+                   `foxglove.sdk.v1` or `foxglove.websocket.v1`). The server sends \
+                   `serverInfo` (capabilities `parameters`, `parametersSubscribe`), then \
+                   advertises two channels per session, `/sessions/{id}/particles` \
+                   (`foxglove.PointCloud`, protobuf) and `/sessions/{id}/stats` (JSON), as \
+                   sessions come and go. Subscriptions get the latest message, never a \
+                   backlog. Parameters are named `{session}.{field}`; `setParameters` is \
+                   checked as `PATCH .../params` is, and a refusal comes back as a status \
+                   message of level 2. The token, when the server has one, is needed even \
+                   with `--public-read` (the endpoint changes parameters); `?token=` where the \
+                   client cannot send headers. The checks run in this order: the host and the \
+                   origin (403), the token (401), the upgrade headers (400, 426, plain text \
+                   from the framework), the subprotocol (422), the client limit (429).",
+    params(
+        ("token" = Option<String>, Query,
+            description = "The bearer token, for clients that cannot send headers")
+    ),
+    responses(
+        (status = 101, description = "Switching Protocols: the WebSocket is open",
+            headers(("Sec-WebSocket-Protocol" = String,
+                description = "`foxglove.sdk.v1` or `foxglove.websocket.v1`"))),
+        (status = 400, description = "Not a WebSocket upgrade (a missing or wrong Connection, \
+                                      Upgrade, Sec-WebSocket-Key or Sec-WebSocket-Version \
+                                      header): plain text from the framework, not an \
+                                      ErrorBody",
+            body = String, content_type = "text/plain"),
+        (status = 422, description = "Neither Foxglove subprotocol was asked for (field \
+                                      `Sec-WebSocket-Protocol`)", body = ErrorBody),
+        (status = 426, description = "The connection cannot be upgraded (e.g. HTTP/1.0): plain \
+                                      text from the framework, not an ErrorBody",
+            body = String, content_type = "text/plain"),
+        (status = 429, description = "`--max-foxglove-clients` are connected already (field \
+                                      `foxglove_clients`)", body = ErrorBody)
+    )
+)]
+#[allow(dead_code)]
+fn foxglove() {}
 
 /// `GET /api/v1/healthz`, for the document only: the handler is `sessions::healthz`, which also
 /// answers `GET /healthz`.

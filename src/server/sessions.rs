@@ -12,6 +12,7 @@ use utoipa::ToSchema;
 
 use super::error::{ApiError, ErrorBody, ErrorCode};
 use super::extract::JsonBody;
+use super::params_change::set_params;
 use super::recording_plan::{self, RecordingPlan, StartRecording};
 use super::session::{Command, Pace, RunOptions, Snapshot};
 use super::state::AppState;
@@ -345,24 +346,7 @@ pub async fn patch_params(
     JsonBody(overrides): JsonBody<Value>,
 ) -> Result<Json<Snapshot>, ApiError> {
     let session = state.manager.get(&id)?;
-    let current = session.snapshot().params;
-    let params = overrides::apply(&current, &overrides)?;
-    if params.particle_spacing != current.particle_spacing {
-        return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            ErrorCode::NeedsReset,
-            format!(
-                "particle_spacing fixes the particles and cannot change on a running session: \
-                 POST /api/v1/sessions/{id}/reset with the new params"
-            ),
-        )
-        .with_field("particle_spacing"));
-    }
-    Ok(Json(
-        session
-            .ask(|reply| Command::SetParams(params, reply))
-            .await?,
-    ))
+    Ok(Json(set_params(&session, &overrides).await?))
 }
 
 /// `PATCH /api/v1/sessions/{id}/options`.

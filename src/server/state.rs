@@ -1,9 +1,11 @@
 //! What every handler shares: the sessions, the configuration and the server's counters.
 
+use std::sync::atomic::AtomicUsize;
 use std::sync::Arc;
 
 use tokio::sync::watch;
 
+use super::channel_ids::ChannelIds;
 use super::config::ServerConfig;
 use super::manager::SessionManager;
 use super::metrics::Metrics;
@@ -19,6 +21,10 @@ pub struct AppState {
     pub shutdown: watch::Receiver<bool>,
     /// The counters behind `/metrics`.
     pub metrics: Arc<Metrics>,
+    /// Foxglove clients connected (`--max-foxglove-clients`).
+    pub foxglove_clients: Arc<AtomicUsize>,
+    /// The Foxglove channel ids of the sessions, stable for the server's life.
+    pub foxglove_channels: Arc<ChannelIds>,
     /// Permits for surface reconstructions at once (`--max-surface-jobs`).
     pub surface_jobs: Arc<tokio::sync::Semaphore>,
 }
