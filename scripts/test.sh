@@ -116,6 +116,28 @@ sys.exit(0 if all(version(name) == v for name, v in wanted.items()) else 1)'
     echo "installed: $PBF_TEST_PYTHON"
 }
 
+# The Python client (clients/python), installed as a user installs it, `pip install
+# ./clients/python`, into a virtual environment of its own under target/pyclient, with its
+# dependencies and pytest pinned to the versions it was tested with. It is installed again
+# on every run (a few seconds): the package under test is the working tree's. Where `python3
+# -m venv` is unavailable the packages go to target/pyclient/lib with pip --target.
+ensure_python_client() {
+    header "ensure_python_client: pip install ./clients/python (target/pyclient)"
+    local env="$ROOT/target/pyclient"
+    local pins=(httpx==0.29.0 websockets==17.4 numpy==2.4.6 pytest==9.2.0)
+    if [[ -x "$env/bin/python" ]] || python3 -m venv "$env" 2>/dev/null; then
+        "$env/bin/python" -m pip install --quiet --disable-pip-version-check "${pins[@]}" "$ROOT/clients/python"
+        export PBF_CLIENT_PYTHON="$env/bin/python"
+        export PBF_CLIENT_PYTHONPATH=""
+    else
+        echo "python3 -m venv is unavailable: pip install --target $env/lib"
+        rm -rf "$env"
+        python3 -m pip install --quiet --disable-pip-version-check --target "$env/lib" "${pins[@]}" "$ROOT/clients/python"
+        export PBF_CLIENT_PYTHON="$(command -v python3)"
+        export PBF_CLIENT_PYTHONPATH="$env/lib"
+    fi
+    echo "installed: $PBF_CLIENT_PYTHON"
+}
 
 # --- Tests ----------------------------------------------------------------------------------
 
@@ -177,6 +199,18 @@ rust_doc_tests() {
     cargo test --release --no-fail-fast --doc
 }
 
+# The Python client against the release binary (a real server on port 0, with a token) and
+# the reference frame decoder (examples/frame_dump.rs), both built by rust_tests: every call,
+# each error path, frames equal to the Rust decoder's bit for bit, the sweep example.
+python_client_tests() {
+    header "python_client_tests: pytest clients/python/tests"
+    cargo build --release --bin pbf-server --example frame_dump
+    # From target/, with --import-mode=importlib: the tests import the installed package, not
+    # the source beside them.
+    (cd "$ROOT/target" && PYTHONPATH="$PBF_CLIENT_PYTHONPATH" "$PBF_CLIENT_PYTHON" -m pytest -q \
+        -p no:cacheprovider --import-mode=importlib "$ROOT/clients/python/tests")
+}
+
 # The viewer: its frame decoder in Node, the Foxglove endpoint against the npm client
 # @foxglove/ws-protocol, then the page in a real headless Chromium, all against the release
 # binary that rust_tests built. `node --test` takes the files, not the directory (a
@@ -194,9 +228,11 @@ main() {
     ensure_browser
     ensure_node_tools
     ensure_python_tools
+    ensure_python_client
     rust_tests
     rust_doc_tests
     api_fuzz_tests
+    python_client_tests
     browser_tests
     header "all tests passed"
 }
