@@ -185,6 +185,8 @@ def test_recordings_and_replays(client: Client, tmp_path: Path) -> None:
 
     replay = client.create_replay("py-run.mcap", paused=True, speed=2.0)
     assert replay.snapshot["kind"] == "replay"
+    at_time = replay.seek(time=0.2)
+    assert at_time["time"] >= 0.2 - 1e-9 and at_time["step"] > 0
     assert replay.seek(step=20)["step"] == 20
     assert replay.set_speed(5.0)["replay"]["speed"] == 5.0
     assert replay.set_loop(True)["replay"]["loop"] is True
