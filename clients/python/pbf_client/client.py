@@ -35,6 +35,19 @@ def _drop_none(values: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in values.items() if v is not None}
 
 
+def _item(message: Union[str, bytes], events: bool) -> Optional[Item]:
+    """A stream message as what the iterators yield: a frame, an event when ``events``."""
+    if isinstance(message, bytes):
+        return decode_frame(message)
+    return decode_event(message) if events else None
+
+
+def _closed(closed: websockets.ConnectionClosedError) -> StreamClosed:
+    """A stream that broke, with its close frame's code and reason when it had one."""
+    frame = closed.rcvd
+    return StreamClosed(frame.code if frame else None, frame.reason if frame else "")
+
+
 def _refused(error: InvalidStatus) -> ApiError:
     """The API error of a stream the server refused before the upgrade (404, 422, 429, ...)."""
     response = error.response
@@ -297,11 +310,10 @@ class Session:
                 except websockets.ConnectionClosedOK:
                     return
                 except websockets.ConnectionClosedError as closed:
-                    raise StreamClosed(closed.rcvd.code if closed.rcvd else None, closed.rcvd.reason if closed.rcvd else "") from None
-                if isinstance(message, bytes):
-                    yield decode_frame(message)
-                elif events:
-                    yield decode_event(message)
+                    raise _closed(closed) from None
+                item = _item(message, events)
+                if item is not None:
+                    yield item
 
     async def aframes(
         self,
@@ -324,8 +336,7 @@ class Session:
                 except websockets.ConnectionClosedOK:
                     return
                 except websockets.ConnectionClosedError as closed:
-                    raise StreamClosed(closed.rcvd.code if closed.rcvd else None, closed.rcvd.reason if closed.rcvd else "") from None
-                if isinstance(message, bytes):
-                    yield decode_frame(message)
-                elif events:
-                    yield decode_event(message)
+                    raise _closed(closed) from None
+                item = _item(message, events)
+                if item is not None:
+                    yield item
