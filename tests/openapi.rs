@@ -569,10 +569,22 @@ fn the_statistics_mirror_matches_the_solver() {
         },
         ..StepStats::default()
     };
-    for stats in [running, diverged] {
-        let value = serde_json::to_value(&stats).unwrap();
+    // A diverged world's figures are NaN, which JSON writes as null: every figure of the
+    // statistics (a top-level number that is not a count) must allow it.
+    let mut not_finite = serde_json::to_value(&diverged).unwrap();
+    for (name, value) in not_finite.as_object_mut().unwrap() {
+        // The simulated time is a sum of time steps: finite whatever the particles do.
+        if name != "time" && value.as_f64().is_some() && value.as_u64().is_none() {
+            *value = Value::Null;
+        }
+    }
+    for value in [
+        serde_json::to_value(&running).unwrap(),
+        serde_json::to_value(&diverged).unwrap(),
+        not_finite,
+    ] {
         schemas.check(&schema, &value).unwrap_or_else(|e| {
-            panic!("serialized StepStats does not fit the document's mirror (src/server/schemas.rs): {e}")
+            panic!("serialized StepStats does not fit the document's mirror (src/server/schemas.rs): {e}: {value}")
         });
     }
     // And the mirror names no field the solver does not send.

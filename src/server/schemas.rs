@@ -164,7 +164,7 @@ pub(crate) mod sim {
         viscosity_residual: Option<f64>,
         /// Mean over the particles of tr(c) - 3 for their conformation tensors c: how
         /// stretched the polymer is on average (0 at rest and without the conformation model).
-        mean_stretch: f64,
+        mean_stretch: Option<f64>,
         /// Time per stage of this step, ms.
         stage_ms: StageTimes,
         /// Running or diverged.

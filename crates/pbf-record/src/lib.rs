@@ -78,6 +78,7 @@ pub const STATS_SCHEMA: &str = r#"{
     "mean_neighbours": {"type": ["number", "null"]},
     "viscosity_iterations": {"type": "integer", "description": "CG iterations of the viscosity solve in the step"},
     "viscosity_residual": {"type": ["number", "null"], "description": "largest final relative residual of the viscosity solve"},
+    "mean_stretch": {"type": ["number", "null"], "description": "mean tr(c) - 3 of the conformation tensors (0 without the conformation model)"},
     "stage_ms": {
       "type": "object",
       "description": "wall-clock time of the step by stage, ms",
