@@ -244,10 +244,11 @@ impl World {
     }
 
     /// Gives every particle a conformation tensor (new ones at I) when some particle follows
-    /// the conformation model, and none when no particle does, as each sub-step does: so that
-    /// [`World::conformations`] matches [`World::positions`] from the start and right after a
-    /// change of parameters, not only after a step.
-    fn fit_conformations(&mut self) {
+    /// the conformation model, and none when no particle does; whether one does. Each
+    /// sub-step calls it (emitted particles start unstretched; switching the model off forgets
+    /// the stretch), and so do the world's creation and a change of parameters, so that
+    /// [`World::conformations`] matches [`World::positions`] between steps too.
+    fn fit_conformations(&mut self) -> bool {
         let viscoelastic = ParticleRheology::of_params(&self.params).is_viscoelastic()
             || self
                 .block_rheology
@@ -256,6 +257,7 @@ impl World {
                 .any(ParticleRheology::is_viscoelastic);
         let n = if viscoelastic { self.position.len() } else { 0 };
         self.conformation.resize(n, IDENTITY);
+        viscoelastic
     }
 
     fn reserve(&mut self, count: usize) {
@@ -381,20 +383,17 @@ impl World {
         if !self.material.is_empty() {
             self.material.resize(n, 0);
         }
+        let viscoelastic = self.fit_conformations();
         let s = &mut self.scratch;
         s.rheologies.clear();
         s.rheologies.push(ParticleRheology::of_params(&self.params));
         let from_params = s.rheologies[0];
         s.rheologies
             .extend(self.block_rheology.iter().map(|r| r.unwrap_or(from_params)));
-        let viscoelastic = s.rheologies.iter().any(ParticleRheology::is_viscoelastic);
         let viscous = viscoelastic || s.rheologies.iter().any(|r| r.viscosity > 0.0);
-        // New particles start without a warm start; switching viscosity off forgets it, and
-        // switching the conformation model off forgets the stretch.
+        // New particles start without a warm start; switching viscosity off forgets it.
         self.viscous_change
             .resize(if viscous { n } else { 0 }, Vec3A::ZERO);
-        self.conformation
-            .resize(if viscoelastic { n } else { 0 }, IDENTITY);
         let mut ctx = Context::new(&self.params, &self.walls, self.simd, interrupted);
         if self.material.is_empty() {
             // One rheology: the solve's viscosity is the polymer's within the sub-step plus
