@@ -141,7 +141,8 @@ impl Frames {
     /// and only when a variant of theirs is watched. A world without conformation tensors (a
     /// Newtonian fluid) has a stretch of 0 everywhere.
     pub(crate) fn publish(&self, world: &World, scratch: &mut ChannelScratch, fresh: &mut Fresh) {
-        if !CHANNELS.into_iter().any(|c| self.wanted(c, fresh)) && !self.cloud_wanted(fresh) {
+        // The speed's `wanted` counts the cloud, which carries speeds.
+        if !CHANNELS.into_iter().any(|c| self.wanted(c, fresh)) {
             return;
         }
         let speed_wanted = self.wanted(Some(Channel::Speed), fresh);

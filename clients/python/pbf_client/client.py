@@ -283,6 +283,9 @@ class Session:
 
     # --- The stream -------------------------------------------------------------------------
 
+    def _stream_url(self, encoding: str, speeds: bool, channel: Optional[str]) -> str:
+        return self.client.stream_url(self.id, encoding, channel or ("speed" if speeds else None))
+
     def frames(
         self,
         *,
@@ -298,7 +301,7 @@ class Session:
         frame, not a backlog. Ends when the server closes the stream (the session deleted, the
         server stopping); ``timeout`` (s) bounds the wait for each message (TimeoutError).
         Break out of the loop to close it."""
-        url = self.client.stream_url(self.id, encoding, channel or ("speed" if speeds else None))
+        url = self._stream_url(encoding, speeds, channel)
         try:
             opened = connect(url, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=timeout)  # type: ignore[list-item]
         except InvalidStatus as refused:
@@ -324,7 +327,7 @@ class Session:
         events: bool = False,
     ) -> AsyncIterator[Item]:
         """:meth:`frames` for asyncio: ``async for frame in session.aframes(): ...``."""
-        url = self.client.stream_url(self.id, encoding, channel or ("speed" if speeds else None))
+        url = self._stream_url(encoding, speeds, channel)
         try:
             opened = await aconnect(url, subprotocols=[SUBPROTOCOL], max_size=None)  # type: ignore[list-item]
         except InvalidStatus as refused:
