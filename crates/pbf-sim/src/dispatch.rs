@@ -140,4 +140,52 @@ mod tests {
         };
         assert_eq!(run(false), run(true));
     }
+
+    /// Every lane operation of the wide paths is an instruction in its kernel, never a call.
+    ///
+    /// An intrinsic is only inlined into code compiled with its target features: the kernels
+    /// get them from the entries above, but a closure written inside a kernel is a function
+    /// of its own, without them, unless it is inlined first. When it is not, each `_mm256_*`
+    /// becomes a call that passes its vectors through memory: the AVX2 neighbour search ran
+    /// 6 times slower so (a closure handed to the grid's run visitor, on a Zen 3 CPU), with
+    /// the same results, so only the code can show it. This disassembles the test binary,
+    /// which holds every kernel on every path, and names each function of this crate that
+    /// calls an intrinsic (tests excepted: they call lane operations from plain functions).
+    #[test]
+    #[cfg(target_os = "linux")]
+    fn no_lane_operation_is_called_out_of_line() {
+        let exe = std::env::current_exe().expect("the test binary's path");
+        let output = std::process::Command::new("objdump")
+            .args(["-d", "--no-show-raw-insn", "-C"])
+            .arg(&exe)
+            .output()
+            .expect("objdump (binutils, which the Rust linker needs) runs");
+        assert!(
+            output.status.success(),
+            "objdump failed on {}",
+            exe.display()
+        );
+        let listing = String::from_utf8_lossy(&output.stdout);
+        let mut function = "";
+        let mut callers = std::collections::BTreeSet::new();
+        let mut kernels_seen = false;
+        for line in listing.lines() {
+            if let Some(name) = line.strip_suffix(">:").and_then(|l| l.split_once(" <")) {
+                function = name.1;
+                kernels_seen |= function.contains("pbf_sim::dispatch::avx2");
+                continue;
+            }
+            let calls = line.contains("\tcall") || line.contains("\tjmp");
+            // Tests call lane operations from plain functions, outside any path: not kernels.
+            let kernel = function.contains("pbf_sim") && !function.contains("::tests::");
+            if calls && kernel && line.contains("core_arch::x86") {
+                callers.insert(function.to_owned());
+            }
+        }
+        assert!(kernels_seen, "no AVX2 entry found in the disassembly");
+        assert!(
+            callers.is_empty(),
+            "SIMD intrinsics called out of line (not inlined) in: {callers:#?}"
+        );
+    }
 }

@@ -101,23 +101,53 @@ impl Grid {
         self.dims
     }
 
-    /// Calls `visit(start, end)` for each run of sorted particles in the up to 27 cells around
-    /// `p`: 9 runs, one per (y, z) row, each spanning up to three cells in x.
-    #[inline]
-    pub fn for_each_neighbour_run(&self, p: Vec3A, mut visit: impl FnMut(usize, usize)) {
+    /// The runs of sorted particles in the up to 27 cells around `p`: up to 9 half-open
+    /// ranges `(start, end)`, one per (y, z) row, each spanning up to three cells in x; rows
+    /// with no particle are left out.
+    ///
+    /// The runs are returned rather than handed to a closure: a closure written in a pair
+    /// loop is a function of its own, compiled without the SIMD path's target features, so
+    /// its lane operations would be calls instead of instructions (the AVX2 search ran 6
+    /// times slower so on a Zen 3 CPU).
+    #[inline(always)]
+    pub fn neighbour_runs(&self, p: Vec3A) -> NeighbourRuns {
         let [cx, cy, cz] = cell_coords(p, self.origin, self.inverse_cell, self.dims);
         let [nx, ny, nz] = self.dims;
         let (x0, x1) = (cx.saturating_sub(1), (cx + 1).min(nx - 1));
+        let mut runs = NeighbourRuns {
+            runs: [(0, 0); 9],
+            len: 0,
+        };
         for z in cz.saturating_sub(1)..=(cz + 1).min(nz - 1) {
             for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
                 let row = (z * ny + y) * nx;
-                let start = self.cell_start[row + x0] as usize;
-                let end = self.cell_start[row + x1 + 1] as usize;
+                let start = self.cell_start[row + x0];
+                let end = self.cell_start[row + x1 + 1];
                 if start < end {
-                    visit(start, end);
+                    runs.runs[runs.len] = (start, end);
+                    runs.len += 1;
                 }
             }
         }
+        runs
+    }
+}
+
+/// Up to 9 runs of sorted particles around a point ([`Grid::neighbour_runs`]), in cell order.
+#[derive(Clone, Copy, Debug)]
+pub struct NeighbourRuns {
+    /// `(start, end)` of each run, sorted particle indices; the first `len` are filled.
+    runs: [(u32, u32); 9],
+    len: usize,
+}
+
+impl NeighbourRuns {
+    /// The runs as `start..end` index ranges, in cell order.
+    #[inline(always)]
+    pub fn iter(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.runs[..self.len]
+            .iter()
+            .map(|&(start, end)| (start as usize, end as usize))
     }
 }
 
@@ -187,7 +217,9 @@ mod tests {
         let sorted: Vec<Vec3A> = grid.order().iter().map(|&i| points[i as usize]).collect();
         for (i, &p) in sorted.iter().enumerate() {
             let mut found = Vec::new();
-            grid.for_each_neighbour_run(p, |s, e| found.extend(s..e));
+            for (s, e) in grid.neighbour_runs(p).iter() {
+                found.extend(s..e);
+            }
             let brute = sorted
                 .iter()
                 .enumerate()

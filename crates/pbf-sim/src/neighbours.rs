@@ -129,7 +129,7 @@ impl<'a> ChunkKernel<&'a mut ChunkNeighbours> for Search<'_> {
         let mut count = 0usize;
         for (i, &p) in self.positions.iter().enumerate().take(last).skip(first) {
             let (px, py, pz) = (L::splat(p.x), L::splat(p.y), L::splat(p.z));
-            self.grid.for_each_neighbour_run(p, |start, end| {
+            for (start, end) in self.grid.neighbour_runs(p).iter() {
                 let need = count + (end - start) + PADDING;
                 if chunk.indices.len() < need {
                     chunk.indices.resize(need.next_power_of_two(), 0);
@@ -154,7 +154,7 @@ impl<'a> ChunkKernel<&'a mut ChunkNeighbours> for Search<'_> {
                     j += take;
                 }
                 count += written;
-            });
+            }
             chunk.offsets.push(count as u32);
         }
     }
