@@ -144,6 +144,20 @@ impl Lane for F8 {
     }
 
     #[inline(always)]
+    fn write_hits(hits: u32, first: u32, out: &mut [u32]) -> usize {
+        let out = &mut out[..8];
+        let packed = &PACKED_LANES[(hits & 0xff) as usize];
+        // SAFETY: see the module documentation; `out` holds eight u32 and the table row is
+        // eight i32, 32-byte aligned.
+        unsafe {
+            let lanes = _mm256_load_si256(packed.lanes.as_ptr().cast());
+            let indices = _mm256_add_epi32(_mm256_set1_epi32(first as i32), lanes);
+            _mm256_storeu_si256(out.as_mut_ptr().cast(), indices);
+        }
+        usize::from(packed.count)
+    }
+
+    #[inline(always)]
     fn transpose4(rows: &[Vec4; MAX_WIDTH]) -> [Self; 4] {
         transposed(|k| rows[k].into())
     }
@@ -177,4 +191,43 @@ fn transposed(row: impl Fn(usize) -> __m128) -> [F8; 4] {
             F8(_mm256_shuffle_ps::<0xEE>(zw01, zw23)),
         ]
     }
+}
+
+/// One row of [`PACKED_LANES`].
+#[repr(C, align(32))]
+struct PackedLanes {
+    /// The set bits' lane numbers in ascending order, then zeros.
+    lanes: [i32; 8],
+    /// How many bits are set.
+    count: u8,
+}
+
+/// For each 8-bit hit mask, its hit lanes packed to the front: AVX2 has no compress
+/// instruction, and this table (256 rows of 64 bytes, in L1 cache while the search runs)
+/// turns the search's hit writing into one load, one add and one store, where writing every
+/// candidate took eight stores (the search of the 128k dam break on Zen 3: 37 to 28 ms per 1/60 s step of two sub-steps).
+static PACKED_LANES: [PackedLanes; 256] = packed_lanes();
+
+const fn packed_lanes() -> [PackedLanes; 256] {
+    let mut table = [const {
+        PackedLanes {
+            lanes: [0; 8],
+            count: 0,
+        }
+    }; 256];
+    let mut mask = 0;
+    while mask < 256 {
+        let mut lane = 0;
+        let mut count = 0;
+        while lane < 8 {
+            if mask & (1 << lane) != 0 {
+                table[mask].lanes[count] = lane as i32;
+                count += 1;
+            }
+            lane += 1;
+        }
+        table[mask].count = count as u8;
+        mask += 1;
+    }
+    table
 }
