@@ -104,12 +104,22 @@ impl Walls {
     /// two walls twice (an edge particle would read 12 % too dense). The walls are combined as
     /// independent fractions, 1 - prod(1 - f_k): exact where the kernel is cut symmetrically
     /// (3/4 at an edge, 7/8 at a corner) and close in between.
-    #[inline]
+    ///
+    /// The interior test is inlined into the pair loops and the walls' sum is not: most
+    /// particles are farther than h from every wall, and a call costs them the spill of
+    /// every vector register the loop holds.
+    #[inline(always)]
     pub fn term(&self, p: Vec3A, kernels: &Kernels, rest_density: f32) -> WallTerm {
-        let mut term = WallTerm::default();
         if (p.cmpge(self.inner_lower) & p.cmple(self.inner_upper)).all() {
-            return term;
+            return WallTerm::default();
         }
+        self.term_near(p, kernels, rest_density)
+    }
+
+    /// [`Walls::term`] for a particle within h of some wall.
+    #[inline(never)]
+    fn term_near(&self, p: Vec3A, kernels: &Kernels, rest_density: f32) -> WallTerm {
+        let mut term = WallTerm::default();
         // Up to 6 walls: the fraction each leaves uncovered, and its slope.
         let mut uncovered = [1.0f32; 6];
         let mut slope = [0.0f32; 6];
@@ -170,13 +180,21 @@ impl Walls {
     /// `p` moved inside the container. A clamped coordinate is put a tiny distance inside the
     /// wall, different for each particle (`id`), so that particles pushed into an edge or a
     /// corner never land on exactly the same point (identical points never separate again).
-    #[inline]
+    ///
+    /// Inlined to the inside test, as [`Walls::term`], for the same reason.
+    #[inline(always)]
     pub fn clamp(&self, p: Vec3A, id: u32) -> Vec3A {
         let inside =
             p.cmpge(self.lower + self.clamp_margin) & p.cmple(self.upper - self.clamp_margin);
         if inside.all() {
             return p;
         }
+        self.clamp_outside(p, id)
+    }
+
+    /// [`Walls::clamp`] for a point outside the container's inner margin.
+    #[inline(never)]
+    fn clamp_outside(&self, p: Vec3A, id: u32) -> Vec3A {
         let spread = self.clamp_margin * (1.0 + (hash(id) as f32 / u32::MAX as f32));
         let mut q = p;
         for axis in 0..3 {
