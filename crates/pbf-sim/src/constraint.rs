@@ -56,9 +56,9 @@ impl ParticleKernel for Lambdas<'_> {
             sum_squares += az.mul_add(az, ax.mul_add(ax, ay * ay));
         }
         let wall = ctx.walls.term(p, k, ctx.rest_density);
-        let density = ctx.self_density + ctx.mass * density.element_sum() + wall.density;
-        let gradient_i = Vec3A::new(gx.element_sum(), gy.element_sum(), gz.element_sum())
-            + wall.gradient / ctx.rest_density;
+        let [density, gx, gy, gz] = L::element_sums(density, gx, gy, gz).to_array();
+        let density = ctx.self_density + ctx.mass * density + wall.density;
+        let gradient_i = Vec3A::new(gx, gy, gz) + wall.gradient / ctx.rest_density;
         let constraint = (density / ctx.rest_density - 1.0).max(0.0);
         let denominator = sum_squares.element_sum() + gradient_i.length_squared() + ctx.relaxation;
         p.extend(-constraint / denominator)
@@ -121,7 +121,7 @@ impl ParticleKernel for Corrections<'_> {
             dy = r.y.mul_add(f, dy);
             dz = r.z.mul_add(f, dz);
         }
-        let mut delta = Vec3A::new(dx.element_sum(), dy.element_sum(), dz.element_sum()) * scale;
+        let mut delta = L::element_sums3(dx, dy, dz) * scale;
         // The walls carry no constraint of their own: only this particle's lambda acts. (A
         // mirrored lambda, 2 lambda_i, balances the fluid's push exactly but was measured to
         // pump energy into the layers next to the walls: a settled column boiled at 0.7 m/s

@@ -98,6 +98,23 @@ pub(crate) trait Lane:
     fn mul_add(self, a: Self, b: Self) -> Self;
     /// The sum of the lanes, in a fixed order.
     fn element_sum(self) -> f32;
+    /// The sums of four vectors' lanes, each in a fixed order (not necessarily
+    /// [`Lane::element_sum`]'s): a particle's sums at the end of its pair loop.
+    #[inline(always)]
+    fn element_sums(a: Self, b: Self, c: Self, d: Self) -> Vec4 {
+        Vec4::new(
+            a.element_sum(),
+            b.element_sum(),
+            c.element_sum(),
+            d.element_sum(),
+        )
+    }
+    /// The sums of three vectors' lanes as a vector: [`Lane::element_sums`] with a zero
+    /// fourth.
+    #[inline(always)]
+    fn element_sums3(x: Self, y: Self, z: Self) -> Vec3A {
+        Vec3A::from_vec4(Self::element_sums(x, y, z, Self::ZERO))
+    }
     /// Per lane `self < other`.
     fn cmplt(self, other: Self) -> Self::Mask;
     /// Per lane `self > other`.
@@ -585,6 +602,14 @@ mod tests {
         let values = L::from_fn(|k| k as f32 + 0.5);
         let expected: f32 = (0..L::WIDTH).map(|k| k as f32 + 0.5).sum();
         assert_eq!(values.element_sum(), expected);
+        // Small integers and halves: every order of summing gives the exact sum.
+        let sums = L::element_sums(values, values * L::splat(2.0), L::ONE, -values);
+        assert_eq!(
+            sums,
+            Vec4::new(expected, 2.0 * expected, L::WIDTH as f32, -expected)
+        );
+        let sums3 = L::element_sums3(values, L::ZERO, values);
+        assert_eq!(sums3, Vec3A::new(expected, 0.0, expected));
         let fused = L::splat(3.0).mul_add(L::splat(2.0), L::ONE);
         assert_eq!(lanes_of(fused), vec![7.0; L::WIDTH]);
     }

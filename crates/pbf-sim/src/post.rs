@@ -133,7 +133,7 @@ impl DensityAnd<'_> {
             cz += dv.x * gy - dv.y * gx;
         }
         let density = particle_density(ctx, p, density);
-        let curl = Vec3A::new(cx.element_sum(), cy.element_sum(), cz.element_sum());
+        let curl = L::element_sums3(cx, cy, cz);
         (density, curl * ctx.volume)
     }
 
@@ -162,7 +162,7 @@ impl DensityAnd<'_> {
         let density = particle_density(ctx, p, density);
         let mut next = v;
         if want_xsph {
-            let average = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());
+            let average = L::element_sums3(ax, ay, az);
             next += average * (ctx.xsph * ctx.volume);
         }
         (density, next)
@@ -210,13 +210,13 @@ impl ParticleKernel for ConfineAndSmooth<'_> {
         }
         let mut next = v;
         // N = eta / |eta|: toward higher vorticity; undefined (no force) where flat.
-        let eta = Vec3A::new(ex.element_sum(), ey.element_sum(), ez.element_sum()) * ctx.volume;
+        let eta = L::element_sums3(ex, ey, ez) * ctx.volume;
         let eta_len = eta.length();
         if eta_len > 1e-9 {
             next += (eta / eta_len).cross(omega) * (ctx.vorticity * ctx.dt);
         }
         if want_xsph {
-            let average = Vec3A::new(ax.element_sum(), ay.element_sum(), az.element_sum());
+            let average = L::element_sums3(ax, ay, az);
             next += average * (ctx.xsph * ctx.volume);
         }
         next

@@ -120,6 +120,22 @@ impl Lane for F8 {
     }
 
     #[inline(always)]
+    fn element_sums(a: Self, b: Self, c: Self, d: Self) -> Vec4 {
+        // SAFETY: see the module documentation. Three horizontal adds leave each vector's
+        // sum of lanes 0-3 in the low half and of lanes 4-7 in the high half: 11 operations
+        // for four sums, where four element_sums take 24 (a fixed order, a different one).
+        unsafe {
+            let ab = _mm256_hadd_ps(a.0, b.0);
+            let cd = _mm256_hadd_ps(c.0, d.0);
+            let sums = _mm256_hadd_ps(ab, cd);
+            Vec4::from(_mm_add_ps(
+                _mm256_castps256_ps128(sums),
+                _mm256_extractf128_ps::<1>(sums),
+            ))
+        }
+    }
+
+    #[inline(always)]
     fn cmplt(self, other: Self) -> Mask8 {
         // SAFETY: see the module documentation.
         Mask8(unsafe { _mm256_cmp_ps::<_CMP_LT_OQ>(self.0, other.0) })
