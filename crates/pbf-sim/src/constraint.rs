@@ -13,9 +13,9 @@
 use glam::{Vec3A, Vec4};
 
 use super::context::Context;
-use super::lanes::{gather_rows, Lane, LaneKernels};
+use super::lanes::{gather_rows, Lane, LaneKernels, MAX_WIDTH};
 use super::neighbours::NeighbourLists;
-use super::parallel::{map_particles, ParticleKernel};
+use super::parallel::{map_summing, SummingKernel};
 
 /// Computes lambda (eq. 8) for every particle from the predicted positions; writes each
 /// particle's position with its lambda as the fourth component to `out`.
@@ -25,7 +25,7 @@ pub(crate) fn lambdas(
     lists: &NeighbourLists,
     out: &mut [Vec4],
 ) {
-    map_particles(ctx.simd, out, lists, &Lambdas { ctx, predicted });
+    map_summing(ctx.simd, out, lists, &Lambdas { ctx, predicted });
 }
 
 struct Lambdas<'a> {
@@ -33,14 +33,14 @@ struct Lambdas<'a> {
     predicted: &'a [Vec3A],
 }
 
-impl ParticleKernel for Lambdas<'_> {
+impl SummingKernel<5> for Lambdas<'_> {
     type Value = Vec4;
 
+    /// The sums of poly6, of grad_j C_i and of |grad_j C_i|² over the neighbours.
     #[inline(always)]
-    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> Vec4 {
+    fn sums<L: Lane>(&self, i: usize, neighbours: &[u32]) -> [L; 5] {
         let (ctx, predicted) = (self.ctx, self.predicted);
-        let k = &ctx.kernels;
-        let lanes = LaneKernels::<L>::new(k);
+        let lanes = LaneKernels::<L>::new(&ctx.kernels);
         let gradient_scale = L::splat(ctx.mass / ctx.rest_density);
         let p = predicted[i];
         let (mut density, mut sum_squares) = (L::ZERO, L::ZERO);
@@ -55,13 +55,59 @@ impl ParticleKernel for Lambdas<'_> {
             gz += az;
             sum_squares += az.mul_add(az, ax.mul_add(ax, ay * ay));
         }
-        let wall = ctx.walls.term(p, k, ctx.rest_density);
-        let [density, gx, gy, gz] = L::element_sums(density, gx, gy, gz).to_array();
-        let density = ctx.self_density + ctx.mass * density + wall.density;
-        let gradient_i = Vec3A::new(gx, gy, gz) + wall.gradient / ctx.rest_density;
-        let constraint = (density / ctx.rest_density - 1.0).max(0.0);
-        let denominator = sum_squares.element_sum() + gradient_i.length_squared() + ctx.relaxation;
-        p.extend(-constraint / denominator)
+        [density, gx, gy, gz, sum_squares]
+    }
+
+    /// Lambda (eq. 8) of each particle, with the walls' density and gradient added.
+    #[inline(always)]
+    fn finish<L: Lane>(&self, first: usize, sums: &[L; 5], out: &mut [Vec4]) {
+        let (ctx, predicted) = (self.ctx, &self.predicted[first..first + out.len()]);
+        let [density, gx, gy, gz, sum_squares] = *sums;
+        let walls = WallLanes::<L>::of(ctx, predicted);
+        let rest_density = L::splat(ctx.rest_density);
+        let density = (L::splat(ctx.mass) * density + L::splat(ctx.self_density)) + walls.density;
+        let (gx, gy, gz) = (
+            gx + walls.gx / rest_density,
+            gy + walls.gy / rest_density,
+            gz + walls.gz / rest_density,
+        );
+        let constraint = (density / rest_density - L::ONE).max(L::ZERO);
+        let denominator =
+            sum_squares + gz.mul_add(gz, gx.mul_add(gx, gy * gy)) + L::splat(ctx.relaxation);
+        let mut lambdas = [0.0f32; MAX_WIDTH];
+        (-constraint / denominator).store(&mut lambdas);
+        for ((slot, &p), &lambda) in out.iter_mut().zip(predicted).zip(&lambdas) {
+            *slot = p.extend(lambda);
+        }
+    }
+}
+
+/// The walls' density and gradient (see `Walls::term`) of a lane's width of particles, by
+/// component; zeros for the particles farther than h from every wall, and past the block.
+struct WallLanes<L> {
+    density: L,
+    gx: L,
+    gy: L,
+    gz: L,
+}
+
+impl<L: Lane> WallLanes<L> {
+    #[inline(always)]
+    fn of(ctx: &Context, points: &[Vec3A]) -> Self {
+        let mut columns = [[0.0f32; MAX_WIDTH]; 4];
+        for (k, &p) in points.iter().enumerate() {
+            let wall = ctx.walls.term(p, &ctx.kernels, ctx.rest_density);
+            columns[0][k] = wall.density;
+            columns[1][k] = wall.gradient.x;
+            columns[2][k] = wall.gradient.y;
+            columns[3][k] = wall.gradient.z;
+        }
+        Self {
+            density: L::load(&columns[0]),
+            gx: L::load(&columns[1]),
+            gy: L::load(&columns[2]),
+            gz: L::load(&columns[3]),
+        }
     }
 }
 
@@ -80,7 +126,7 @@ pub(crate) fn corrected_positions(
         with_lambdas,
         ids,
     };
-    map_particles(ctx.simd, out, lists, &kernel);
+    map_summing(ctx.simd, out, lists, &kernel);
 }
 
 struct Corrections<'a> {
@@ -90,15 +136,14 @@ struct Corrections<'a> {
     ids: &'a [u32],
 }
 
-impl ParticleKernel for Corrections<'_> {
+impl SummingKernel<3> for Corrections<'_> {
     type Value = Vec3A;
 
+    /// The sums of (lambda_i + lambda_j + s_corr) grad W over the neighbours, by component.
     #[inline(always)]
-    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> Vec3A {
+    fn sums<L: Lane>(&self, i: usize, neighbours: &[u32]) -> [L; 3] {
         let (ctx, with_lambdas) = (self.ctx, self.with_lambdas);
-        let k = &ctx.kernels;
-        let lanes = LaneKernels::<L>::new(k);
-        let scale = ctx.mass / ctx.rest_density;
+        let lanes = LaneKernels::<L>::new(&ctx.kernels);
         let s_corr_k = L::splat(-ctx.s_corr_k);
         let inverse_w_delta_q = L::splat(ctx.inverse_w_delta_q);
         let with_s_corr = ctx.s_corr_k > 0.0;
@@ -121,19 +166,47 @@ impl ParticleKernel for Corrections<'_> {
             dy = r.y.mul_add(f, dy);
             dz = r.z.mul_add(f, dz);
         }
-        let mut delta = L::element_sums3(dx, dy, dz) * scale;
+        [dx, dy, dz]
+    }
+
+    /// Each particle's correction (eq. 11), the walls' push added, clamped to
+    /// `max_correction`, and its corrected position clamped into the container.
+    #[inline(always)]
+    fn finish<L: Lane>(&self, first: usize, sums: &[L; 3], out: &mut [Vec3A]) {
+        let ctx = self.ctx;
+        let own = &self.with_lambdas[first..first + out.len()];
+        let mut points = [Vec3A::ZERO; MAX_WIDTH];
+        let mut lambdas = [0.0f32; MAX_WIDTH];
+        for (k, row) in own.iter().enumerate() {
+            points[k] = Vec3A::from(row.truncate());
+            lambdas[k] = row.w;
+        }
+        let walls = WallLanes::<L>::of(ctx, &points[..out.len()]);
+        let scale = L::splat(ctx.mass / ctx.rest_density);
         // The walls carry no constraint of their own: only this particle's lambda acts. (A
         // mirrored lambda, 2 lambda_i, balances the fluid's push exactly but was measured to
         // pump energy into the layers next to the walls: a settled column boiled at 0.7 m/s
         // rms instead of 0.1. The price of lambda_i alone: outer layers settle about a
         // quarter spacing closer to the walls than on the lattice.)
-        let wall = ctx.walls.term(p, k, ctx.rest_density);
-        delta += wall.gradient * (lambda / ctx.rest_density);
-        let length = delta.length();
-        if length > ctx.max_correction {
-            delta *= ctx.max_correction / length;
+        let wall_scale = L::load(&lambdas) / L::splat(ctx.rest_density);
+        let [dx, dy, dz] = *sums;
+        let dx = walls.gx.mul_add(wall_scale, dx * scale);
+        let dy = walls.gy.mul_add(wall_scale, dy * scale);
+        let dz = walls.gz.mul_add(wall_scale, dz * scale);
+        let length = dz.mul_add(dz, dx.mul_add(dx, dy * dy)).sqrt();
+        let max_correction = L::splat(ctx.max_correction);
+        // Lanes within the bound divide by their length and keep 1.
+        let too_long = length.cmpgt(max_correction);
+        let shrink = L::select(too_long, max_correction / length, L::ONE);
+        let mut columns = [[0.0f32; MAX_WIDTH]; 3];
+        (dx * shrink).store(&mut columns[0]);
+        (dy * shrink).store(&mut columns[1]);
+        (dz * shrink).store(&mut columns[2]);
+        let ids = &self.ids[first..first + out.len()];
+        for (k, (slot, &id)) in out.iter_mut().zip(ids).enumerate() {
+            let delta = Vec3A::new(columns[0][k], columns[1][k], columns[2][k]);
+            *slot = ctx.walls.clamp(points[k] + delta, id);
         }
-        ctx.walls.clamp(p + delta, self.ids[i])
     }
 }
 

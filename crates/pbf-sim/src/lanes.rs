@@ -90,6 +90,9 @@ pub(crate) trait Lane:
     fn load(values: &[f32]) -> Self;
     /// Appends the lanes to `out`, in order.
     fn append_to(self, out: &mut Vec<f32>);
+    /// Writes the lanes to `out[..WIDTH]`, in order.
+    fn store(self, out: &mut [f32]);
+
     /// Per lane maximum.
     fn max(self, other: Self) -> Self;
     /// Per lane square root (correctly rounded).
@@ -114,6 +117,18 @@ pub(crate) trait Lane:
     #[inline(always)]
     fn element_sums3(x: Self, y: Self, z: Self) -> Vec3A {
         Vec3A::from_vec4(Self::element_sums(x, y, z, Self::ZERO))
+    }
+    /// One sum per vector: lane k holds the sum of the lanes of `vectors[k]` (the first
+    /// `WIDTH` vectors are read), each in a fixed order. The sums of a lane's width of
+    /// particles, turned into lanes, so that what the particles compute from their sums runs
+    /// once per `WIDTH` particles.
+    #[inline(always)]
+    fn transposed_sums(vectors: &[Self; MAX_WIDTH]) -> Self {
+        let mut sums = [0.0f32; MAX_WIDTH];
+        for (sum, vector) in sums.iter_mut().zip(vectors).take(Self::WIDTH) {
+            *sum = vector.element_sum();
+        }
+        Self::load(&sums)
     }
     /// Per lane `self < other`.
     fn cmplt(self, other: Self) -> Self::Mask;
@@ -186,6 +201,11 @@ impl Lane for Vec4 {
     #[inline(always)]
     fn append_to(self, out: &mut Vec<f32>) {
         out.extend_from_slice(&self.to_array());
+    }
+
+    #[inline(always)]
+    fn store(self, out: &mut [f32]) {
+        self.write_to_slice(&mut out[..4]);
     }
 
     #[inline(always)]
@@ -312,6 +332,11 @@ impl<const N: usize> Lane for Wide<N> {
     }
 
     #[inline(always)]
+    fn store(self, out: &mut [f32]) {
+        out[..N].copy_from_slice(&self.0);
+    }
+
+    #[inline(always)]
     fn max(self, other: Self) -> Self {
         // Not f32::max: its NaN rules cost a compare more per lane. The kernels' operands
         // are finite, where the two agree.
@@ -376,7 +401,7 @@ impl<const N: usize> Lane for Wide<N> {
 }
 
 /// The widest lane type: AVX-512's 16 f32.
-const MAX_WIDTH: usize = 16;
+pub(crate) const MAX_WIDTH: usize = 16;
 
 /// Kernel constants splatted across the lanes.
 #[derive(Clone, Copy)]
@@ -610,6 +635,12 @@ mod tests {
         );
         let sums3 = L::element_sums3(values, L::ZERO, values);
         assert_eq!(sums3, Vec3A::new(expected, 0.0, expected));
+        let mut vectors = [L::ZERO; MAX_WIDTH];
+        for (m, vector) in vectors.iter_mut().enumerate().take(L::WIDTH) {
+            *vector = values * L::splat(m as f32 + 1.0);
+        }
+        let by_lane: Vec<f32> = (0..L::WIDTH).map(|m| expected * (m as f32 + 1.0)).collect();
+        assert_eq!(lanes_of(L::transposed_sums(&vectors)), by_lane);
         let fused = L::splat(3.0).mul_add(L::splat(2.0), L::ONE);
         assert_eq!(lanes_of(fused), vec![7.0; L::WIDTH]);
     }

@@ -88,6 +88,13 @@ impl Lane for F8 {
     }
 
     #[inline(always)]
+    fn store(self, out: &mut [f32]) {
+        let out = &mut out[..8];
+        // SAFETY: see the module documentation; the slice holds eight f32.
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr(), self.0) };
+    }
+
+    #[inline(always)]
     fn max(self, other: Self) -> Self {
         // SAFETY: see the module documentation.
         F8(unsafe { _mm256_max_ps(self.0, other.0) })
@@ -132,6 +139,26 @@ impl Lane for F8 {
                 _mm256_castps256_ps128(sums),
                 _mm256_extractf128_ps::<1>(sums),
             ))
+        }
+    }
+
+    #[inline(always)]
+    fn transposed_sums(vectors: &[Self; MAX_WIDTH]) -> Self {
+        // SAFETY: see the module documentation. Pairwise horizontal adds leave, in each
+        // 128-bit half, four vectors' sums of lanes 0-3 (low half) or 4-7 (high half); the
+        // halves are then regrouped and added: 9 operations for eight sums, where eight
+        // element_sums take 48.
+        unsafe {
+            let v = vectors;
+            let s01 = _mm256_hadd_ps(v[0].0, v[1].0);
+            let s23 = _mm256_hadd_ps(v[2].0, v[3].0);
+            let s45 = _mm256_hadd_ps(v[4].0, v[5].0);
+            let s67 = _mm256_hadd_ps(v[6].0, v[7].0);
+            let s0123 = _mm256_hadd_ps(s01, s23);
+            let s4567 = _mm256_hadd_ps(s45, s67);
+            let low = _mm256_permute2f128_ps::<0x20>(s0123, s4567);
+            let high = _mm256_permute2f128_ps::<0x31>(s0123, s4567);
+            F8(_mm256_add_ps(low, high))
         }
     }
 
@@ -233,11 +260,11 @@ const fn packed_lanes() -> [PackedLanes; 256] {
     }; 256];
     let mut mask = 0;
     while mask < 256 {
-        let mut lane = 0;
+        let mut lane = 0i32;
         let mut count = 0;
         while lane < 8 {
             if mask & (1 << lane) != 0 {
-                table[mask].lanes[count] = lane as i32;
+                table[mask].lanes[count] = lane;
                 count += 1;
             }
             lane += 1;

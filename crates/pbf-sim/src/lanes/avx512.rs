@@ -91,6 +91,13 @@ impl Lane for F16 {
     }
 
     #[inline(always)]
+    fn store(self, out: &mut [f32]) {
+        let out = &mut out[..16];
+        // SAFETY: see the module documentation; the slice holds sixteen f32.
+        unsafe { _mm512_storeu_ps(out.as_mut_ptr(), self.0) };
+    }
+
+    #[inline(always)]
     fn max(self, other: Self) -> Self {
         // SAFETY: see the module documentation.
         F16(unsafe { _mm512_max_ps(self.0, other.0) })
