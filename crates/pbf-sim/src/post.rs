@@ -11,9 +11,9 @@ use glam::Vec3A;
 use rayon::prelude::*;
 
 use super::context::Context;
-use super::lanes::{gather, velocity_offsets, Lane, LaneKernels};
+use super::lanes::{gather, velocity_offsets, Lane, LaneKernels, MAX_WIDTH};
 use super::neighbours::NeighbourLists;
-use super::parallel::{map_particles, ParticleKernel};
+use super::parallel::{map_particles, map_summing, ParticleKernel, SummingKernel};
 
 /// v = (x* - x) / dt, then wall friction and restitution. `velocity` holds the velocity the
 /// prediction used and is overwritten.
@@ -56,7 +56,7 @@ pub(crate) fn density_and_new_velocities(
         velocity,
     };
     if ctx.vorticity > 0.0 {
-        map_particles(
+        map_summing(
             ctx.simd,
             density_vorticity,
             lists,
@@ -70,7 +70,7 @@ pub(crate) fn density_and_new_velocities(
         };
         map_particles(ctx.simd, out, lists, &kernel);
     } else {
-        map_particles(
+        map_summing(
             ctx.simd,
             density_vorticity,
             lists,
@@ -99,25 +99,60 @@ struct DensityAnd<'a> {
     velocity: &'a [Vec3A],
 }
 
-impl ParticleKernel for DensityAnd<'_> {
+impl SummingKernel<4> for DensityAnd<'_> {
     type Value = (f32, Vec3A);
 
+    /// The sum of poly6 and, by component, of the vorticity's or XSPH's terms.
     #[inline(always)]
-    fn value<L: Lane>(&self, i: usize, neighbours: &[u32]) -> (f32, Vec3A) {
+    fn sums<L: Lane>(&self, i: usize, neighbours: &[u32]) -> [L; 4] {
         match self.beside {
             Beside::Vorticity => self.vorticity::<L>(i, neighbours),
             Beside::SmoothedVelocity => self.smoothed::<L>(i, neighbours),
         }
     }
+
+    /// Each particle's density (its own share, the neighbours' and the walls') and its
+    /// vorticity or smoothed velocity.
+    #[inline(always)]
+    fn finish<L: Lane>(&self, first: usize, sums: &[L; 4], out: &mut [(f32, Vec3A)]) {
+        let ctx = self.ctx;
+        let [density, x, y, z] = *sums;
+        let mut columns = [[0.0f32; MAX_WIDTH]; 4];
+        (L::splat(ctx.mass) * density + L::splat(ctx.self_density)).store(&mut columns[0]);
+        let scale = match self.beside {
+            Beside::Vorticity => ctx.volume,
+            Beside::SmoothedVelocity => ctx.xsph * ctx.volume,
+        };
+        let scale = L::splat(scale);
+        (x * scale).store(&mut columns[1]);
+        (y * scale).store(&mut columns[2]);
+        (z * scale).store(&mut columns[3]);
+        let points = &self.positions[first..first + out.len()];
+        let velocities = &self.velocity[first..first + out.len()];
+        for (k, (slot, (&p, &v))) in out
+            .iter_mut()
+            .zip(points.iter().zip(velocities))
+            .enumerate()
+        {
+            let wall = ctx.walls.term(p, &ctx.kernels, ctx.rest_density).density;
+            let sum = Vec3A::new(columns[1][k], columns[2][k], columns[3][k]);
+            let beside = match self.beside {
+                Beside::Vorticity => sum,
+                // Without XSPH the sums are zero: the velocity stays v, to the bit.
+                Beside::SmoothedVelocity if ctx.xsph > 0.0 => v + sum,
+                Beside::SmoothedVelocity => v,
+            };
+            *slot = (columns[0][k] + wall, beside);
+        }
+    }
 }
 
 impl DensityAnd<'_> {
-    /// Density and vorticity (eq. 12).
+    /// The sums of density and vorticity (eq. 12).
     #[inline(always)]
-    fn vorticity<L: Lane>(&self, i: usize, neighbours: &[u32]) -> (f32, Vec3A) {
+    fn vorticity<L: Lane>(&self, i: usize, neighbours: &[u32]) -> [L; 4] {
         let (ctx, positions, velocity) = (self.ctx, self.positions, self.velocity);
-        let k = &ctx.kernels;
-        let lanes = LaneKernels::<L>::new(k);
+        let lanes = LaneKernels::<L>::new(&ctx.kernels);
         let (p, v) = (positions[i], velocity[i]);
         let mut density = L::ZERO;
         let (mut cx, mut cy, mut cz) = (L::ZERO, L::ZERO, L::ZERO);
@@ -132,17 +167,14 @@ impl DensityAnd<'_> {
             cy += dv.z * gx - dv.x * gz;
             cz += dv.x * gy - dv.y * gx;
         }
-        let density = particle_density(ctx, p, density);
-        let curl = L::element_sums3(cx, cy, cz);
-        (density, curl * ctx.volume)
+        [density, cx, cy, cz]
     }
 
-    /// Density and the XSPH-smoothed velocity (eq. 14).
+    /// The sums of density and of XSPH's (v_j - v_i) W_ij (eq. 14).
     #[inline(always)]
-    fn smoothed<L: Lane>(&self, i: usize, neighbours: &[u32]) -> (f32, Vec3A) {
+    fn smoothed<L: Lane>(&self, i: usize, neighbours: &[u32]) -> [L; 4] {
         let (ctx, positions, velocity) = (self.ctx, self.positions, self.velocity);
-        let k = &ctx.kernels;
-        let lanes = LaneKernels::<L>::new(k);
+        let lanes = LaneKernels::<L>::new(&ctx.kernels);
         let want_xsph = ctx.xsph > 0.0;
         let (p, v) = (positions[i], velocity[i]);
         let mut density = L::ZERO;
@@ -159,13 +191,7 @@ impl DensityAnd<'_> {
                 az -= dv.z * w;
             }
         }
-        let density = particle_density(ctx, p, density);
-        let mut next = v;
-        if want_xsph {
-            let average = L::element_sums3(ax, ay, az);
-            next += average * (ctx.xsph * ctx.volume);
-        }
-        (density, next)
+        [density, ax, ay, az]
     }
 }
 
@@ -221,13 +247,4 @@ impl ParticleKernel for ConfineAndSmooth<'_> {
         }
         next
     }
-}
-
-/// The density at `p` (kg/m³) from its neighbours' poly6 values summed by lane: its own
-/// share, the neighbours' and the walls'.
-#[inline(always)]
-fn particle_density<L: Lane>(ctx: &Context, p: Vec3A, poly6_sum: L) -> f32 {
-    ctx.self_density
-        + ctx.mass * poly6_sum.element_sum()
-        + ctx.walls.term(p, &ctx.kernels, ctx.rest_density).density
 }
