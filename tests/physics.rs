@@ -402,6 +402,57 @@ fn the_report2018_block_comes_to_rest_inside_its_box() {
     assert!(world.positions().iter().all(|p| p.y < container.max[1]));
 }
 
+// ---------------------------------------------------------------- SIMD code generation
+
+/// Every lane operation of the wide paths is an instruction in its kernel, never a call.
+///
+/// An intrinsic is only inlined into code compiled with its target features: the kernels get
+/// them from pbf-sim's `dispatch` entries, but a closure written inside a kernel is a function
+/// of its own, without them, unless it is inlined first. When it is not, each `_mm256_*`
+/// becomes a call that passes its vectors through memory: the AVX2 neighbour search ran 6 to 7
+/// times slower so (a closure handed to the grid's run visitor, on a Zen 3 CPU), with the same
+/// results, so only the code can show it. This disassembles this test binary, which links the
+/// solver's kernels on every path (the tests here step worlds), and names each pbf-sim
+/// function that calls an intrinsic. Here and not in pbf-sim, which runs no processes.
+#[test]
+#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
+fn no_lane_operation_of_the_solver_is_called_out_of_line() {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    let output = std::process::Command::new("objdump")
+        .args(["-d", "--no-show-raw-insn", "-C"])
+        .arg(&exe)
+        .output()
+        .expect("objdump (binutils, which the Rust linker needs) runs");
+    assert!(
+        output.status.success(),
+        "objdump failed on {}",
+        exe.display()
+    );
+    let listing = String::from_utf8_lossy(&output.stdout);
+    let mut function = "";
+    let mut callers = std::collections::BTreeSet::new();
+    let mut kernels_seen = false;
+    for line in listing.lines() {
+        if let Some((_, name)) = line.strip_suffix(">:").and_then(|l| l.split_once(" <")) {
+            function = name;
+            kernels_seen |= function.contains("pbf_sim::dispatch::avx2");
+            continue;
+        }
+        let calls = line.contains("\tcall") || line.contains("\tjmp");
+        if calls && function.contains("pbf_sim") && line.contains("core_arch::x86") {
+            callers.insert(function.to_owned());
+        }
+    }
+    assert!(
+        kernels_seen,
+        "no AVX2 entry of pbf-sim found in the disassembly"
+    );
+    assert!(
+        callers.is_empty(),
+        "SIMD intrinsics called out of line (not inlined) in: {callers:#?}"
+    );
+}
+
 // ---------------------------------------------------------------- determinism, divergence
 
 fn dam_break_world(threads: usize, steps: usize, simd: Simd) -> World {
