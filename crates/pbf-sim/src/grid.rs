@@ -107,7 +107,7 @@ impl Grid {
     ///
     /// The runs are returned rather than handed to a closure: a closure written in a pair
     /// loop is a function of its own, compiled without the SIMD path's target features, so
-    /// its lane operations would be calls instead of instructions (the AVX2 search ran 6
+    /// its lane operations would be calls instead of instructions (the AVX2 search ran 7
     /// times slower so on a Zen 3 CPU).
     #[inline(always)]
     pub fn neighbour_runs(&self, p: Vec3A) -> NeighbourRuns {

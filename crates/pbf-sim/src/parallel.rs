@@ -86,9 +86,9 @@ impl<'a, const K: usize, S: SummingKernel<K>> ChunkKernel<(&'a mut [S::Value], &
     #[inline(always)]
     fn chunk<L: Lane>(&self, c: usize, (slots, chunk): (&'a mut [S::Value], &'a ChunkNeighbours)) {
         let first = c * CHUNK;
-        // No closures here: one would be compiled without the SIMD path's features (see
-        // `dispatch`).
-        // Once per chunk, not per block: zeroing it is 80 stores on eight lanes.
+        // Once per chunk, not per block: zeroing it is 80 stores on eight lanes. (No closures
+        // in this loop: one would be compiled without the SIMD path's features, see
+        // `dispatch`.)
         let mut by_quantity = [[L::ZERO; MAX_WIDTH]; K];
         for (b, block) in slots.chunks_mut(L::WIDTH).enumerate() {
             let start = b * L::WIDTH;

@@ -248,7 +248,8 @@ struct PackedLanes {
 /// For each 8-bit hit mask, its hit lanes packed to the front: AVX2 has no compress
 /// instruction, and this table (256 rows of 64 bytes, in L1 cache while the search runs)
 /// turns the search's hit writing into one load, one add and one store, where writing every
-/// candidate took eight stores (the search of the 128k dam break on Zen 3: 37 to 28 ms per 1/60 s step of two sub-steps).
+/// candidate took eight stores (the search of the 128k dam break on Zen 3: 37 to 28 ms per
+/// 1/60 s step of two sub-steps).
 static PACKED_LANES: [PackedLanes; 256] = packed_lanes();
 
 const fn packed_lanes() -> [PackedLanes; 256] {
