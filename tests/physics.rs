@@ -261,8 +261,14 @@ fn bounds(world: &World) -> (Vec3A, Vec3A) {
 /// A column 30 particles deep (1.5 m) in a box that fits its 10 x 10 footprint, settled for
 /// 4 s at 4 sub-steps per 1/60 s frame (dt = 1/240 s).
 fn settled_column(iterations: u32) -> (World, Vec<f64>) {
+    settled_column_with(iterations, 1.0)
+}
+
+/// [`settled_column`] with its iterations over-relaxed by `over_relaxation`.
+fn settled_column_with(iterations: u32, over_relaxation: f32) -> (World, Vec<f64>) {
     let params = SimParams {
         substeps: 4,
+        over_relaxation,
         ..water(iterations)
     };
     let spacing = params.particle_spacing;
@@ -319,6 +325,33 @@ fn more_iterations_hold_a_column_closer_to_rest_density() {
         .map(|&n| settled_column(n).0.stats().mean_compression)
         .collect();
     assert!(errors[1] < errors[0], "{errors:?}");
+}
+
+/// Over-relaxation buys what iterations buy, at a price: at 4 iterations the column holds
+/// closer to rest density with omega 1.5 than with plain Jacobi, nothing is lost, and it still
+/// settles, but with more jitter left. (Measured: mean compression 0.49 % to 0.20 %, the last
+/// half-second's kinetic energy 2.0 to 5.3 J, so about 1.6 times the rms speed. At 2
+/// iterations omega 1.5 boils: 120 to 620 J against 2 to 9 J.)
+#[test]
+fn over_relaxation_holds_a_column_closer_at_the_same_iterations_with_more_jitter() {
+    let (plain, plain_energies) = settled_column_with(4, 1.0);
+    let (over, energies) = settled_column_with(4, 1.5);
+    let (plain_error, error) = (
+        plain.stats().mean_compression,
+        over.stats().mean_compression,
+    );
+    assert!(
+        error < 0.6 * plain_error,
+        "mean compression {plain_error} -> {error}"
+    );
+    assert_eq!(over.stats().outside, 0);
+    let (plain_last, last) = (*plain_energies.last().unwrap(), *energies.last().unwrap());
+    assert!(last < 0.7 * energies[0], "energy {energies:?}");
+    // The price, bounded: the jitter may grow, but not into a boil.
+    assert!(
+        last < 5.0 * plain_last,
+        "energy {plain_energies:?} -> {energies:?}"
+    );
 }
 
 // ---------------------------------------------------------------- spring-back, settling

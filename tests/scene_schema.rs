@@ -716,8 +716,8 @@ fn params_schema_bounds_are_validates() {
             Err(other) => panic!("{key} = {v}: unexpected {other:?}"),
         });
     }
-    // Eighteen bounded fields, two bounds each, two probes a bound.
-    assert_eq!(probes, 18 * 2 * 2);
+    // Nineteen bounded fields, two bounds each, two probes a bound.
+    assert_eq!(probes, 19 * 2 * 2);
 }
 
 /// The scene schema's static numeric bounds are `Scene::validate`'s, probed on the example

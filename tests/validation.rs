@@ -141,6 +141,7 @@ fn defaults_are_table_1() {
     assert_eq!(p.vorticity, 0.25);
     assert_eq!(p.xsph, 0.001);
     assert_eq!(p.iterations, 10);
+    assert_eq!(p.over_relaxation, 1.0);
     assert_eq!(p.gravity, [0.0, -9.81, 0.0]);
     assert_eq!(p.particle_spacing, 0.1);
     assert_eq!(p.substeps, 1);
@@ -198,6 +199,7 @@ param_rule! {
     vorticity_infinite: vorticity = f32::INFINITY;
     xsph_nan: xsph = f32::NAN;
     xsph_infinite: xsph = f32::INFINITY;
+    over_relaxation_nan: over_relaxation = f32::NAN;
 }
 
 #[test]
@@ -248,6 +250,8 @@ param_rule! {
     xsph_negative: xsph = -0.001;
     iterations_zero: iterations = 0;
     iterations_above_100: iterations = 101;
+    over_relaxation_below_half: over_relaxation = 0.49;
+    over_relaxation_above_two: over_relaxation = 2.01;
 }
 
 #[test]
@@ -402,6 +406,14 @@ fn range_ends_are_accepted() {
         },
         SimParams {
             iterations: 100,
+            ..Default::default()
+        },
+        SimParams {
+            over_relaxation: 0.5,
+            ..Default::default()
+        },
+        SimParams {
+            over_relaxation: 2.0,
             ..Default::default()
         },
         SimParams {

@@ -20,6 +20,7 @@ export const DEBOUNCE_MS = 150;
  */
 export const CONTROLS = [
   { field: 'iterations', label: 'iterations', unit: '', scale: 'linear', slider: [1, 30], step: 1, integer: true },
+  { field: 'over_relaxation', label: 'over-relaxation ω', unit: '', scale: 'linear', slider: [0.5, 2], step: 0.05 },
   { field: 'substeps', label: 'sub-steps', unit: 'per step', scale: 'linear', slider: [1, 8], step: 1, integer: true },
   { field: 'relaxation', label: 'relaxation ε', unit: '1/m²', scale: 'log', slider: [0.1, 10000] },
   { field: 's_corr_k', label: 's_corr k', unit: '', scale: 'log', slider: [1e-7, 0.1] },

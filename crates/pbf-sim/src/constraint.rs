@@ -75,7 +75,8 @@ impl SummingKernel<5> for Lambdas<'_> {
         let denominator =
             sum_squares + gz.mul_add(gz, gx.mul_add(gx, gy * gy)) + L::splat(ctx.relaxation);
         let mut lambdas = [0.0f32; MAX_WIDTH];
-        (-constraint / denominator).store(&mut lambdas);
+        // Over-relaxed Jacobi: omega 1 multiplies by one, exactly (the report's bits).
+        (-constraint / denominator * L::splat(ctx.over_relaxation)).store(&mut lambdas);
         for ((slot, &p), &lambda) in out.iter_mut().zip(predicted).zip(&lambdas) {
             *slot = p.extend(lambda);
         }

@@ -21,6 +21,8 @@ pub(crate) struct Context<'a> {
     pub self_density: f32,
     /// Relaxation epsilon of eq. 8, 1/m².
     pub relaxation: f32,
+    /// Over-relaxation omega: the factor on every lambda.
+    pub over_relaxation: f32,
     /// s_corr strength k, m².
     pub s_corr_k: f32,
     /// s_corr exponent n.
@@ -73,6 +75,7 @@ impl<'a> Context<'a> {
             volume: mass / params.rest_density,
             self_density: mass * kernels.poly6(0.0),
             relaxation: params.relaxation,
+            over_relaxation: params.over_relaxation,
             s_corr_k: params.s_corr_k,
             s_corr_n: params.s_corr_n as i32,
             inverse_w_delta_q: if w_delta_q > 0.0 {

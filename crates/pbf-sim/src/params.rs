@@ -53,6 +53,12 @@ pub struct SimParams {
     /// Jacobi iterations of the density constraint per sub-step (maxIter of Algorithm 1).
     /// Default 10 (Table 1). Range [1, 100].
     pub iterations: u32,
+    /// Over-relaxation omega of those iterations, dimensionless: each lambda (eq. 8) is
+    /// scaled by it, so each correction (eq. 11) goes omega times as far (s_corr unscaled).
+    /// 1 is the report's plain Jacobi; above 1 the column converges in fewer iterations (the
+    /// dam break at one 1/60 s sub-step: sane at 4 iterations with 1.5, 8 with 1), too far
+    /// above it overshoots and the fluid boils. Default 1. Range [0.5, 2].
+    pub over_relaxation: f32,
     /// Dynamic viscosity mu of the fluid, Pa·s (honey at 20 °C: about 19; water: 0.001).
     /// 0 switches the viscosity solve off. Solved implicitly every sub-step (Weiler et al.
     /// 2018), so any value is stable; the conjugate gradient needs more iterations as
@@ -126,6 +132,7 @@ impl Default for SimParams {
             vorticity: 0.25,
             xsph: 0.001,
             iterations: 10,
+            over_relaxation: 1.0,
             viscosity: 0.0,
             viscosity_tolerance: 1e-3,
             viscosity_max_iterations: 100,
@@ -188,6 +195,7 @@ impl SimParams {
         check_range("vorticity", self.vorticity, 0.0, 100.0)?;
         check_range("xsph", self.xsph, 0.0, 1.0)?;
         check_count("iterations", self.iterations, 1, 100)?;
+        check_range("over_relaxation", self.over_relaxation, 0.5, 2.0)?;
         check_range("viscosity", self.viscosity, 0.0, MAX_VISCOSITY)?;
         check_range("viscosity_tolerance", self.viscosity_tolerance, 1e-6, 0.5)?;
         check_count(
