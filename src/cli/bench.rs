@@ -132,11 +132,32 @@ pub(crate) fn bench_cmd(mut args: BenchArgs) -> Result<()> {
             println!(
                 "          no sane frame setting up to {:?} sub-steps x {:?} iterations",
                 bench::SUBSTEP_CANDIDATES.last(),
-                bench::ITERATION_CANDIDATES.last()
+                bench::ITERATION_CANDIDATES.last(),
             );
         }
         for line in &report.rejected {
             println!("          rejected: {line}");
+        }
+        let over = &report.over_relaxed;
+        if over.sane {
+            println!(
+                "          over-relaxed: {} sub-steps x {} iterations, over-relaxation {}, {:7.2} ms/frame (median); max speed {:.2} m/s, mean compression {:.3} %, lost {} (more jitter at rest: README, \"Parameters\")",
+                over.substeps_per_frame,
+                over.frame_iterations,
+                over.over_relaxation,
+                over.ms_per_frame,
+                over.max_speed,
+                over.mean_compression * 100.0,
+                over.lost
+            );
+        } else {
+            println!(
+                "          over-relaxed: no sane setting up to over-relaxation {:?}",
+                bench::OVER_RELAXATION_CANDIDATES.last()
+            );
+        }
+        for line in &over.rejected {
+            println!("          over-relaxed, rejected: {line}");
         }
     }
     let Some(viscosity) = args.viscosity else {

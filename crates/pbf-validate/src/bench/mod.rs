@@ -28,6 +28,11 @@ pub const SUBSTEP_CANDIDATES: [u32; 9] = [1, 2, 3, 4, 5, 6, 8, 10, 12];
 /// Density iterations per sub-step tried for the frame figure, with every sub-step count:
 /// more iterations at fewer sub-steps is the other way to buy a sane frame.
 pub const ITERATION_CANDIDATES: [u32; 5] = [4, 6, 8, 12, 16];
+/// Over-relaxations of the second frame search (`SimParams::over_relaxation`), tried with
+/// every (sub-steps, iterations) pair: a third way to buy a sane frame, at no cost per
+/// iteration, but with more jitter at rest (README, "Parameters"), so it is reported beside
+/// the plain-Jacobi figure, not instead of it.
+pub const OVER_RELAXATION_CANDIDATES: [f32; 2] = [1.25, 1.5];
 
 /// One frame setting of the frame search (all zeros: none).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -36,32 +41,41 @@ pub struct FrameSetting {
     pub substeps: u32,
     /// Density iterations per sub-step.
     pub iterations: u32,
+    /// Over-relaxation of the iterations (`SimParams::over_relaxation`).
+    pub over_relaxation: f32,
     /// What the sub-step timing (a) predicts one frame costs, ms: `substeps` x (the
     /// sub-step's cost outside the constraint solve + `iterations` x one iteration's cost).
     pub estimated_ms: f64,
 }
 
-/// Every (sub-steps, iterations) pair of the candidates, cheapest first by the estimate from
-/// a sub-step's median cost outside the constraint solve (`fixed_ms`) and one density
-/// iteration's (`iteration_ms`); ties go to fewer sub-steps.
-pub fn frame_settings(fixed_ms: f64, iteration_ms: f64) -> Vec<FrameSetting> {
-    let mut settings: Vec<FrameSetting> = SUBSTEP_CANDIDATES
-        .iter()
-        .flat_map(|&substeps| {
-            ITERATION_CANDIDATES
-                .iter()
-                .map(move |&iterations| FrameSetting {
+/// Every (sub-steps, iterations) pair of the candidates with each of `over_relaxations`,
+/// cheapest first by the estimate from a sub-step's median cost outside the constraint solve
+/// (`fixed_ms`) and one density iteration's (`iteration_ms`); ties go to fewer sub-steps,
+/// then to the smaller over-relaxation.
+pub fn frame_settings(
+    fixed_ms: f64,
+    iteration_ms: f64,
+    over_relaxations: &[f32],
+) -> Vec<FrameSetting> {
+    let mut settings = Vec::new();
+    for substeps in SUBSTEP_CANDIDATES {
+        for iterations in ITERATION_CANDIDATES {
+            for &over_relaxation in over_relaxations {
+                settings.push(FrameSetting {
                     substeps,
                     iterations,
+                    over_relaxation,
                     estimated_ms: f64::from(substeps)
                         * (fixed_ms + f64::from(iterations) * iteration_ms),
-                })
-        })
-        .collect();
+                });
+            }
+        }
+    }
     settings.sort_by(|a, b| {
         a.estimated_ms
             .total_cmp(&b.estimated_ms)
             .then(a.substeps.cmp(&b.substeps))
+            .then(a.over_relaxation.total_cmp(&b.over_relaxation))
     });
     settings
 }
@@ -114,6 +128,77 @@ pub struct SizeReport {
     pub sane: bool,
     /// (b) The settings tried before it, and why they failed.
     pub rejected: Vec<String>,
+    /// (c) The same search with the iterations over-relaxed ([`OVER_RELAXATION_CANDIDATES`]).
+    pub over_relaxed: OverRelaxedFrame,
+}
+
+/// The frame search's result with over-relaxed iterations (all zeros and `sane: false` when
+/// no setting was sane).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct OverRelaxedFrame {
+    /// Sub-steps per 1/60 s frame of the sane setting.
+    pub substeps_per_frame: u32,
+    /// Density iterations per sub-step of the sane setting.
+    pub frame_iterations: u32,
+    /// Over-relaxation of its iterations.
+    pub over_relaxation: f32,
+    /// What (a) predicted that setting's frame costs, ms.
+    pub estimated_ms_per_frame: f64,
+    /// Median wall time of one frame at that setting, ms.
+    pub ms_per_frame: f64,
+    /// Largest speed seen over the window, m/s.
+    pub max_speed: f64,
+    /// Mean compression averaged over the window's frames, a fraction.
+    pub mean_compression: f64,
+    /// Particles ever outside the container.
+    pub lost: usize,
+    /// Whether the setting met every criterion.
+    pub sane: bool,
+    /// The settings tried before it, and why they failed.
+    pub rejected: Vec<String>,
+}
+
+/// A frame search's result: the first sane setting with its outcome (none when no setting
+/// was sane), and the settings that failed before it, with why.
+type SearchResult = (Option<(FrameSetting, FrameOutcome)>, Vec<String>);
+
+/// Tries `settings` in order until one is sane (see [`SearchResult`]).
+fn frame_search(
+    scene: &pbf_sim::Scene,
+    params: &SimParams,
+    limits: &Limits,
+    settings: Vec<FrameSetting>,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SearchResult, SimError> {
+    let limit = sane_max_speed();
+    let mut rejected = Vec::new();
+    for setting in settings {
+        let name = if setting.over_relaxation == 1.0 {
+            format!(
+                "{} sub-steps x {} iterations (estimated {:.1} ms)",
+                setting.substeps, setting.iterations, setting.estimated_ms
+            )
+        } else {
+            format!(
+                "{} sub-steps x {} iterations, over-relaxation {} (estimated {:.1} ms)",
+                setting.substeps, setting.iterations, setting.over_relaxation, setting.estimated_ms
+            )
+        };
+        progress(&format!("frame search: {name}"));
+        let frame_params = SimParams {
+            time_step: FRAME,
+            substeps: setting.substeps,
+            iterations: setting.iterations,
+            over_relaxation: setting.over_relaxation,
+            ..params.clone()
+        };
+        let outcome = frame_run(World::new(scene.clone(), frame_params, limits)?, limit);
+        if outcome.sane {
+            return Ok((Some((setting, outcome)), rejected));
+        }
+        rejected.push(format!("{name}: {}", outcome.verdict));
+    }
+    Ok((None, rejected))
 }
 
 /// One size's benchmark: `substeps` timed sub-steps for (a), then the frame search for (b).
@@ -153,34 +238,34 @@ pub fn run_size(
     let stages = per_stage.medians();
     let iterations = params.iterations;
 
-    // (b) The cheapest setting, by (a)'s estimate, that keeps the flow sane over the window.
+    // (b) The cheapest setting, by (a)'s estimate, that keeps the flow sane over the window;
+    // (c) the same with over-relaxed iterations.
     let constraint_ms = stages.get("constraint_solve").copied().unwrap_or(0.0);
-    let settings = frame_settings(
-        (ms_per_substep - constraint_ms).max(0.0),
-        constraint_ms / f64::from(iterations.max(1)),
-    );
+    let fixed_ms = (ms_per_substep - constraint_ms).max(0.0);
+    let iteration_ms = constraint_ms / f64::from(iterations.max(1));
+    let plain = frame_settings(fixed_ms, iteration_ms, &[1.0]);
+    let (chosen, rejected) = frame_search(&scene, &params, &limits, plain, progress)?;
+    let over = frame_settings(fixed_ms, iteration_ms, &OVER_RELAXATION_CANDIDATES);
+    let (over_chosen, over_rejected) = frame_search(&scene, &params, &limits, over, progress)?;
+    let over_relaxed = match over_chosen {
+        Some((setting, outcome)) => OverRelaxedFrame {
+            substeps_per_frame: setting.substeps,
+            frame_iterations: setting.iterations,
+            over_relaxation: setting.over_relaxation,
+            estimated_ms_per_frame: setting.estimated_ms,
+            ms_per_frame: outcome.ms_per_frame,
+            max_speed: outcome.max_speed,
+            mean_compression: outcome.mean_compression,
+            lost: outcome.lost,
+            sane: true,
+            rejected: over_rejected,
+        },
+        None => OverRelaxedFrame {
+            rejected: over_rejected,
+            ..Default::default()
+        },
+    };
     let limit = sane_max_speed();
-    let mut rejected = Vec::new();
-    let mut chosen = None;
-    for setting in settings {
-        let name = format!(
-            "{} sub-steps x {} iterations (estimated {:.1} ms)",
-            setting.substeps, setting.iterations, setting.estimated_ms
-        );
-        progress(&format!("frame search: {name}"));
-        let frame_params = SimParams {
-            time_step: FRAME,
-            substeps: setting.substeps,
-            iterations: setting.iterations,
-            ..params.clone()
-        };
-        let outcome = frame_run(World::new(scene.clone(), frame_params, &limits)?, limit);
-        if outcome.sane {
-            chosen = Some((setting, outcome));
-            break;
-        }
-        rejected.push(format!("{name}: {}", outcome.verdict));
-    }
     let (setting, outcome) = chosen.unwrap_or_default();
     Ok(SizeReport {
         particles,
@@ -203,6 +288,7 @@ pub fn run_size(
         lost: outcome.lost,
         sane: outcome.sane,
         rejected,
+        over_relaxed,
     })
 }
 
@@ -478,10 +564,11 @@ mod tests {
     use super::*;
 
     /// The search tries settings cheapest first: one sub-step with more iterations comes
-    /// before two sub-steps where the estimate says it costs less, and every pair is there.
+    /// before two sub-steps where the estimate says it costs less, and every pair is there
+    /// (with each over-relaxation asked for, the smaller first).
     #[test]
     fn frame_settings_are_every_pair_cheapest_first() {
-        let settings = frame_settings(20.0, 10.0);
+        let settings = frame_settings(20.0, 10.0, &[1.0]);
         assert_eq!(
             settings.len(),
             SUBSTEP_CANDIDATES.len() * ITERATION_CANDIDATES.len()
@@ -489,12 +576,24 @@ mod tests {
         assert!(settings
             .windows(2)
             .all(|w| w[0].estimated_ms <= w[1].estimated_ms));
-        let first: Vec<(u32, u32)> = settings[..4]
+        let pairs: Vec<(u32, u32)> = settings[..4]
             .iter()
             .map(|s| (s.substeps, s.iterations))
             .collect();
         // 60, 80, 100, then 1 x 12 (140) against 2 x 4 (120): 2 x 4 first.
-        assert_eq!(first, [(1, 4), (1, 6), (1, 8), (2, 4)]);
+        assert_eq!(pairs, [(1, 4), (1, 6), (1, 8), (2, 4)]);
+        assert!(settings.iter().all(|s| s.over_relaxation == 1.0));
         assert_eq!(settings[0].estimated_ms, 60.0);
+        // With over-relaxations, each pair's come together, the smaller first.
+        let over = frame_settings(20.0, 10.0, &OVER_RELAXATION_CANDIDATES);
+        assert_eq!(over.len(), 2 * settings.len());
+        let first: Vec<(u32, u32, f32)> = over[..4]
+            .iter()
+            .map(|s| (s.substeps, s.iterations, s.over_relaxation))
+            .collect();
+        assert_eq!(
+            first,
+            [(1, 4, 1.25), (1, 4, 1.5), (1, 6, 1.25), (1, 6, 1.5)]
+        );
     }
 }
