@@ -440,6 +440,50 @@ test('the camera orbits with a drag and zooms with the wheel', { timeout: 60000 
   await page.close();
 });
 
+test('a page slow to draw shows the latest step, not a backlog of frames', { timeout: 90000 }, async () => {
+  // A small session steps fast; a page whose every texture upload costs 150 ms (as on a busy
+  // GPU or SwiftShader) draws a few frames a second. The viewer must keep reading its socket
+  // and draw the newest frame: uploading each frame as it arrived let the socket buffers fill
+  // with hundreds of old frames, and the view fell further behind the longer it ran.
+  const created = await fetch(`${base}/api/v1/sessions`, {
+    method: 'POST',
+    headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({ scene: 'report2018', particles: 1000 }),
+  });
+  assert.equal(created.status, 201);
+  const { id } = await created.json();
+  const slowUploads = () => {
+    const slow = (name) => {
+      const original = WebGL2RenderingContext.prototype[name];
+      WebGL2RenderingContext.prototype[name] = function (...args) {
+        const until = performance.now() + 150;
+        while (performance.now() < until);
+        return original.apply(this, args);
+      };
+    };
+    slow('texSubImage2D');
+  };
+  const { page, problems } = await openViewerIn(browser, base, `/#${id}`, { init: slowUploads });
+  try {
+    await waitInPage(page, (wanted) => window.pbfViewer.sessionId === wanted && window.pbfViewer.framesReceived >= 5, id);
+    // Long enough for a page that reads a frame per upload to fall far behind.
+    await new Promise((r) => setTimeout(r, 5000));
+    const paused = await fetch(`${base}/api/v1/sessions/${id}/pause`, { method: 'POST' });
+    assert.equal(paused.status, 200);
+    const { step } = await getJson(`/api/v1/sessions/${id}`);
+    const shown = await page.evaluate(() => window.pbfViewer.lastFrameStep);
+    assert.ok(step > 60, `the session stepped ${step} times`);
+    // The last published frame is the paused step; a viewer that keeps up draws it in a few
+    // draws.
+    await waitInPage(page, (last) => window.pbfViewer.drawnFrameStep === last, step, 10000);
+    console.log(`# at the pause: session step ${step}, the viewer had shown step ${shown}`);
+    assert.deepEqual(problems, []);
+  } finally {
+    await page.close();
+    await deleteSession(id);
+  }
+});
+
 test('the stream reconnects by itself when the server comes back', { timeout: 150000 }, async () => {
   const first = await startServer();
   const port = new URL(first.url).port;

@@ -67,6 +67,8 @@ window.pbfViewer = {
   get connectionDetail() { return state.connection.detail; },
   get framesReceived() { return state.stream?.framesReceived ?? 0; },
   get lastFrameStep() { return state.lastFrameStep; },
+  /** Step of the frame the last draw showed, or null (frames wait for the next draw). */
+  get drawnFrameStep() { return renderer?.drawnStep ?? null; },
   /** Steps of the last 16 frames received, oldest first. */
   get recentSteps() { return [...state.recentSteps]; },
   get particles() { return state.frameCount; },

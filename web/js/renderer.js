@@ -99,13 +99,19 @@ export class Renderer {
     /** Particle spacing, m: the spheres are half of it in radius, the surface's splats
      * SPLAT_RADIUS of it (surface.js). */
     this.spacing = 0.1;
+    /** The latest frame received and not yet uploaded (setFrame), or null. */
+    this.pending = null;
   }
 
+  /** Step of the frame drawn last, or null. */
+  get drawnStep() { return this.particles.frame?.step ?? null; }
+
   /** Particles in the latest frame. */
-  get count() { return this.particles.count; }
+  get count() { return this.pending ? this.pending.count : this.particles.count; }
 
   /** Forgets the particles (nothing is drawn until the next frame). */
   clearParticles() {
+    this.pending = null;
     this.particles.count = 0;
   }
 
@@ -114,9 +120,15 @@ export class Renderer {
     this.stage.setContainer(container);
   }
 
-  /** Uploads a decoded frame (frame.js); it is drawn from the next `draw` on. */
+  /**
+   * Takes a decoded frame (frame.js); it is drawn from the next `draw` on. The upload waits
+   * for that draw and only the latest frame is uploaded: a texture upload may wait on a busy
+   * GPU (or SwiftShader), and doing it for every message made a slow page read its socket at
+   * the pace it draws, so frames piled up in the socket buffers and the view fell seconds
+   * behind the simulation (and saw a closed server only after draining them).
+   */
   setFrame(frame) {
-    this.particles.upload(frame);
+    this.pending = frame;
   }
 
   /** Matches the drawing buffer to the canvas's size on screen (called every draw). */
@@ -133,6 +145,10 @@ export class Renderer {
   /** Draws the scene as the camera sees it, in `drawMode`. */
   draw(camera) {
     const gl = this.gl;
+    if (this.pending) {
+      this.particles.upload(this.pending);
+      this.pending = null;
+    }
     this.resize();
     const { width, height } = this.canvas;
     const view = camera.view();
