@@ -11,6 +11,16 @@ set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
+# Everything here builds with Cargo.toml's `suite` profile: the release optimisation without
+# the cross-crate LTO, which linked each of the suite's ~30 binaries for most of a minute on 2
+# cores. The binaries land in target/suite; the tests outside Cargo find them through
+# PBF_SERVER_BIN and PBF_FRAME_DUMP (their defaults are target/release's, for a person who ran
+# `cargo build --release`).
+PROFILE=suite
+BIN_DIR="$ROOT/target/$PROFILE"
+export PBF_SERVER_BIN="${PBF_SERVER_BIN:-$BIN_DIR/pbf-server}"
+export PBF_FRAME_DUMP="${PBF_FRAME_DUMP:-$BIN_DIR/examples/frame_dump}"
+
 header() {
     printf '\n==== %s ====\n' "$*"
 }
@@ -145,15 +155,15 @@ ensure_python_client() {
 # test binary, not just the first. The benches and examples are only compiled: with
 # `--all-targets`, `cargo test` would also execute benches/solver.rs (divan, `harness = false`).
 rust_tests() {
-    header "rust_tests: cargo test --release --no-fail-fast --lib --bins --tests"
-    cargo test --release --no-fail-fast --lib --bins --tests
-    header "rust_tests: cargo build --release --benches --examples (compile only)"
-    cargo build --release --benches --examples
+    header "rust_tests: cargo test --profile $PROFILE --no-fail-fast --lib --bins --tests"
+    cargo test --profile "$PROFILE" --no-fail-fast --lib --bins --tests
+    header "rust_tests: cargo build --profile $PROFILE --benches --examples (compile only)"
+    cargo build --profile "$PROFILE" --benches --examples
 }
 
 # The API fuzzed from its own OpenAPI document: Schemathesis generates requests for every
 # operation (examples, boundary values, random data and chains of calls through the
-# document's links) for API_FUZZ_SECONDS (90) against the release binary. A server error
+# document's links) for API_FUZZ_SECONDS (90) against the server binary. A server error
 # (5xx), a status the document does not list, a response that breaks its schema or an
 # undocumented content type fails the run. The WebSocket routes are tested elsewhere
 # (the stream in tests/server.rs and tests/reliability.rs, Foxglove's in
@@ -161,10 +171,10 @@ rust_tests() {
 api_fuzz_tests() {
     local seconds="${API_FUZZ_SECONDS:-90}"
     header "api_fuzz_tests: schemathesis over /api/v1/openapi.json for ${seconds} s"
-    cargo build --release --bin pbf-server
+    cargo build --profile "$PROFILE" --bin pbf-server
     local work
     work="$(mktemp -d)"
-    "$ROOT/target/release/pbf-server" --bind 127.0.0.1:0 --no-demo \
+    "$PBF_SERVER_BIN" --bind 127.0.0.1:0 --no-demo \
         --data-dir "$work/recordings" > "$work/server.log" 2>&1 &
     local pid=$! url=""
     for _ in $(seq 100); do
@@ -195,16 +205,16 @@ api_fuzz_tests() {
 
 # The examples in doc comments.
 rust_doc_tests() {
-    header "rust_doc_tests: cargo test --release --no-fail-fast --doc"
-    cargo test --release --no-fail-fast --doc
+    header "rust_doc_tests: cargo test --profile $PROFILE --no-fail-fast --doc"
+    cargo test --profile "$PROFILE" --no-fail-fast --doc
 }
 
-# The Python client against the release binary (a real server on port 0, with a token) and
+# The Python client against the server binary (a real server on port 0, with a token) and
 # the reference frame decoder (examples/frame_dump.rs), both built by rust_tests: every call,
 # each error path, frames equal to the Rust decoder's bit for bit, the sweep example.
 python_client_tests() {
     header "python_client_tests: pytest clients/python/tests"
-    cargo build --release --bin pbf-server --example frame_dump
+    cargo build --profile "$PROFILE" --bin pbf-server --example frame_dump
     # From target/, with --import-mode=importlib: the tests import the installed package, not
     # the source beside them.
     (cd "$ROOT/target" && PYTHONPATH="$PBF_CLIENT_PYTHONPATH" "$PBF_CLIENT_PYTHON" -m pytest -q \
@@ -212,12 +222,12 @@ python_client_tests() {
 }
 
 # The viewer: its frame decoder in Node, the Foxglove endpoint against the npm client
-# @foxglove/ws-protocol, then the page in a real headless Chromium, all against the release
+# @foxglove/ws-protocol, then the page in a real headless Chromium, all against the server
 # binary that rust_tests built. `node --test` takes the files, not the directory (a
 # bare directory breaks on Node 22+).
 browser_tests() {
     header "browser_tests: node --test tests/browser/*.test.mjs"
-    cargo build --release --bin pbf-server
+    cargo build --profile "$PROFILE" --bin pbf-server
     (cd "$ROOT/tests/browser" && node --test frame.test.mjs foxglove.test.mjs viewer.test.mjs surface.test.mjs)
     echo "screenshots: $ROOT/target/browser/ (demo.png; viscoelastic_stretch.png; surface.png, spheres.png, speed.png of the settled block; dam_break_surface.png)"
 }
