@@ -117,16 +117,17 @@ pub(crate) fn bench_cmd(mut args: BenchArgs) -> Result<()> {
             report.ns_per_particle_iteration,
             report.mean_neighbours,
         );
-        if report.sane {
+        let frame = &report.frame;
+        if frame.sane {
             println!(
                 "          sane frame: {} sub-steps x {} iterations, {:7.2} ms/frame (median); max speed {:.2} m/s (limit {:.2}), mean compression {:.3} %, lost {}",
-                report.substeps_per_frame,
-                report.frame_iterations,
-                report.ms_per_frame,
-                report.max_speed,
+                frame.substeps_per_frame,
+                frame.frame_iterations,
+                frame.ms_per_frame,
+                frame.max_speed,
                 report.max_speed_limit,
-                report.mean_compression * 100.0,
-                report.lost
+                frame.mean_compression * 100.0,
+                frame.lost
             );
         } else {
             println!(
@@ -135,7 +136,7 @@ pub(crate) fn bench_cmd(mut args: BenchArgs) -> Result<()> {
                 bench::ITERATION_CANDIDATES.last(),
             );
         }
-        for line in &report.rejected {
+        for line in &frame.rejected {
             println!("          rejected: {line}");
         }
         let over = &report.over_relaxed;

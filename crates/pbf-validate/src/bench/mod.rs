@@ -108,39 +108,25 @@ pub struct SizeReport {
     pub ns_per_particle_iteration: f64,
     /// Mean neighbours per particle during (a).
     pub mean_neighbours: f64,
-    /// (b) Sub-steps per 1/60 s frame of the sane setting (0 when none was sane).
-    pub substeps_per_frame: u32,
-    /// (b) Density iterations per sub-step of the sane setting (0 when none was sane).
-    pub frame_iterations: u32,
-    /// (b) What (a) predicted that setting's frame costs, ms (0 when none was sane).
-    pub estimated_ms_per_frame: f64,
-    /// (b) Median wall time of one frame at that setting, ms.
-    pub ms_per_frame: f64,
-    /// (b) Largest speed seen over the window, m/s.
-    pub max_speed: f64,
-    /// (b) Limit on it, m/s.
+    /// (b) The cheapest setting of plain Jacobi iterations that keeps the dam break sane, with
+    /// its outcome; its fields sit at the top level of the JSON.
+    #[serde(flatten)]
+    pub frame: SaneFrame,
+    /// (b, c) Limit on the largest speed, m/s.
     pub max_speed_limit: f64,
-    /// (b) Mean compression averaged over the window's frames, a fraction.
-    pub mean_compression: f64,
-    /// (b) Particles ever outside the container.
-    pub lost: usize,
-    /// (b) Whether the setting met every criterion.
-    pub sane: bool,
-    /// (b) The settings tried before it, and why they failed.
-    pub rejected: Vec<String>,
     /// (c) The same search with the iterations over-relaxed ([`OVER_RELAXATION_CANDIDATES`]).
-    pub over_relaxed: OverRelaxedFrame,
+    pub over_relaxed: SaneFrame,
 }
 
-/// The frame search's result with over-relaxed iterations (all zeros and `sane: false` when
-/// no setting was sane).
+/// What a frame search found: the first sane setting and its outcome, or all zeros and
+/// `sane: false` when no setting was sane; with the settings tried before it.
 #[derive(Clone, Debug, Default, Serialize)]
-pub struct OverRelaxedFrame {
+pub struct SaneFrame {
     /// Sub-steps per 1/60 s frame of the sane setting.
     pub substeps_per_frame: u32,
     /// Density iterations per sub-step of the sane setting.
     pub frame_iterations: u32,
-    /// Over-relaxation of its iterations.
+    /// Over-relaxation of its iterations (1: plain Jacobi).
     pub over_relaxation: f32,
     /// What (a) predicted that setting's frame costs, ms.
     pub estimated_ms_per_frame: f64,
@@ -156,6 +142,30 @@ pub struct OverRelaxedFrame {
     pub sane: bool,
     /// The settings tried before it, and why they failed.
     pub rejected: Vec<String>,
+}
+
+impl SaneFrame {
+    /// The report of a [`frame_search`].
+    fn from_search((chosen, rejected): SearchResult) -> Self {
+        match chosen {
+            Some((setting, outcome)) => Self {
+                substeps_per_frame: setting.substeps,
+                frame_iterations: setting.iterations,
+                over_relaxation: setting.over_relaxation,
+                estimated_ms_per_frame: setting.estimated_ms,
+                ms_per_frame: outcome.ms_per_frame,
+                max_speed: outcome.max_speed,
+                mean_compression: outcome.mean_compression,
+                lost: outcome.lost,
+                sane: outcome.sane,
+                rejected,
+            },
+            None => Self {
+                rejected,
+                ..Default::default()
+            },
+        }
+    }
 }
 
 /// A frame search's result: the first sane setting with its outcome (none when no setting
@@ -244,29 +254,10 @@ pub fn run_size(
     let fixed_ms = (ms_per_substep - constraint_ms).max(0.0);
     let iteration_ms = constraint_ms / f64::from(iterations.max(1));
     let plain = frame_settings(fixed_ms, iteration_ms, &[1.0]);
-    let (chosen, rejected) = frame_search(&scene, &params, &limits, plain, progress)?;
+    let frame = SaneFrame::from_search(frame_search(&scene, &params, &limits, plain, progress)?);
     let over = frame_settings(fixed_ms, iteration_ms, &OVER_RELAXATION_CANDIDATES);
-    let (over_chosen, over_rejected) = frame_search(&scene, &params, &limits, over, progress)?;
-    let over_relaxed = match over_chosen {
-        Some((setting, outcome)) => OverRelaxedFrame {
-            substeps_per_frame: setting.substeps,
-            frame_iterations: setting.iterations,
-            over_relaxation: setting.over_relaxation,
-            estimated_ms_per_frame: setting.estimated_ms,
-            ms_per_frame: outcome.ms_per_frame,
-            max_speed: outcome.max_speed,
-            mean_compression: outcome.mean_compression,
-            lost: outcome.lost,
-            sane: true,
-            rejected: over_rejected,
-        },
-        None => OverRelaxedFrame {
-            rejected: over_rejected,
-            ..Default::default()
-        },
-    };
-    let limit = sane_max_speed();
-    let (setting, outcome) = chosen.unwrap_or_default();
+    let over_relaxed =
+        SaneFrame::from_search(frame_search(&scene, &params, &limits, over, progress)?);
     Ok(SizeReport {
         particles,
         threads,
@@ -278,16 +269,8 @@ pub fn run_size(
         ns_per_particle_iteration: ms_per_substep * 1e6
             / (particles as f64 * f64::from(iterations)),
         mean_neighbours: neighbours / substeps.max(1) as f64,
-        substeps_per_frame: setting.substeps,
-        frame_iterations: setting.iterations,
-        estimated_ms_per_frame: setting.estimated_ms,
-        ms_per_frame: outcome.ms_per_frame,
-        max_speed: outcome.max_speed,
-        max_speed_limit: limit,
-        mean_compression: outcome.mean_compression,
-        lost: outcome.lost,
-        sane: outcome.sane,
-        rejected,
+        frame,
+        max_speed_limit: sane_max_speed(),
         over_relaxed,
     })
 }
