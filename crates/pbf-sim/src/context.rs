@@ -52,7 +52,7 @@ pub(crate) struct Context<'a> {
 /// Largest position correction per Jacobi iteration, as a fraction of the particle spacing.
 /// A safety net against a single bad configuration (particles pushed into a corner, a huge
 /// time step) turning into an explosion; a well-posed step stays far below it.
-pub(crate) const MAX_CORRECTION_PER_SPACING: f32 = 0.5;
+pub const MAX_CORRECTION_PER_SPACING: f32 = 0.5;
 
 impl<'a> Context<'a> {
     /// The constants for `params` inside `walls`, on the lanes of `simd`; `interrupted` says

@@ -19,6 +19,7 @@
 //!   constants and lattice sums (a leaf); `wall_shear`: the walls' share of it.
 //! - [`kernels`]: poly6, spiky and the wall density; `walls`: the container as the solver sees it.
 //! - [`stats`]: per-step statistics and divergence.
+//! - [`simulation`]: [`Simulation`], the interface a world offers whatever backend steps it.
 //! - [`checkpoint`]: what an interrupted step puts back ([`World::step_unless`]).
 
 // Every public item carries a doc comment (with units and defaults where it has them); the
@@ -46,6 +47,7 @@ mod post;
 pub mod presets;
 pub mod scene;
 pub mod simd;
+pub mod simulation;
 pub mod stats;
 mod viscosity;
 mod wall_shear;
@@ -53,6 +55,7 @@ pub mod walls;
 pub mod world;
 
 pub use checkpoint::Interrupted;
+pub use context::MAX_CORRECTION_PER_SPACING;
 pub use error::SimError;
 pub use imposed::ImposedFlow;
 pub use materials::{Material, Viscoelasticity};
@@ -60,5 +63,6 @@ pub use params::{Rheology, SimParams};
 pub use presets::Preset;
 pub use scene::{Container, Emitter, FluidBlock, Region, Scene};
 pub use simd::{Simd, SimdError};
+pub use simulation::Simulation;
 pub use stats::{StageTimes, StepStats, WorldStatus};
 pub use world::{Limits, World};

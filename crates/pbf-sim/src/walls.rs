@@ -10,12 +10,40 @@ use super::scene::Container;
 use super::wall_shear::{no_slip_offset, wall_shear};
 
 /// One wall: the plane `coordinate[axis] = position`, with the fluid on the side of `inward`.
-#[derive(Clone, Copy, Debug)]
-struct Plane {
-    axis: usize,
-    position: f32,
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plane {
+    /// The axis the wall is normal to: 0 x, 1 y, 2 z.
+    pub axis: usize,
+    /// Where the plane lies on that axis, m.
+    pub position: f32,
     /// +1 when the fluid is on the positive side (floor, left wall), -1 otherwise.
-    inward: f32,
+    pub inward: f32,
+}
+
+/// The walls as numbers, for a solver outside this crate that must apply the same boundary
+/// (the GPU backend): what [`Walls::term`], [`Walls::clamp`] and [`Walls::contact`] read.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WallGeometry {
+    /// The walls, five for an open top, six for a closed box.
+    pub planes: Vec<Plane>,
+    /// The container's lower corner, m.
+    pub lower: [f32; 3],
+    /// Its upper corner, m; y is infinite for an open top.
+    pub upper: [f32; 3],
+    /// The lower corner of the box at least h inside every wall (no wall term there), m.
+    pub inner_lower: [f32; 3],
+    /// Its upper corner, m.
+    pub inner_upper: [f32; 3],
+    /// Smallest distance a clamped particle keeps from a wall, m (a thousandth of a spacing).
+    pub clamp_margin: f32,
+    /// How far behind each plane the walls' virtual fluid starts, m ([`lattice_offset`]).
+    pub density_offset: f32,
+    /// Distance within which a particle touches a wall, m (0.6 spacings).
+    pub contact_distance: f32,
+    /// Tangential velocity fraction removed per sub-step in contact.
+    pub friction: f32,
+    /// Normal velocity fraction kept, reversed, on impact.
+    pub restitution: f32,
 }
 
 /// The walls of one container, ready for the solver.
@@ -94,6 +122,22 @@ impl Walls {
             contact_distance: spacing * 0.6,
             friction: container.friction,
             restitution: container.restitution,
+        }
+    }
+
+    /// The walls as numbers ([`WallGeometry`]).
+    pub fn geometry(&self) -> WallGeometry {
+        WallGeometry {
+            planes: self.planes.clone(),
+            lower: self.lower.to_array(),
+            upper: self.upper.to_array(),
+            inner_lower: self.inner_lower.to_array(),
+            inner_upper: self.inner_upper.to_array(),
+            clamp_margin: self.clamp_margin,
+            density_offset: self.offset,
+            contact_distance: self.contact_distance,
+            friction: self.friction,
+            restitution: self.restitution,
         }
     }
 
