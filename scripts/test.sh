@@ -74,6 +74,26 @@ ensure_browser() {
     [[ -x /usr/bin/chromium ]] || { echo "error: chromium did not install" >&2; return 1; }
 }
 
+# A Vulkan driver for the GPU backend's tests (crates/pbf-gpu): the GPU's own where it has
+# one, else Mesa's lavapipe (Debian's mesa-vulkan-drivers), which runs the compute shaders on
+# the CPU, so CI without a GPU runs them too. Installed only when no Vulkan driver is listed.
+ensure_vulkan() {
+    header "ensure_vulkan: a Vulkan driver (Mesa's lavapipe where there is no GPU)"
+    local drivers
+    drivers="$( (ls /usr/share/vulkan/icd.d/*.json /etc/vulkan/icd.d/*.json 2>/dev/null || true) | xargs -r -n1 basename | tr '\n' ' ')"
+    if [[ -n "${drivers// /}" ]] && ldconfig -p | grep -q 'libvulkan\.so\.1'; then
+        echo "Vulkan drivers are installed: $drivers"
+        return 0
+    fi
+    local install=(env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends mesa-vulkan-drivers libvulkan1)
+    if ! as_root "${install[@]}"; then
+        as_root apt-get update
+        as_root "${install[@]}"
+    fi
+    ls /usr/share/vulkan/icd.d/*.json >/dev/null 2>&1 \
+        || { echo "error: no Vulkan driver installed" >&2; return 1; }
+}
+
 # The Node test dependencies of tests/browser (playwright-core, which drives the system
 # Chromium and downloads no browser), exactly as the committed lock file says. `npm ci` takes a
 # second or two from npm's cache, so it simply runs every time.
@@ -236,6 +256,7 @@ main() {
     cd "$ROOT"
     ensure_rust_tools
     ensure_browser
+    ensure_vulkan
     ensure_node_tools
     ensure_python_tools
     ensure_python_client

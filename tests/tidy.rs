@@ -254,8 +254,19 @@ fn dependencies(manifest: &str) -> BTreeSet<String> {
 /// decision about the layer, so it is made here and in ARCHITECTURE.md, not in passing.
 #[test]
 fn manifests_list_only_allowed_dependencies() {
-    let allowed: [(&str, &[&str]); 5] = [
+    let allowed: [(&str, &[&str]); 6] = [
         ("crates/pbf-sim", &["glam", "rayon", "serde", "thiserror"]),
+        (
+            "crates/pbf-gpu",
+            &[
+                "pbf-sim",
+                "glam",
+                "thiserror",
+                "wgpu",
+                "pollster",
+                "bytemuck",
+            ],
+        ),
         (
             "crates/pbf-proto",
             &["pbf-sim", "glam", "serde", "serde_json", "thiserror"],
@@ -332,6 +343,27 @@ fn sim_is_pure_computation() {
         "crates/pbf-sim must be pure computation: no files, sockets, processes or printing",
         violations(
             "crates/pbf-sim/src",
+            &[
+                "std::fs",
+                "std::net",
+                "std::process",
+                "println!",
+                "eprintln!",
+                "print!",
+                "eprint!",
+                "dbg!",
+            ],
+        ),
+    );
+}
+
+/// (b) The GPU backend computes as the solver does: its only device is the GPU.
+#[test]
+fn gpu_backend_is_pure_computation() {
+    assert_none(
+        "crates/pbf-gpu must be computation only: no files, sockets, processes or printing",
+        violations(
+            "crates/pbf-gpu/src",
             &[
                 "std::fs",
                 "std::net",

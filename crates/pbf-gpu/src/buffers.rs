@@ -1,0 +1,134 @@
+//! A world's buffers on the GPU and the bind group that names them for every pass.
+
+use super::device::Gpu;
+use super::uniforms::{GridShape, Uniforms};
+
+/// Bytes of one particle's vec4 (xyz and an unused w: WGSL's storage arrays of vec3 are
+/// padded to 16 bytes anyway).
+pub(crate) const VEC4: u64 = 16;
+/// Bytes of one u32 or f32.
+pub(crate) const WORD: u64 = 4;
+
+/// The storage of one world: the particle arrays, the grid's, and a staging buffer for the
+/// once-per-step readback.
+pub(crate) struct Buffers {
+    pub uniforms: wgpu::Buffer,
+    pub position: wgpu::Buffer,
+    pub velocity: wgpu::Buffer,
+    pub predicted: wgpu::Buffer,
+    pub corrected: wgpu::Buffer,
+    pub ids: wgpu::Buffer,
+    pub cell_of: wgpu::Buffer,
+    pub cell_count: wgpu::Buffer,
+    pub sorted4: wgpu::Buffer,
+    pub sorted1: wgpu::Buffer,
+    pub density: wgpu::Buffer,
+    pub new_velocity: wgpu::Buffer,
+    pub neighbour_count: wgpu::Buffer,
+    /// Positions, velocities, densities (vec4 each), ids and neighbour counts (u32 each),
+    /// one after the other, for the readback.
+    pub staging: wgpu::Buffer,
+    pub bind_group: wgpu::BindGroup,
+    /// Particles the buffers hold.
+    pub n: u64,
+}
+
+impl Buffers {
+    /// Buffers for `n` particles on `grid`, the uniforms `uniforms`.
+    pub fn new(gpu: &Gpu, n: usize, grid: &GridShape, uniforms: &Uniforms) -> Self {
+        let device = &gpu.device;
+        let n = n as u64;
+        let storage = |label: &str, bytes: u64| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                // wgpu refuses empty bindings.
+                size: bytes.max(VEC4),
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_SRC
+                    | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let uniforms_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("uniforms"),
+            size: std::mem::size_of::<Uniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        gpu.queue
+            .write_buffer(&uniforms_buffer, 0, bytemuck::bytes_of(uniforms));
+        let cells = u64::from(grid.cells()) + 1;
+        let position = storage("position", n * VEC4);
+        let velocity = storage("velocity", n * VEC4);
+        let predicted = storage("predicted", n * VEC4);
+        let corrected = storage("corrected", n * VEC4);
+        let lambdas = storage("lambdas", n * WORD);
+        let ids = storage("ids", n * WORD);
+        let cell_of = storage("cell_of", n * WORD);
+        let rank = storage("rank", n * WORD);
+        let cell_count = storage("cell_count", cells * WORD);
+        let block_sums = storage("block_sums", u64::from(grid.scan_blocks()) * WORD);
+        let cell_first = storage("cell_first", cells * WORD);
+        let sorted4 = storage("sorted4", 3 * n * VEC4);
+        let sorted1 = storage("sorted1", 2 * n * WORD);
+        let density = storage("density", n * VEC4);
+        let new_velocity = storage("new_velocity", n * VEC4);
+        let neighbour_count = storage("neighbour_count", n * WORD);
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("staging"),
+            size: (n * (3 * VEC4 + 2 * WORD)).max(VEC4),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bound = [
+            &uniforms_buffer,
+            &position,
+            &velocity,
+            &predicted,
+            &corrected,
+            &lambdas,
+            &ids,
+            &cell_of,
+            &rank,
+            &cell_count,
+            &block_sums,
+            &cell_first,
+            &sorted4,
+            &sorted1,
+            &density,
+            &new_velocity,
+            &neighbour_count,
+        ];
+        let entries: Vec<wgpu::BindGroupEntry> = bound
+            .iter()
+            .enumerate()
+            .map(|(binding, buffer)| wgpu::BindGroupEntry {
+                binding: binding as u32,
+                resource: buffer.as_entire_binding(),
+            })
+            .collect();
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("pbf step"),
+            layout: &gpu.pipelines.layout,
+            entries: &entries,
+        });
+        Self {
+            uniforms: uniforms_buffer,
+            position,
+            velocity,
+            predicted,
+            corrected,
+            ids,
+            cell_of,
+            cell_count,
+            sorted4,
+            sorted1,
+            density,
+            new_velocity,
+            neighbour_count,
+            staging,
+            bind_group,
+            n,
+        }
+    }
+}

@@ -1,0 +1,513 @@
+//! [`GpuWorld`]: a world stepped on the GPU, with the CPU world's interface.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use glam::Vec3A;
+use pbf_sim::conformation::Conformation;
+use pbf_sim::walls::Walls;
+use pbf_sim::{
+    Interrupted, Limits, Rheology, Scene, SimError, SimParams, Simulation, StageTimes, StepStats,
+    World,
+};
+
+use super::buffers::{Buffers, VEC4, WORD};
+use super::device::Gpu;
+use super::error::GpuError;
+use super::measure::{measure, State};
+use super::pipelines::{Pipelines, WORKGROUP};
+use super::timing::{Stage, Timing};
+use super::uniforms::{GridShape, Uniforms};
+
+/// The most particles one dispatch reaches: 65,535 workgroups of 128.
+pub const MAX_GPU_PARTICLES: usize = 65_535 * WORKGROUP as usize;
+
+/// A simulation on the GPU: the same scene, parameters and step as [`World`], the passes in
+/// compute shaders (`shaders/step.wgsl`).
+///
+/// Nothing leaves the GPU inside a step; after it, positions, velocities, densities, ids and
+/// neighbour counts are read back once, and the statistics are computed from them as the
+/// CPU computes its own. The arrays are in the GPU's cell-sorted order, which is not the
+/// CPU's: [`GpuWorld::ids`] gives each slot's stable id.
+///
+/// The order of particles within a cell follows the GPU's atomics, so two runs of the same
+/// world agree to round-off, not bit for bit.
+pub struct GpuWorld {
+    gpu: Arc<Gpu>,
+    params: SimParams,
+    scene: Scene,
+    grid: GridShape,
+    buffers: Buffers,
+    position: Vec<Vec3A>,
+    velocity: Vec<Vec3A>,
+    id: Vec<u32>,
+    density: Vec<f32>,
+    neighbours: u64,
+    step: u64,
+    time: f64,
+    stats: StepStats,
+    /// Stage times from the GPU's timestamps, where the adapter has them.
+    timing: Option<Timing>,
+    /// Wall time of the last step, submission to readback, ms.
+    wall_ms: f64,
+}
+
+impl GpuWorld {
+    /// Builds the world as [`World::new`] does (the same validation, the same particles), and
+    /// uploads it. What the GPU step does not do yet is refused as [`supported`] says.
+    pub fn new(
+        gpu: Arc<Gpu>,
+        scene: Scene,
+        params: SimParams,
+        limits: &Limits,
+    ) -> Result<Self, GpuError> {
+        supported(&scene, &params)?;
+        let world = World::new(scene, params, limits)?;
+        Self::from_world(gpu, &world)
+    }
+
+    /// The state of a CPU world (between its steps) moved to the GPU: its particles, scene,
+    /// parameters, step count and time.
+    pub fn from_world(gpu: Arc<Gpu>, world: &World) -> Result<Self, GpuError> {
+        let (scene, params) = (world.scene().clone(), world.params().clone());
+        supported(&scene, &params)?;
+        let n = world.particle_count();
+        // The largest buffer holds 48 bytes per particle.
+        let by_memory = gpu.max_binding_bytes() / (3 * VEC4);
+        let cap = MAX_GPU_PARTICLES.min(usize::try_from(by_memory).unwrap_or(usize::MAX));
+        if n > cap {
+            return Err(SimError::TooManyParticles { count: n, cap }.into());
+        }
+        let grid = GridShape::new(&scene.container, params.smoothing_radius, n);
+        let uniforms = uniforms_of(&scene, &params, &grid, n);
+        let buffers = Buffers::new(&gpu, n, &grid, &uniforms);
+        let mut gpu_world = Self {
+            params,
+            scene,
+            grid,
+            buffers,
+            position: world.positions().to_vec(),
+            velocity: world.velocities().to_vec(),
+            id: world.ids().to_vec(),
+            density: world.densities().collect(),
+            neighbours: 0,
+            step: world.step_count(),
+            time: world.time(),
+            stats: world.stats().clone(),
+            timing: Timing::new(&gpu.device, &gpu.queue),
+            wall_ms: 0.0,
+            gpu,
+        };
+        gpu_world.upload();
+        Ok(gpu_world)
+    }
+
+    /// Writes the mirrors (positions, velocities, ids) to the GPU.
+    fn upload(&mut self) {
+        let queue = &self.gpu.queue;
+        let b = &self.buffers;
+        queue.write_buffer(
+            &b.position,
+            0,
+            bytemuck::cast_slice(&to_vec4(&self.position)),
+        );
+        queue.write_buffer(
+            &b.velocity,
+            0,
+            bytemuck::cast_slice(&to_vec4(&self.velocity)),
+        );
+        queue.write_buffer(&b.ids, 0, bytemuck::cast_slice(&self.id));
+    }
+
+    /// Advances the world by one step (`params.substeps` sub-steps) and returns its
+    /// statistics. A diverged world does not move; its statistics say why, as on the CPU. A
+    /// failing GPU (a lost device) diverges the world with the driver's message.
+    pub fn step(&mut self) -> &StepStats {
+        if matches!(self.stats.status, pbf_sim::WorldStatus::Diverged { .. }) {
+            return &self.stats;
+        }
+        let started = Instant::now();
+        let n = self.position.len();
+        if n > 0 {
+            let mut encoder =
+                self.gpu
+                    .device
+                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                        label: Some("pbf step"),
+                    });
+            for substep in 0..self.params.substeps {
+                self.record_substep(&mut encoder, substep);
+            }
+            self.record_readback(&mut encoder);
+            if let Some(timing) = &self.timing {
+                timing.record_resolve(&mut encoder, self.params.substeps);
+            }
+            self.gpu.queue.submit([encoder.finish()]);
+            if let Err(reason) = self.read_back() {
+                self.step += 1;
+                self.stats.status = pbf_sim::WorldStatus::Diverged {
+                    reason: format!("the GPU failed: {reason}"),
+                    step: self.step,
+                };
+                return &self.stats;
+            }
+        }
+        let dt = f64::from(self.params.substep_length());
+        for _ in 0..self.params.substeps {
+            self.time += dt;
+        }
+        self.step += 1;
+        let times = match &self.timing {
+            Some(timing) if n > 0 => timing.read(self.params.substeps),
+            _ => StageTimes::default(),
+        };
+        self.wall_ms = started.elapsed().as_secs_f64() * 1e3;
+        self.stats = measure(
+            &State {
+                params: &self.params,
+                container: &self.scene.container,
+                positions: &self.position,
+                velocities: &self.velocity,
+                densities: &self.density,
+                neighbours: self.neighbours,
+                step: self.step,
+                time: self.time,
+            },
+            times,
+        );
+        if let Some(failure) = self.gpu.failure() {
+            self.stats.status = pbf_sim::WorldStatus::Diverged {
+                reason: format!("the GPU failed: {failure}"),
+                step: self.step,
+            };
+        }
+        &self.stats
+    }
+
+    fn record_substep(&self, encoder: &mut wgpu::CommandEncoder, substep: u32) {
+        let p: &Pipelines = &self.gpu.pipelines;
+        let b = &self.buffers;
+        let n = b.n;
+        let particles = (n as u32).div_ceil(WORKGROUP);
+        let blocks = self.grid.scan_blocks();
+        let timing = self.timing.as_ref();
+        // One compute pass per dispatch, so that each sees the writes of the one before;
+        // the first and last pass of a stage carry its timestamps.
+        let pass = |encoder: &mut wgpu::CommandEncoder,
+                    pipeline: &wgpu::ComputePipeline,
+                    groups: u32,
+                    stage: Stage,
+                    (first, last): (bool, bool)| {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: None,
+                timestamp_writes: timing.and_then(|t| t.writes(substep, stage, first, last)),
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &b.bind_group, &[]);
+            pass.dispatch_workgroups(groups, 1, 1);
+        };
+        const ONLY: (bool, bool) = (true, true);
+        const FIRST: (bool, bool) = (true, false);
+        const MIDDLE: (bool, bool) = (false, false);
+        const LAST: (bool, bool) = (false, true);
+        pass(encoder, &p.predict, particles, Stage::Prediction, ONLY);
+        // The counting sort by cell of the predicted positions.
+        encoder.clear_buffer(&b.cell_count, 0, None);
+        let search = Stage::NeighbourSearch;
+        pass(encoder, &p.count, particles, search, FIRST);
+        pass(encoder, &p.scan_blocks, blocks, search, MIDDLE);
+        pass(encoder, &p.scan_top, 1, search, MIDDLE);
+        pass(encoder, &p.add_offsets, blocks, search, MIDDLE);
+        pass(encoder, &p.scatter, particles, search, LAST);
+        let vec4s = n * VEC4;
+        let words = n * WORD;
+        encoder.copy_buffer_to_buffer(&b.sorted4, 0, &b.position, 0, vec4s);
+        encoder.copy_buffer_to_buffer(&b.sorted4, vec4s, &b.velocity, 0, vec4s);
+        encoder.copy_buffer_to_buffer(&b.sorted4, 2 * vec4s, &b.predicted, 0, vec4s);
+        encoder.copy_buffer_to_buffer(&b.sorted1, 0, &b.ids, 0, words);
+        encoder.copy_buffer_to_buffer(&b.sorted1, words, &b.cell_of, 0, words);
+        // The density constraint's Jacobi iterations.
+        let iterations = self.params.iterations;
+        let solve = Stage::ConstraintSolve;
+        for k in 0..iterations {
+            pass(encoder, &p.lambdas, particles, solve, (k == 0, false));
+            pass(
+                encoder,
+                &p.corrections,
+                particles,
+                solve,
+                (false, k + 1 == iterations),
+            );
+            encoder.copy_buffer_to_buffer(&b.corrected, 0, &b.predicted, 0, vec4s);
+        }
+        let post = Stage::VelocityAndPost;
+        pass(encoder, &p.update_velocities, particles, post, FIRST);
+        pass(encoder, &p.density_vorticity, particles, post, MIDDLE);
+        pass(encoder, &p.confine_and_smooth, particles, post, LAST);
+        encoder.copy_buffer_to_buffer(&b.new_velocity, 0, &b.velocity, 0, vec4s);
+        encoder.copy_buffer_to_buffer(&b.predicted, 0, &b.position, 0, vec4s);
+    }
+
+    fn record_readback(&self, encoder: &mut wgpu::CommandEncoder) {
+        let b = &self.buffers;
+        let (vec4s, words) = (b.n * VEC4, b.n * WORD);
+        encoder.copy_buffer_to_buffer(&b.position, 0, &b.staging, 0, vec4s);
+        encoder.copy_buffer_to_buffer(&b.velocity, 0, &b.staging, vec4s, vec4s);
+        encoder.copy_buffer_to_buffer(&b.density, 0, &b.staging, 2 * vec4s, vec4s);
+        encoder.copy_buffer_to_buffer(&b.ids, 0, &b.staging, 3 * vec4s, words);
+        encoder.copy_buffer_to_buffer(&b.neighbour_count, 0, &b.staging, 3 * vec4s + words, words);
+    }
+
+    /// Maps the staging buffer and fills the mirrors from it.
+    fn read_back(&mut self) -> Result<(), String> {
+        let b = &self.buffers;
+        let (vec4s, words) = ((b.n * VEC4) as usize, (b.n * WORD) as usize);
+        let slice = b.staging.slice(..);
+        let (sender, receiver) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |result| {
+            let _ = sender.send(result);
+        });
+        if let Some(timing) = &self.timing {
+            timing.map();
+        }
+        self.gpu
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| e.to_string())?;
+        receiver
+            .recv()
+            .map_err(|e| e.to_string())?
+            .map_err(|e| e.to_string())?;
+        {
+            let view = slice.get_mapped_range().map_err(|e| e.to_string())?;
+            let bytes: &[u8] = &view;
+            let xyz = |range: &[u8], out: &mut Vec<Vec3A>| {
+                let rows: &[[f32; 4]] = bytemuck::cast_slice(range);
+                out.clear();
+                out.extend(rows.iter().map(|r| Vec3A::new(r[0], r[1], r[2])));
+            };
+            xyz(&bytes[..vec4s], &mut self.position);
+            xyz(&bytes[vec4s..2 * vec4s], &mut self.velocity);
+            let densities: &[[f32; 4]] = bytemuck::cast_slice(&bytes[2 * vec4s..3 * vec4s]);
+            self.density.clear();
+            self.density.extend(densities.iter().map(|d| d[0]));
+            let ids: &[u32] = bytemuck::cast_slice(&bytes[3 * vec4s..3 * vec4s + words]);
+            self.id.clear();
+            self.id.extend_from_slice(ids);
+            let counts: &[u32] = bytemuck::cast_slice(&bytes[3 * vec4s + words..]);
+            self.neighbours = counts.iter().map(|&c| u64::from(c)).sum();
+        }
+        b.staging.unmap();
+        Ok(())
+    }
+
+    /// Replaces the parameters, validated as [`World::set_params`] does (the spacing cannot
+    /// change), from the next step on. A new smoothing radius may resize the grid.
+    pub fn set_params(&mut self, params: SimParams) -> Result<(), SimError> {
+        params.validate()?;
+        if params.particle_spacing != self.params.particle_spacing {
+            return Err(SimError::InvalidParam {
+                field: "particle_spacing".into(),
+                value: params.particle_spacing.to_string(),
+                allowed: format!(
+                    "{} (the spacing fixes the particles: rebuild the world to change it)",
+                    self.params.particle_spacing
+                ),
+            });
+        }
+        supported(&self.scene, &params)?;
+        let n = self.position.len();
+        let grid = GridShape::new(&self.scene.container, params.smoothing_radius, n);
+        let uniforms = uniforms_of(&self.scene, &params, &grid, n);
+        if grid == self.grid {
+            self.gpu
+                .queue
+                .write_buffer(&self.buffers.uniforms, 0, bytemuck::bytes_of(&uniforms));
+        } else {
+            // The grid's buffers change size: new buffers, the particles from the mirrors
+            // (which hold the state after the last step).
+            self.buffers = Buffers::new(&self.gpu, n, &grid, &uniforms);
+            self.grid = grid;
+            self.upload();
+        }
+        self.params = params;
+        Ok(())
+    }
+
+    /// Wall time of the last step from its submission to the end of its readback, ms: what
+    /// a caller waits per step (the stage times in [`GpuWorld::stats`] are the GPU's own).
+    pub fn last_step_wall_ms(&self) -> f64 {
+        self.wall_ms
+    }
+
+    /// The GPU the world steps on.
+    pub fn gpu(&self) -> &Arc<Gpu> {
+        &self.gpu
+    }
+
+    /// The parameters in force.
+    pub fn params(&self) -> &SimParams {
+        &self.params
+    }
+
+    /// The scene the world was built from.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// Particle positions, m, as read back after the last step (cell-sorted order).
+    pub fn positions(&self) -> &[Vec3A] {
+        &self.position
+    }
+
+    /// Particle velocities, m/s, in the same order as [`GpuWorld::positions`].
+    pub fn velocities(&self) -> &[Vec3A] {
+        &self.velocity
+    }
+
+    /// Particle densities, kg/m³, at the last step's final positions, in the same order as
+    /// [`GpuWorld::positions`] (empty before the first step).
+    pub fn densities(&self) -> &[f32] {
+        if self.density.len() == self.position.len() {
+            &self.density
+        } else {
+            &[]
+        }
+    }
+
+    /// Stable particle ids, in the same order as [`GpuWorld::positions`].
+    pub fn ids(&self) -> &[u32] {
+        &self.id
+    }
+
+    /// Statistics of the last step (before the first step: of the initial state).
+    pub fn stats(&self) -> &StepStats {
+        &self.stats
+    }
+
+    /// Steps taken.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Particles in the world.
+    pub fn particle_count(&self) -> usize {
+        self.position.len()
+    }
+}
+
+impl Simulation for GpuWorld {
+    fn backend(&self) -> &'static str {
+        "gpu"
+    }
+
+    /// Asks `interrupted` before the step only: the step is one submission to the GPU, which
+    /// nothing stops half way (a step of a world the GPU runs in realtime takes milliseconds).
+    fn step_unless(
+        &mut self,
+        interrupted: &(dyn Fn() -> bool + Sync),
+    ) -> Result<&StepStats, Interrupted> {
+        if interrupted() {
+            return Err(Interrupted);
+        }
+        Ok(self.step())
+    }
+
+    fn set_params(&mut self, params: SimParams) -> Result<(), SimError> {
+        GpuWorld::set_params(self, params)
+    }
+
+    fn params(&self) -> &SimParams {
+        &self.params
+    }
+
+    fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    fn positions(&self) -> &[Vec3A] {
+        &self.position
+    }
+
+    fn velocities(&self) -> &[Vec3A] {
+        &self.velocity
+    }
+
+    fn ids(&self) -> &[u32] {
+        &self.id
+    }
+
+    /// None: the GPU step has no conformation model yet.
+    fn conformations(&self) -> &[Conformation] {
+        &[]
+    }
+
+    fn stats(&self) -> &StepStats {
+        &self.stats
+    }
+
+    fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    fn time(&self) -> f64 {
+        self.time
+    }
+}
+
+fn uniforms_of(scene: &Scene, params: &SimParams, grid: &GridShape, n: usize) -> Uniforms {
+    let walls = Walls::new(
+        &scene.container,
+        params.particle_spacing,
+        params.smoothing_radius,
+    );
+    Uniforms::new(params, &walls.geometry(), grid, n)
+}
+
+fn to_vec4(values: &[Vec3A]) -> Vec<[f32; 4]> {
+    values.iter().map(|v| v.extend(0.0).to_array()).collect()
+}
+
+/// Refuses what the GPU step does not do yet, naming the field, as the CPU solver refuses
+/// a value out of range (the server answers 422 with it).
+pub fn supported(scene: &Scene, params: &SimParams) -> Result<(), SimError> {
+    let cpu_only = |field: &str, value: String, allowed: &str| SimError::InvalidParam {
+        field: field.to_string(),
+        value,
+        allowed: format!("{allowed} on the GPU backend (the rest runs on the CPU backend only)"),
+    };
+    if params.viscosity > 0.0 {
+        return Err(cpu_only(
+            "viscosity",
+            params.viscosity.to_string(),
+            "0 (no implicit viscosity solve yet)",
+        ));
+    }
+    if params.rheology != Rheology::Newtonian {
+        return Err(cpu_only(
+            "rheology",
+            params.rheology.name().to_string(),
+            "newtonian (no conformation model yet)",
+        ));
+    }
+    if !scene.emitters.is_empty() {
+        return Err(SimError::InvalidScene {
+            field: "emitters".into(),
+            reason: "none on the GPU backend (no emitters yet): use the CPU backend".into(),
+        });
+    }
+    if let Some(k) = scene.blocks.iter().position(|b| b.material.is_some()) {
+        return Err(SimError::InvalidScene {
+            field: format!("blocks[{k}].material"),
+            reason: "absent on the GPU backend (no per-block materials yet): use the CPU \
+                     backend"
+                .into(),
+        });
+    }
+    Ok(())
+}

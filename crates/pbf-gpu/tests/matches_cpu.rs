@@ -1,0 +1,232 @@
+//! The GPU step against the CPU step (the reference), on a real adapter: a GPU where there is
+//! one, Mesa's lavapipe in CI (the test command installs it). Not bitwise: the GPU sums in
+//! another order (and sorts within a cell by its atomics), and a splashing fluid amplifies
+//! round-off. The tolerance is the CPU's own: the same world given its particles in another
+//! order sums the same terms in another order too, so the GPU must stay as close to the CPU
+//! as a few times that spread, with a floor where the spread is near zero.
+
+use std::sync::Arc;
+
+use glam::Vec3A;
+use pbf_gpu::{Gpu, GpuError, GpuWorld};
+use pbf_sim::{Limits, Preset, SimParams, StepStats, World, WorldStatus};
+
+fn gpu() -> Arc<Gpu> {
+    let wanted = std::env::var("PBF_GPU_ADAPTER").ok();
+    match Gpu::open(wanted.as_deref()) {
+        Ok(gpu) => gpu,
+        Err(e) => panic!(
+            "{e}. The GPU tests need a Vulkan adapter: `bash scripts/test.sh` installs Mesa's \
+             lavapipe (Debian's mesa-vulkan-drivers)"
+        ),
+    }
+}
+
+/// Positions ordered by particle id.
+fn by_id(positions: &[Vec3A], ids: &[u32]) -> Vec<Vec3A> {
+    let mut out = vec![Vec3A::ZERO; positions.len()];
+    for (&p, &id) in positions.iter().zip(ids) {
+        out[id as usize] = p;
+    }
+    out
+}
+
+/// Root-mean-square distance between two states of the same particles, m.
+fn rms_distance(a: &[Vec3A], b: &[Vec3A]) -> f64 {
+    let sum: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| f64::from(x.distance_squared(*y)))
+        .sum();
+    (sum / a.len().max(1) as f64).sqrt()
+}
+
+struct Run {
+    /// Per step: the rms distance (in spacings) of the GPU from the CPU, and of the CPU with
+    /// its particles reversed from it.
+    gpu_distance: Vec<f64>,
+    cpu_distance: Vec<f64>,
+    /// Per step: the statistics of the CPU, the reversed CPU and the GPU.
+    stats: Vec<[StepStats; 3]>,
+}
+
+fn run(preset: Preset, particles: Option<usize>, steps: usize) -> Run {
+    let (scene, params) = preset.build(particles).unwrap();
+    let limits = Limits::default();
+    let mut reference = World::new(scene.clone(), params.clone(), &limits).unwrap();
+    // The same particles given in the reverse order: its counting sort keeps another order
+    // within each cell, so it sums the same terms in another order, as the GPU does.
+    let n = reference.particle_count();
+    let reversed = |v: &[Vec3A]| v.iter().rev().copied().collect::<Vec<_>>();
+    let mut other = World::with_particles(
+        scene.clone(),
+        params.clone(),
+        reversed(reference.positions()),
+        reversed(reference.velocities()),
+        &limits,
+    )
+    .unwrap();
+    let mut gpu_world = GpuWorld::new(gpu(), scene, params.clone(), &limits).unwrap();
+    let spacing = f64::from(params.particle_spacing);
+    let mut run = Run {
+        gpu_distance: Vec::new(),
+        cpu_distance: Vec::new(),
+        stats: Vec::new(),
+    };
+    for _ in 0..steps {
+        let stats = [
+            reference.step().clone(),
+            other.step().clone(),
+            gpu_world.step().clone(),
+        ];
+        let base = by_id(reference.positions(), reference.ids());
+        let original_ids: Vec<u32> = other.ids().iter().map(|&id| n as u32 - 1 - id).collect();
+        let cpu = by_id(other.positions(), &original_ids);
+        let gpu = by_id(gpu_world.positions(), gpu_world.ids());
+        run.gpu_distance.push(rms_distance(&base, &gpu) / spacing);
+        run.cpu_distance.push(rms_distance(&base, &cpu) / spacing);
+        run.stats.push(stats);
+    }
+    if std::env::var_os("PBF_GPU_SERIES").is_some() {
+        for (k, (g, c)) in run.gpu_distance.iter().zip(&run.cpu_distance).enumerate() {
+            eprintln!(
+                "step {:3}: GPU {g:.3e}, reordered CPU {c:.3e} spacings",
+                k + 1
+            );
+        }
+    }
+    run
+}
+
+fn check(name: &str, run: &Run) {
+    let last = run.stats.last().unwrap();
+    let [reference, _, gpu] = last;
+    assert_eq!(gpu.status, WorldStatus::Running, "{name}: {:?}", gpu.status);
+    assert_eq!(gpu.particles, reference.particles, "{name}: particles lost");
+    assert_eq!(gpu.outside, 0, "{name}");
+    for (step, (g, c)) in run.gpu_distance.iter().zip(&run.cpu_distance).enumerate() {
+        // Ten times the reordered CPU's spread (the GPU also fuses multiply-adds where the
+        // CPU does not, and its order within a cell changes from run to run: measured up to
+        // 4.1 times on lavapipe), or a thousandth of a spacing where that is less (both start
+        // at round-off, 1e-7 to 1e-6 spacings after one step, and grow alike). A wrong term
+        // shows at once: its error is not round-off.
+        let allowed = (10.0 * c).max(1e-3);
+        assert!(
+            *g <= allowed,
+            "{name}, step {}: the GPU is {g:.4} spacings (rms) from the CPU reference, the \
+             reversed CPU {c:.4}; allowed {allowed:.4}",
+            step + 1
+        );
+    }
+    for (step, [r, _, g]) in run.stats.iter().enumerate() {
+        let error = (g.mean_density_error - r.mean_density_error).abs();
+        assert!(
+            error <= 0.005,
+            "{name}, step {}: mean density error {:.5} on the GPU, {:.5} on the CPU",
+            step + 1,
+            g.mean_density_error,
+            r.mean_density_error
+        );
+        let compression = (g.mean_compression - r.mean_compression).abs();
+        assert!(
+            compression <= 0.005,
+            "{name}, step {}: mean compression {:.5} on the GPU, {:.5} on the CPU",
+            step + 1,
+            g.mean_compression,
+            r.mean_compression
+        );
+        let neighbours = (g.mean_neighbours - r.mean_neighbours).abs() / r.mean_neighbours;
+        assert!(
+            neighbours <= 0.02,
+            "{name}, step {}: {:.2} neighbours on the GPU, {:.2} on the CPU",
+            step + 1,
+            g.mean_neighbours,
+            r.mean_neighbours
+        );
+    }
+    let pairs = || run.gpu_distance.iter().zip(&run.cpu_distance);
+    let largest = pairs().fold((0.0f64, 0.0f64), |a, (g, c)| (a.0.max(*g), a.1.max(*c)));
+    let ratio = pairs()
+        .filter(|(_, c)| **c > 1e-4)
+        .map(|(g, c)| g / c)
+        .fold(0.0f64, f64::max);
+    eprintln!(
+        "{name}: largest rms distance from the CPU over {} steps: GPU {:.4} spacings, the \
+         reversed CPU {:.4}; largest ratio GPU / reversed CPU {ratio:.2}",
+        run.stats.len(),
+        largest.0,
+        largest.1
+    );
+}
+
+#[test]
+fn the_report_scene_on_the_gpu_follows_the_cpu_for_100_steps() {
+    let run = run(Preset::Report2018, None, 100);
+    check("report2018", &run);
+}
+
+#[test]
+fn a_4k_dam_break_on_the_gpu_follows_the_cpu_for_100_steps() {
+    let run = run(Preset::DamBreak, Some(4000), 100);
+    check("dam_break 4k", &run);
+}
+
+#[test]
+fn a_world_the_gpu_cannot_step_yet_is_refused_naming_the_field() {
+    let gpu = gpu();
+    let (scene, params) = Preset::HoneyDrop.build(Some(1000)).unwrap();
+    let Err(error) = GpuWorld::new(Arc::clone(&gpu), scene, params, &Limits::default()) else {
+        panic!("a viscous world was accepted");
+    };
+    let GpuError::Sim(sim) = &error else {
+        panic!("{error}");
+    };
+    assert_eq!(sim.field(), "viscosity", "{error}");
+    let (scene, _) = Preset::Report2018.build(None).unwrap();
+    let bad = SimParams {
+        iterations: 0,
+        ..SimParams::default()
+    };
+    let Err(GpuError::Sim(_)) = GpuWorld::new(gpu, scene, bad, &Limits::default()) else {
+        panic!("invalid parameters were accepted");
+    };
+}
+
+#[test]
+fn parameters_changed_between_steps_take_effect_and_a_new_radius_regrids() {
+    let gpu = gpu();
+    let timestamps = gpu.has_timestamps();
+    let (scene, params) = Preset::DamBreak.build(Some(2000)).unwrap();
+    let mut world = GpuWorld::new(gpu, scene, params.clone(), &Limits::default()).unwrap();
+    for _ in 0..5 {
+        world.step();
+    }
+    let times = world.stats().stage_ms;
+    eprintln!("stage times (timestamps: {timestamps}): {times:?}");
+    if timestamps {
+        // Each stage took some time, and all of them no more than the whole step did.
+        for (stage, ms) in times.named() {
+            assert!(stage == "viscosity" || ms > 0.0, "{stage}: {ms} ms");
+        }
+        assert!(times.total() <= world.last_step_wall_ms(), "{times:?}");
+    }
+    let before = world.stats().mean_neighbours;
+    world
+        .set_params(SimParams {
+            smoothing_radius: params.smoothing_radius * 1.5,
+            ..params.clone()
+        })
+        .unwrap();
+    world.step();
+    let after = world.stats().mean_neighbours;
+    assert!(
+        after > 2.0 * before,
+        "h x 1.5: {before:.1} neighbours before, {after:.1} after"
+    );
+    assert_eq!(world.stats().status, WorldStatus::Running);
+    let spacing = world.set_params(SimParams {
+        particle_spacing: 0.1,
+        ..params
+    });
+    assert!(spacing.is_err());
+}
