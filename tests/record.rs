@@ -896,3 +896,88 @@ async fn a_viscoelastic_recording_carries_its_tensors_and_a_replay_streams_their
     assert!(replayed > 10, "{replayed} replayed frames compared");
     server.stop_within(STOP_WITHIN).await;
 }
+
+/// A session on the GPU backend streams, records and replays as a CPU session does: the same
+/// frames on the wire, in the file (both readers) and in its replay (lavapipe in CI).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gpu_session_streams_records_and_replays_like_a_cpu_session() {
+    let dir = Scratch::new("record-gpu");
+    let server = TestServer::start(ServerConfig {
+        data_dir: dir.0.clone(),
+        gpu: true,
+        gpu_adapter: std::env::var("PBF_GPU_ADAPTER").ok(),
+        ..ServerConfig::default()
+    })
+    .await;
+    let steps = 30u64;
+    let (status, session) = server
+        .post(
+            "/sessions",
+            json!({"scene": "report2018", "pace": "max", "max_steps": steps, "backend": "gpu",
+                   "record": {"name": "g"}}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{session}");
+    assert_eq!(session["backend"], "gpu");
+    let id = session["id"].as_str().unwrap().to_string();
+    let mut socket = server.connect(&id, "").await;
+    let mut streamed = BTreeMap::new();
+    while let Some(received) = receive(&mut socket, Duration::from_secs(30)).await {
+        match received {
+            Received::Frame(f) => {
+                streamed.insert(f.header.step, f.positions);
+            }
+            Received::Text(t) if t["type"] == "state" && t["state"] == "finished" => break,
+            Received::Text(_) => {}
+        }
+    }
+    let session = server.recording_state(&id, "finished").await;
+    assert_eq!(session["recording"]["frames"], steps + 1, "{session}");
+    let path = dir.0.join("g.mcap");
+    let frames = recorded_frames(&path);
+    assert_eq!(
+        frames.keys().copied().collect::<Vec<_>>(),
+        (0..=steps).collect::<Vec<_>>()
+    );
+    for (step, (_, positions)) in &frames {
+        assert_eq!(positions.len(), 512, "step {step}");
+        assert!(
+            positions.iter().all(|p| p[1] >= 0.0),
+            "step {step}: below the floor"
+        );
+    }
+    // The block falls: the GPU moved it.
+    let lowest = |positions: &[[f32; 3]]| positions.iter().map(|p| p[1]).fold(f32::MAX, f32::min);
+    assert!(lowest(&frames[&steps].1) < lowest(&frames[&0].1));
+    let mut compared = 0;
+    for (step, positions) in &streamed {
+        if let Some((_, recorded)) = frames.get(step) {
+            assert_eq!(recorded, positions, "step {step}: recorded != streamed");
+            compared += 1;
+        }
+    }
+    assert!(compared >= 1, "no streamed frame to compare");
+    if let Some(read) = python_read(&path) {
+        assert_eq!(read["frames"].as_array().unwrap().len() as u64, steps + 1);
+    }
+
+    let (status, replay) = server
+        .post("/replays", json!({"recording": "g.mcap", "paused": true}))
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{replay}");
+    let rid = replay["id"].as_str().unwrap().to_string();
+    let mut socket = server.connect(&rid, "").await;
+    let (status, sought) = server
+        .post(&format!("/replays/{rid}/seek"), json!({"step": 20}))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{sought}");
+    let shown = loop {
+        match receive(&mut socket, Duration::from_secs(5)).await {
+            Some(Received::Frame(f)) if f.header.step == 20 => break f,
+            Some(_) => {}
+            None => panic!("no frame after the seek"),
+        }
+    };
+    assert_eq!(shown.positions, frames[&20].1);
+    server.stop_within(STOP_WITHIN).await;
+}

@@ -9,7 +9,7 @@ use indicatif::ProgressBar;
 use pbf_sim::{Limits, SimParams};
 use pbf_validate::bench;
 
-use super::{load_scene_and_params, thread_pool};
+use super::{gpu_world, load_scene_and_params, open_gpu, thread_pool};
 
 #[derive(clap::Args)]
 pub(crate) struct BenchArgs {
@@ -52,6 +52,15 @@ pub(crate) struct BenchArgs {
     /// With --mesh: timed reconstructions per size.
     #[arg(long, default_value_t = 5, requires = "mesh")]
     rounds: usize,
+    /// The solver to time: `cpu`, or `gpu` (the dam-break sizes only; the adapter's name is
+    /// printed). The GPU's stage times are its timestamps; its per-step times are wall clock
+    /// from submission to the end of the frame's readback.
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"],
+          conflicts_with_all = ["scene", "mesh", "viscosity"])]
+    backend: String,
+    /// With --backend gpu: the adapter, by a part of its name (default the best).
+    #[arg(long)]
+    gpu_adapter: Option<String>,
 }
 
 /// Runs `bench`: the dam-break sizes, or `--scene` or `--mesh`, printed or as JSON.
@@ -77,7 +86,14 @@ pub(crate) fn bench_cmd(mut args: BenchArgs) -> Result<()> {
         bail!("--steps must be at least 1");
     }
     let pool = thread_pool(args.threads)?;
+    let gpu = match args.backend.as_str() {
+        "gpu" => Some(open_gpu(args.gpu_adapter.as_deref())?),
+        _ => None,
+    };
     if !args.json {
+        if let Some(gpu) = &gpu {
+            println!("GPU: {}", gpu.describe());
+        }
         println!(
             "dam break: 1 m column, spacing 0.05 m, h 0.1 m, 4 iterations per sub-step; \
              sane = max speed <= {:.2} m/s, mean compression over {} s <= {} %, nothing lost",
@@ -99,8 +115,13 @@ pub(crate) fn bench_cmd(mut args: BenchArgs) -> Result<()> {
         .context("--viscosity")?;
     }
     for &particles in &args.particles {
-        let report = with_spinner(&pool, particles, |progress| {
-            bench::run_size(particles, steps, progress)
+        let report = with_spinner(&pool, particles, |progress| match &gpu {
+            None => bench::run_size(particles, steps, progress),
+            Some(gpu) => {
+                let build = |scene, params, limits: &Limits| gpu_world(gpu, scene, params, limits);
+                let backend = format!("gpu: {}", gpu.adapter_name());
+                bench::run_size_on(&backend, &build, particles, steps, progress)
+            }
         })?;
         if args.json {
             println!("{}", serde_json::to_string(&report)?);
@@ -108,10 +129,12 @@ pub(crate) fn bench_cmd(mut args: BenchArgs) -> Result<()> {
         }
         let stages = stage_list(&report.stages);
         println!(
-            "{:>7} particles, {} threads, {}: {:7.2} ms/sub-step (median; {}) {:.1} ns/particle/iteration, {:.0} neighbours",
+            "{:>7} particles, {}: {:7.2} ms/sub-step (median; {}) {:.1} ns/particle/iteration, {:.0} neighbours",
             report.particles,
-            report.threads,
-            report.simd,
+            match &gpu {
+                Some(_) => report.backend.clone(),
+                None => format!("{} threads, {}", report.threads, report.simd),
+            },
             report.ms_per_substep,
             stages,
             report.ns_per_particle_iteration,

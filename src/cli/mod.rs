@@ -15,7 +15,35 @@ use std::path::Path;
 use anyhow::{bail, Context as _, Result};
 
 use pbf_proto::overrides;
-use pbf_sim::{Material, Preset, Scene, SimParams};
+use std::sync::Arc;
+
+use pbf_gpu::{Gpu, GpuError, GpuWorld};
+use pbf_sim::{Material, Preset, Scene, SimParams, Simulation};
+
+/// The GPU of `--backend gpu`: the best Vulkan adapter, or the one whose name contains
+/// `adapter`; an error that says what was found when there is none.
+fn open_gpu(adapter: Option<&str>) -> Result<Arc<Gpu>> {
+    Gpu::open(adapter).context("--backend gpu")
+}
+
+/// A world on `gpu`, as the benchmarks and `run` build them; what the GPU step does not have
+/// yet is refused as a parameter out of range.
+fn gpu_world(
+    gpu: &Arc<Gpu>,
+    scene: Scene,
+    params: SimParams,
+    limits: &pbf_sim::Limits,
+) -> Result<Box<dyn Simulation>, pbf_sim::SimError> {
+    match GpuWorld::new(Arc::clone(gpu), scene, params, limits) {
+        Ok(world) => Ok(Box::new(world)),
+        Err(GpuError::Sim(e)) => Err(e),
+        Err(e) => Err(pbf_sim::SimError::InvalidParam {
+            field: "backend".into(),
+            value: "gpu".into(),
+            allowed: format!("cpu ({e})"),
+        }),
+    }
+}
 
 /// The solver's rayon pool: `threads` workers, or one per core.
 pub(crate) fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {

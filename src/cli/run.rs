@@ -7,9 +7,9 @@ use anyhow::{bail, Context as _, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use pbf_record::{FrameIn, RecordOptions, Recorder, RecorderState, RecordingStart};
-use pbf_sim::{Limits, SimError, World, WorldStatus};
+use pbf_sim::{Limits, SimError, Simulation, World, WorldStatus};
 
-use super::{load_scene_and_params, thread_pool};
+use super::{gpu_world, load_scene_and_params, open_gpu, thread_pool};
 
 #[derive(clap::Args)]
 pub(crate) struct RunArgs {
@@ -47,6 +47,13 @@ pub(crate) struct RunArgs {
     /// With --record: one frame every this many steps.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
     record_every: u32,
+    /// The solver: `cpu` (the reference), or `gpu` (wgpu compute shaders on the best Vulkan
+    /// adapter; no viscosity, conformation model, emitters or materials per block yet).
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"])]
+    backend: String,
+    /// With --backend gpu: the adapter, by a part of its name (default the best).
+    #[arg(long)]
+    gpu_adapter: Option<String>,
 }
 
 /// Runs `run`: the scene for `--steps` steps on its own pool, optionally recorded.
@@ -61,7 +68,16 @@ pub(crate) fn run(args: RunArgs) -> Result<()> {
         max_particles: args.max_particles,
     };
     let pool = thread_pool(args.threads)?;
-    let mut world = World::new(scene, params, &limits).map_err(|e| match e {
+    let built = match args.backend.as_str() {
+        "gpu" => gpu_world(
+            &open_gpu(args.gpu_adapter.as_deref())?,
+            scene,
+            params,
+            &limits,
+        ),
+        _ => World::new(scene, params, &limits).map(|w| Box::new(w) as Box<dyn Simulation>),
+    };
+    let mut world = built.map_err(|e| match e {
         SimError::TooManyParticles { .. } => {
             anyhow::anyhow!("{e}; raise it with --max-particles or PBF_MAX_PARTICLES")
         }
@@ -92,7 +108,7 @@ pub(crate) fn run(args: RunArgs) -> Result<()> {
             Some(recorder)
         }
     };
-    let record = |world: &World| -> Result<()> {
+    let record = |world: &dyn Simulation| -> Result<()> {
         if let Some(recorder) = &recorder {
             if world
                 .step_count()
@@ -103,7 +119,7 @@ pub(crate) fn run(args: RunArgs) -> Result<()> {
         }
         Ok(())
     };
-    record(&world)?;
+    record(world.as_ref())?;
     let started = Instant::now();
     let mut compression_sum = 0.0;
     pool.install(|| -> Result<()> {
@@ -111,7 +127,7 @@ pub(crate) fn run(args: RunArgs) -> Result<()> {
             let stats = world.step();
             compression_sum += stats.mean_compression;
             let diverged = matches!(stats.status, WorldStatus::Diverged { .. });
-            record(&world)?;
+            record(world.as_ref())?;
             let stats = world.stats();
             bar.set_message(format!(
                 "compression {:.2} %  {:.1} ms/step",
@@ -132,6 +148,7 @@ pub(crate) fn run(args: RunArgs) -> Result<()> {
     let steps = world.step_count();
     let summary = serde_json::json!({
         "scene": world.scene().name,
+        "backend": world.backend(),
         "particles": stats.particles,
         "steps": steps,
         "simulated_s": stats.time,

@@ -78,6 +78,14 @@ pub(crate) struct ServeArgs {
     #[arg(long, env = "PBF_HEADER_TIMEOUT", default_value_t = ServerLimits::default().header_timeout_s,
           value_parser = clap::value_parser!(u64).range(1..=3600))]
     header_timeout: u64,
+    /// Open a GPU (Vulkan) at start, so that sessions may ask for `"backend": "gpu"`. Without
+    /// an adapter the server still starts and says why; GPU sessions are then refused (422).
+    #[arg(long, env = "PBF_GPU")]
+    gpu: bool,
+    /// With --gpu: the adapter to open, by a part of its name (case-insensitive; default the
+    /// best: a discrete GPU, then an integrated one, then Mesa's lavapipe on the CPU).
+    #[arg(long, env = "PBF_GPU_ADAPTER", requires = "gpu")]
+    gpu_adapter: Option<String>,
 }
 
 /// Runs `serve` on its own tokio runtime until SIGINT or SIGTERM.
@@ -113,6 +121,8 @@ pub(crate) fn serve(args: ServeArgs) -> Result<()> {
             args.allowed_hosts.clone()
         },
         public_read: args.public_read,
+        gpu: args.gpu,
+        gpu_adapter: args.gpu_adapter.clone(),
     };
     let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
     runtime.block_on(async move {

@@ -86,6 +86,12 @@ pub struct ServerConfig {
     /// With a token: let GETs through without it (the stream, the recordings, the sessions);
     /// mutating routes still need it. Default false.
     pub public_read: bool,
+    /// Open a GPU at start, so that sessions may ask for `backend: "gpu"` (`--gpu`). Default
+    /// false: every session steps on the CPU.
+    pub gpu: bool,
+    /// With `gpu`: the adapter to open, by a part of its name, case-insensitive
+    /// (`--gpu-adapter`). Default: the best one (a discrete GPU first).
+    pub gpu_adapter: Option<String>,
 }
 
 /// The hosts a server bound to `bind` answers to when none are configured: any, when bound
@@ -115,6 +121,8 @@ impl Default for ServerConfig {
             data_dir: PathBuf::from(DEFAULT_DATA_DIR),
             allowed_hosts: ["127.0.0.1", "localhost", "::1"].map(String::from).to_vec(),
             public_read: false,
+            gpu: false,
+            gpu_adapter: None,
         }
     }
 }

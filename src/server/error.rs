@@ -210,6 +210,7 @@ impl From<SessionError> for ApiError {
             SessionError::OutOfRecording { field, .. } => {
                 ApiError::invalid_parameter(field, e.to_string())
             }
+            SessionError::Gpu(_) => ApiError::invalid_parameter("backend", e.to_string()),
             SessionError::Unavailable { .. } => ApiError::new(
                 StatusCode::SERVICE_UNAVAILABLE,
                 ErrorCode::Unavailable,

@@ -8,7 +8,7 @@ use tokio::sync::watch;
 
 use pbf_proto::{Channel, Encoding};
 use pbf_sim::conformation::stretch;
-use pbf_sim::World;
+use pbf_sim::Simulation;
 
 /// How many variants there are: 2 encodings x (no channel, speed, stretch), then the cloud.
 pub(crate) const VARIANTS: usize = 7;
@@ -140,7 +140,12 @@ impl Frames {
     /// all false for a new step), and publishes it. Speeds and stretches are computed once,
     /// and only when a variant of theirs is watched. A world without conformation tensors (a
     /// Newtonian fluid) has a stretch of 0 everywhere.
-    pub(crate) fn publish(&self, world: &World, scratch: &mut ChannelScratch, fresh: &mut Fresh) {
+    pub(crate) fn publish(
+        &self,
+        world: &dyn Simulation,
+        scratch: &mut ChannelScratch,
+        fresh: &mut Fresh,
+    ) {
         // The speed's `wanted` counts the cloud, which carries speeds.
         if !CHANNELS.into_iter().any(|c| self.wanted(c, fresh)) {
             return;

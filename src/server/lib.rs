@@ -30,6 +30,7 @@
 // it an error.
 #![warn(missing_docs)]
 
+pub mod backend;
 pub mod channel_ids;
 pub mod config;
 pub mod cors;
@@ -72,6 +73,8 @@ use axum::Router;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tracing::{info, warn};
+
+use backend::{Backend, GpuAccess};
 
 pub use config::{ServerConfig, ServerLimits};
 pub use manager::SessionManager;
@@ -140,7 +143,18 @@ pub async fn serve(
     config: ServerConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
-    let manager = Arc::new(SessionManager::new(config.limits));
+    // Opening a GPU blocks (the driver's enumeration); a failure is kept and told to whoever
+    // asks for a GPU session, the CPU sessions run regardless.
+    let (enabled, adapter) = (config.gpu, config.gpu_adapter.clone());
+    let gpu = tokio::task::spawn_blocking(move || GpuAccess::open(enabled, adapter.as_deref()))
+        .await
+        .map_err(std::io::Error::other)?;
+    match &gpu {
+        GpuAccess::Off => {}
+        GpuAccess::Ready(gpu) => info!("GPU sessions step on {}", gpu.describe()),
+        GpuAccess::Missing(why) => warn!("--gpu: {why}; sessions step on the CPU only"),
+    }
+    let manager = Arc::new(SessionManager::new(config.limits, gpu));
     let (stop_tx, stop_rx) = watch::channel(false);
     // Recordings a crash left unfinished are finished (summary, index) before anything else.
     let dir = config.data_dir.clone();
@@ -198,7 +212,7 @@ async fn start_demos(manager: &Arc<SessionManager>, demo_loop: bool) -> std::io:
         let (scene, params) = preset.build(None).expect("the demo presets are valid");
         let (manager, options) = (manager.clone(), demo);
         let session = tokio::task::spawn_blocking(move || {
-            manager.create_with(scene, params, options, paused)
+            manager.create_with(scene, params, options, Backend::Cpu, paused)
         })
         .await
         .map_err(std::io::Error::other)?

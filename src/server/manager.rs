@@ -6,6 +6,7 @@ use std::sync::{Arc, RwLock};
 
 use tokio::sync::watch;
 
+use super::backend::{Backend, GpuAccess};
 use super::config::ServerLimits;
 use super::error::ApiError;
 use super::metrics::Metrics;
@@ -28,11 +29,13 @@ pub struct SessionManager {
     /// Counts the changes of the table (a session added or removed), for whoever lists the
     /// sessions as they come and go (the Foxglove endpoint's channels).
     changes: watch::Sender<u64>,
+    /// The GPU sessions may step on (`--gpu`), or why there is none.
+    gpu: GpuAccess,
 }
 
 impl SessionManager {
-    /// An empty manager.
-    pub fn new(limits: ServerLimits) -> Self {
+    /// An empty manager; GPU sessions step on `gpu`.
+    pub fn new(limits: ServerLimits, gpu: GpuAccess) -> Self {
         Self {
             sessions: RwLock::new(BTreeMap::new()),
             next_id: AtomicU64::new(1),
@@ -40,6 +43,7 @@ impl SessionManager {
             metrics: Arc::new(Metrics::default()),
             replays_opening: AtomicUsize::new(0),
             changes: watch::channel(0).0,
+            gpu,
         }
     }
 
@@ -71,16 +75,17 @@ impl SessionManager {
         params: SimParams,
         options: RunOptions,
     ) -> Result<Arc<Session>, ApiError> {
-        self.create_with(scene, params, options, false)
+        self.create_with(scene, params, options, Backend::Cpu, false)
     }
 
-    /// As [`SessionManager::create`]; `paused` starts it paused at step 0 (a session that
-    /// records from its first step starts its recording, then resumes).
+    /// As [`SessionManager::create`], on `backend`; `paused` starts it paused at step 0 (a
+    /// session that records from its first step starts its recording, then resumes).
     pub fn create_with(
         &self,
         scene: Scene,
         params: SimParams,
         options: RunOptions,
+        backend: Backend,
         paused: bool,
     ) -> Result<Arc<Session>, ApiError> {
         let mut sessions = self.sessions.write().unwrap_or_else(|p| p.into_inner());
@@ -106,6 +111,8 @@ impl SessionManager {
             Limits { max_particles: cap },
             self.metrics.clone(),
             paused,
+            backend,
+            self.gpu.clone(),
         )?;
         sessions.insert(id, session.clone());
         drop(sessions);

@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 use glam::Vec3A;
 use tokio::sync::{broadcast, watch};
 
+use super::backend::Backend;
 use super::frames::{Frames, Fresh};
 use super::session::{
     lock, transition, Command, Event, FrameCopy, Pace, Rate, Reply, RunOptions, SeekTo, Session,
@@ -88,6 +89,7 @@ pub fn start(
         lag_s: 0.0,
         viewers: 0,
         kind: SessionKind::Replay,
+        backend: Backend::Cpu,
         recording: None,
         replay: None,
         batch: None,

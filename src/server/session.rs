@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::{broadcast, oneshot, watch};
 use utoipa::ToSchema;
 
+use super::backend::{Backend, GpuAccess};
 use super::frames::{ChannelScratch, Frames, Fresh};
 use super::interrupts::Interrupts;
 use super::metrics::Metrics;
@@ -18,7 +19,7 @@ use super::session_error::SessionError;
 use super::session_views::{RecordingView, ReplayView};
 use super::settle::SettleWatch;
 use pbf_record::{FrameIn, Recorder, RecorderStatus};
-use pbf_sim::{Interrupted, Limits, Scene, SimParams, StepStats, World, WorldStatus};
+use pbf_sim::{Interrupted, Limits, Scene, SimParams, Simulation, StepStats, WorldStatus};
 
 /// Whether a session computes or plays a recording back.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
@@ -108,6 +109,8 @@ pub struct Snapshot {
     pub viewers: usize,
     /// Live or replay.
     pub kind: SessionKind,
+    /// The solver that steps it: `cpu`, or `gpu` (asked for at creation; replays: `cpu`).
+    pub backend: Backend,
     /// The session's recording, in progress or the last one (live sessions; null when none).
     pub recording: Option<RecordingView>,
     /// Where the replay is: its recording, position, range, speed and loop (replays only).
@@ -231,7 +234,9 @@ pub struct Session {
 }
 
 impl Session {
-    /// Builds the world (validated) and starts its runner thread, running or `paused`.
+    /// Builds the world (validated) on `backend` and starts its runner thread, running or
+    /// `paused`.
+    #[allow(clippy::too_many_arguments)]
     pub fn start(
         id: String,
         scene: Scene,
@@ -240,8 +245,10 @@ impl Session {
         limits: Limits,
         metrics: Arc<Metrics>,
         paused: bool,
+        backend: Backend,
+        gpu: GpuAccess,
     ) -> Result<Arc<Session>, SessionError> {
-        let world = World::new(scene.clone(), params.clone(), &limits)?;
+        let world = gpu.build(backend, scene.clone(), params.clone(), &limits)?;
         let reserved = scene.max_particle_count(params.particle_spacing);
         let state = if paused {
             SessionState::Paused
@@ -263,6 +270,7 @@ impl Session {
             lag_s: 0.0,
             viewers: 0,
             kind: SessionKind::Live,
+            backend,
             recording: None,
             replay: None,
             batch: None,
@@ -279,6 +287,8 @@ impl Session {
             interrupts: interrupts.clone(),
             reserved: reserved.clone(),
             world,
+            backend,
+            gpu,
             limits,
             options,
             state,
@@ -401,7 +411,10 @@ pub(crate) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 }
 
 struct Runner {
-    world: World,
+    world: Box<dyn Simulation>,
+    /// The solver the world steps on, and the GPU it takes (a reset rebuilds on the same).
+    backend: Backend,
+    gpu: GpuAccess,
     /// What the session's handle raises to interrupt a step.
     interrupts: Interrupts,
     /// The session's particle reservation (`Session::reserved`).
@@ -437,7 +450,7 @@ impl Runner {
     fn publish_step(&mut self) {
         self.fresh = Fresh::default();
         self.frames
-            .publish(&self.world, &mut self.scratch, &mut self.fresh);
+            .publish(self.world.as_ref(), &mut self.scratch, &mut self.fresh);
     }
 
     fn run(mut self, inbox: mpsc::Receiver<Command>) {
@@ -472,8 +485,11 @@ impl Runner {
                 // somebody watches).
                 match inbox.recv_timeout(IDLE_PUBLISH_EVERY) {
                     Err(mpsc::RecvTimeoutError::Timeout) => {
-                        self.frames
-                            .publish(&self.world, &mut self.scratch, &mut self.fresh);
+                        self.frames.publish(
+                            self.world.as_ref(),
+                            &mut self.scratch,
+                            &mut self.fresh,
+                        );
                         continue;
                     }
                     other => other.map_err(|_| true),
@@ -562,7 +578,8 @@ impl Runner {
     /// cannot fail on the limits; a build error only leaves the world as it is.
     fn restart_settled(&mut self, clock: &mut Clock) {
         self.settle.clear();
-        match World::new(
+        match self.gpu.build(
+            self.backend,
             self.scene.clone(),
             self.world.params().clone(),
             &self.limits,
@@ -599,7 +616,7 @@ impl Runner {
         let Some(recorder) = &self.recorder else {
             return;
         };
-        let frame = FrameIn::of_world(&self.world, recorder.wants_speed());
+        let frame = FrameIn::of_world(self.world.as_ref(), recorder.wants_speed());
         if recorder.record(frame).is_err() {
             self.stop_recording();
         }
@@ -783,7 +800,8 @@ impl Runner {
                 self.end_batch();
                 let (scene, params) = replacement
                     .unwrap_or_else(|| (self.scene.clone(), self.world.params().clone()));
-                let outcome = match World::new(scene.clone(), params.clone(), &limits) {
+                let outcome = match self.gpu.build(self.backend, scene.clone(), params.clone(), &limits)
+                {
                     Ok(world) => {
                         // What the manager raised the reservation to beforehand, exactly.
                         self.reserved.store(
@@ -812,7 +830,7 @@ impl Runner {
                                 .max_particle_count(self.world.params().particle_spacing),
                             Ordering::SeqCst,
                         );
-                        Err(e.into())
+                        Err(e)
                     }
                 };
                 (reply, outcome)

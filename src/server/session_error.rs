@@ -31,6 +31,11 @@ pub enum SessionError {
         /// The recording's range, for people (`[first, last]`, in seconds for a time).
         allowed: String,
     },
+    /// The GPU backend was asked for and this server cannot give it (started without
+    /// `--gpu`, no adapter found, or the GPU failed building the world): the message says
+    /// which.
+    #[error("backend: {0}")]
+    Gpu(String),
     /// The OS would not start the runner's thread.
     #[error("cannot start a {thread} thread: {source}")]
     Unavailable {

@@ -10,6 +10,7 @@ use serde::Deserialize;
 use serde_json::Value;
 use utoipa::ToSchema;
 
+use super::backend::Backend;
 use super::error::{ApiError, ErrorBody, ErrorCode};
 use super::extract::JsonBody;
 use super::params_change::set_params;
@@ -56,6 +57,12 @@ pub struct CreateSession {
     /// Record from the first step (as `POST /sessions/{id}/recording` with this body).
     #[serde(default)]
     pub record: Option<StartRecording>,
+    /// The solver that steps it: `cpu` (the default and the reference) or `gpu`, which needs
+    /// a server started with `--gpu` that found an adapter, and a world the GPU step has
+    /// everything for (no viscosity, conformation model, emitters or per-block materials
+    /// yet); otherwise 422 naming the field.
+    #[serde(default)]
+    pub backend: Backend,
 }
 
 /// `POST /sessions/{id}/reset` body: all optional; the session's own scene and params by default.
@@ -220,13 +227,14 @@ pub async fn create(
     let paused = plan.is_some();
     // Resolving the scene and building its world fill blocks: off the async workers.
     let (scene, particles, overrides) = (body.scene, body.particles, body.params);
+    let body_backend = body.backend;
     let session = tokio::task::spawn_blocking(move || {
         let (scene, base) = resolve_scene(scene.as_ref(), particles)?;
         let params = match &overrides {
             Some(overrides) => overrides::apply(&base, overrides)?,
             None => base,
         };
-        manager.create_with(scene, params, options, paused)
+        manager.create_with(scene, params, options, body_backend, paused)
     })
     .await??;
     let snapshot = match plan {

@@ -479,20 +479,20 @@ pub fn supported(scene: &Scene, params: &SimParams) -> Result<(), SimError> {
     let cpu_only = |field: &str, value: String, allowed: &str| SimError::InvalidParam {
         field: field.to_string(),
         value,
-        allowed: format!("{allowed} on the GPU backend (the rest runs on the CPU backend only)"),
+        allowed: format!("{allowed}; the CPU backend has it"),
     };
     if params.viscosity > 0.0 {
         return Err(cpu_only(
             "viscosity",
             params.viscosity.to_string(),
-            "0 (no implicit viscosity solve yet)",
+            "0 on the GPU backend, which has no viscosity solve yet",
         ));
     }
     if params.rheology != Rheology::Newtonian {
         return Err(cpu_only(
             "rheology",
             params.rheology.name().to_string(),
-            "newtonian (no conformation model yet)",
+            "newtonian on the GPU backend, which has no conformation model yet",
         ));
     }
     if !scene.emitters.is_empty() {

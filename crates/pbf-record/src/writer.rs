@@ -33,7 +33,7 @@ use super::{
     STATS_TOPIC,
 };
 use pbf_sim::conformation::Conformation;
-use pbf_sim::{Scene, SimParams, StepStats, World};
+use pbf_sim::{Scene, SimParams, Simulation, StepStats};
 
 /// How a recording is written.
 #[derive(Clone, Debug, PartialEq)]
@@ -101,7 +101,7 @@ pub struct FrameIn {
 impl FrameIn {
     /// The world's state now: its step, time, positions, statistics, velocities when `speeds`,
     /// and its conformation tensors when it carries them.
-    pub fn of_world(world: &World, speeds: bool) -> FrameIn {
+    pub fn of_world(world: &dyn Simulation, speeds: bool) -> FrameIn {
         let tensors = world.conformations();
         FrameIn {
             step: world.step_count(),

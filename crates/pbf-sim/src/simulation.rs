@@ -26,6 +26,13 @@ pub trait Simulation: Send {
         interrupted: &(dyn Fn() -> bool + Sync),
     ) -> Result<&StepStats, Interrupted>;
 
+    /// Advances by one step, uninterrupted, and returns its statistics.
+    fn step(&mut self) -> &StepStats {
+        // Nothing interrupts it, so it cannot fail.
+        let _ = self.step_unless(&|| false);
+        self.stats()
+    }
+
     /// Replaces the parameters from the next step on, validated; the spacing cannot change.
     fn set_params(&mut self, params: SimParams) -> Result<(), SimError>;
 

@@ -2,7 +2,8 @@
 //! (a) equal work per sub-step and (b) the cost of a physically sane 1/60 s frame: the
 //! cheapest setting of sub-steps per frame and iterations per sub-step that stays sane.
 //!
-//! Timing is wall clock around [`World::step`]; the figures are medians. This module only
+//! Timing is wall clock around each step of a [`Simulation`] (the CPU's [`World`], or
+//! another backend's through [`run_size_on`]); the figures are medians. This module only
 //! computes; the CLI prints.
 
 use serde::Serialize;
@@ -11,9 +12,32 @@ mod scene;
 
 pub use scene::{scene_cost, SceneReport};
 
+use std::time::Instant;
+
 use pbf_sim::{
-    Limits, Material, Preset, SimError, SimParams, Simd, StageTimes, World, WorldStatus,
+    Limits, Material, Preset, Scene, SimError, SimParams, Simd, Simulation, StageTimes, World,
+    WorldStatus,
 };
+
+/// Builds the worlds a benchmark steps, on one backend.
+pub type Builder<'a> =
+    &'a dyn Fn(Scene, SimParams, &Limits) -> Result<Box<dyn Simulation>, SimError>;
+
+/// The CPU's [`World`], as a [`Builder`].
+pub fn cpu_world(
+    scene: Scene,
+    params: SimParams,
+    limits: &Limits,
+) -> Result<Box<dyn Simulation>, SimError> {
+    Ok(Box::new(World::new(scene, params, limits)?))
+}
+
+/// Steps `world` once and returns the step's wall time, ms.
+fn timed_step(world: &mut dyn Simulation) -> f64 {
+    let started = Instant::now();
+    world.step();
+    started.elapsed().as_secs_f64() * 1e3
+}
 
 /// Height of the dam-break column, m (the preset's).
 pub const COLUMN_HEIGHT: f64 = 1.0;
@@ -93,6 +117,8 @@ pub struct SizeReport {
     pub particles: usize,
     /// Threads of the rayon pool.
     pub threads: usize,
+    /// The backend that stepped it: `cpu`, or `gpu: ` and the adapter's name.
+    pub backend: String,
     /// The SIMD path of the pair loops (`scalar`, `sse2`, `avx2`, `avx512`; `PBF_SIMD`).
     pub simd: &'static str,
     /// Density iterations per sub-step.
@@ -174,6 +200,7 @@ type SearchResult = (Option<(FrameSetting, FrameOutcome)>, Vec<String>);
 
 /// Tries `settings` in order until one is sane (see [`SearchResult`]).
 fn frame_search(
+    build: Builder,
     scene: &pbf_sim::Scene,
     params: &SimParams,
     limits: &Limits,
@@ -202,7 +229,7 @@ fn frame_search(
             over_relaxation: setting.over_relaxation,
             ..params.clone()
         };
-        let outcome = frame_run(World::new(scene.clone(), frame_params, limits)?, limit);
+        let outcome = frame_run(build(scene.clone(), frame_params, limits)?, limit);
         if outcome.sane {
             return Ok((Some((setting, outcome)), rejected));
         }
@@ -214,6 +241,17 @@ fn frame_search(
 /// One size's benchmark: `substeps` timed sub-steps for (a), then the frame search for (b).
 /// `progress` is told what runs, for people watching.
 pub fn run_size(
+    particles: usize,
+    substeps: usize,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SizeReport, SimError> {
+    run_size_on("cpu", &cpu_world, particles, substeps, progress)
+}
+
+/// [`run_size`] on the worlds `build` makes, reported as stepped by `backend`.
+pub fn run_size_on(
+    backend: &str,
+    build: Builder,
     particles: usize,
     substeps: usize,
     progress: &mut dyn FnMut(&str),
@@ -231,7 +269,7 @@ pub fn run_size(
         substeps: 1,
         ..params.clone()
     };
-    let mut world = World::new(scene.clone(), substep_params.clone(), &limits)?;
+    let mut world = build(scene.clone(), substep_params.clone(), &limits)?;
     for _ in 0..3 {
         world.step();
     }
@@ -239,8 +277,8 @@ pub fn run_size(
     let mut per_stage = StageSeries::with_capacity(substeps);
     let mut neighbours = 0.0;
     for _ in 0..substeps.max(1) {
-        let stats = world.step();
-        totals.push(stats.stage_ms.total());
+        totals.push(timed_step(world.as_mut()));
+        let stats = world.stats();
         per_stage.push(&stats.stage_ms);
         neighbours += stats.mean_neighbours;
     }
@@ -254,13 +292,17 @@ pub fn run_size(
     let fixed_ms = (ms_per_substep - constraint_ms).max(0.0);
     let iteration_ms = constraint_ms / f64::from(iterations.max(1));
     let plain = frame_settings(fixed_ms, iteration_ms, &[1.0]);
-    let frame = SaneFrame::from_search(frame_search(&scene, &params, &limits, plain, progress)?);
+    let frame = SaneFrame::from_search(frame_search(
+        build, &scene, &params, &limits, plain, progress,
+    )?);
     let over = frame_settings(fixed_ms, iteration_ms, &OVER_RELAXATION_CANDIDATES);
-    let over_relaxed =
-        SaneFrame::from_search(frame_search(&scene, &params, &limits, over, progress)?);
+    let over_relaxed = SaneFrame::from_search(frame_search(
+        build, &scene, &params, &limits, over, progress,
+    )?);
     Ok(SizeReport {
         particles,
         threads,
+        backend: backend.to_string(),
         simd: Simd::default_path().name(),
         iterations,
         ms_per_substep,
@@ -286,14 +328,14 @@ struct FrameOutcome {
 }
 
 /// Runs frames over the sanity window, stopping early once a criterion is broken for good.
-fn frame_run(mut world: World, speed_limit: f64) -> FrameOutcome {
+fn frame_run(mut world: Box<dyn Simulation>, speed_limit: f64) -> FrameOutcome {
     let frames = (SANE_WINDOW / f64::from(FRAME)).round() as usize;
     let mut times = Vec::with_capacity(frames);
     let mut compression_sum = 0.0;
     let mut outcome = FrameOutcome::default();
     for frame in 0..frames {
-        let stats = world.step();
-        times.push(stats.stage_ms.total());
+        times.push(timed_step(world.as_mut()));
+        let stats = world.stats();
         outcome.max_speed = outcome.max_speed.max(stats.max_speed);
         outcome.lost = outcome.lost.max(stats.outside);
         compression_sum += stats.mean_compression;
