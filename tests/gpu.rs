@@ -80,15 +80,15 @@ async fn a_gpu_session_takes_parameters_live_and_refuses_what_it_cannot_step() {
         ..ServerConfig::default()
     })
     .await;
-    // A world the GPU step has no solve for is refused, naming the field.
+    // A world the GPU step has no model for is refused, naming the field.
     let (status, body) = server
         .post(
             "/sessions",
-            json!({"scene": "honey_drop", "particles": 1000, "backend": "gpu"}),
+            json!({"scene": "viscoelastic_drop", "particles": 1000, "backend": "gpu"}),
         )
         .await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
-    assert_eq!(error_of(&body).1, "viscosity", "{body}");
+    assert_eq!(error_of(&body).1, "rheology", "{body}");
 
     let (status, body) = server
         .post(
@@ -111,11 +111,19 @@ async fn a_gpu_session_takes_parameters_live_and_refuses_what_it_cannot_step() {
     let (status, body) = server
         .patch(
             &format!("/sessions/{id}/params"),
-            json!({"viscosity": 19.0}),
+            json!({"rheology": "conformation"}),
         )
         .await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
-    assert_eq!(error_of(&body).1, "viscosity", "{body}");
+    assert_eq!(error_of(&body).1, "rheology", "{body}");
+    // Honey's viscosity is solved on the GPU too.
+    let (status, body) = server
+        .patch(
+            &format!("/sessions/{id}/params"),
+            json!({"viscosity": 19.0}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::OK, "{body}");
     // It steps to its limit with the new parameters, nothing lost.
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     let finished = loop {
@@ -130,5 +138,9 @@ async fn a_gpu_session_takes_parameters_live_and_refuses_what_it_cannot_step() {
     assert_eq!(finished["params"]["iterations"], 2);
     assert_eq!(finished["stats"]["outside"], 0);
     assert_eq!(finished["stats"]["particles"], 1000);
+    assert!(
+        finished["stats"]["viscosity_iterations"].as_u64().unwrap() > 0,
+        "{finished}"
+    );
     server.stop().await;
 }

@@ -8,6 +8,12 @@ use super::uniforms::{GridShape, Uniforms};
 pub(crate) const VEC4: u64 = 16;
 /// Bytes of one u32 or f32.
 pub(crate) const WORD: u64 = 4;
+/// Entries of the viscosity solve's scalars (`SCALAR_*` in the shader).
+const SCALARS: u64 = 16;
+/// Where the step's viscosity statistics sit among them (`SCALAR_STEP_ITERATIONS`, then
+/// `SCALAR_STEP_RESIDUAL`), and their bytes.
+pub(crate) const STEP_SCALARS_OFFSET: u64 = 8 * WORD;
+pub(crate) const STEP_SCALARS_BYTES: u64 = 2 * WORD;
 
 /// The storage of one world: the particle arrays, the grid's, and a staging buffer for the
 /// once-per-step readback.
@@ -25,8 +31,11 @@ pub(crate) struct Buffers {
     pub density: wgpu::Buffer,
     pub new_velocity: wgpu::Buffer,
     pub neighbour_count: wgpu::Buffer,
+    pub viscous_change: wgpu::Buffer,
+    pub scalars: wgpu::Buffer,
     /// Positions, velocities, densities (vec4 each), ids and neighbour counts (u32 each),
-    /// one after the other, for the readback.
+    /// then the viscosity solve's step statistics (2 f32), one after the other, for the
+    /// readback.
     pub staging: wgpu::Buffer,
     pub bind_group: wgpu::BindGroup,
     /// Particles the buffers hold.
@@ -34,8 +43,15 @@ pub(crate) struct Buffers {
 }
 
 impl Buffers {
-    /// Buffers for `n` particles on `grid`, the uniforms `uniforms`.
-    pub fn new(gpu: &Gpu, n: usize, grid: &GridShape, uniforms: &Uniforms) -> Self {
+    /// Buffers for `n` particles on `grid`, the uniforms `uniforms`, the walls' drag table
+    /// `shear` (`WallGeometry::shear_table`).
+    pub fn new(
+        gpu: &Gpu,
+        n: usize,
+        grid: &GridShape,
+        uniforms: &Uniforms,
+        shear: &[[f32; 2]],
+    ) -> Self {
         let device = &gpu.device;
         let n = n as u64;
         let storage = |label: &str, bytes: u64| {
@@ -69,14 +85,28 @@ impl Buffers {
         let cell_count = storage("cell_count", cells * WORD);
         let block_sums = storage("block_sums", u64::from(grid.scan_blocks()) * WORD);
         let cell_first = storage("cell_first", cells * WORD);
-        let sorted4 = storage("sorted4", 3 * n * VEC4);
+        let sorted4 = storage("sorted4", 4 * n * VEC4);
         let sorted1 = storage("sorted1", 2 * n * WORD);
         let density = storage("density", n * VEC4);
         let new_velocity = storage("new_velocity", n * VEC4);
         let neighbour_count = storage("neighbour_count", n * WORD);
+        let groups = u64::from((n as u32).div_ceil(super::pipelines::WORKGROUP));
+        let cg_rhs = storage("cg_rhs", n * VEC4);
+        let cg_residual = storage("cg_residual", n * VEC4);
+        let cg_preconditioned = storage("cg_preconditioned", n * VEC4);
+        let cg_direction = storage("cg_direction", n * VEC4);
+        let cg_product = storage("cg_product", n * VEC4);
+        let viscous_change = storage("viscous_change", n * VEC4);
+        let preconditioner = storage("preconditioner", 3 * n * VEC4);
+        let wall_drag = storage("wall_drag", n * VEC4);
+        let partials = storage("partials", 3 * groups * WORD);
+        let scalars = storage("scalars", SCALARS * WORD);
+        let shear_table = storage("shear_table", shear.len() as u64 * 8);
+        gpu.queue
+            .write_buffer(&shear_table, 0, bytemuck::cast_slice(shear));
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("staging"),
-            size: (n * (3 * VEC4 + 2 * WORD)).max(VEC4),
+            size: n * (3 * VEC4 + 2 * WORD) + STEP_SCALARS_BYTES,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -98,6 +128,17 @@ impl Buffers {
             &density,
             &new_velocity,
             &neighbour_count,
+            &cg_rhs,
+            &cg_residual,
+            &cg_preconditioned,
+            &cg_direction,
+            &cg_product,
+            &viscous_change,
+            &preconditioner,
+            &wall_drag,
+            &partials,
+            &scalars,
+            &shear_table,
         ];
         let entries: Vec<wgpu::BindGroupEntry> = bound
             .iter()
@@ -126,6 +167,8 @@ impl Buffers {
             density,
             new_velocity,
             neighbour_count,
+            viscous_change,
+            scalars,
             staging,
             bind_group,
             n,

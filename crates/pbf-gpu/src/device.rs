@@ -7,9 +7,8 @@ use super::error::GpuError;
 use super::pipelines::Pipelines;
 
 /// Storage buffers one pass binds (`shaders/step.wgsl`, group 0): more than the 8 WebGPU
-/// guarantees, so the device is asked for the adapter's own limit, which Vulkan drivers put far
-/// higher (lavapipe and NVIDIA's at least 1M).
-pub(crate) const STORAGE_BUFFERS: u32 = 16;
+/// guarantees, so the device is asked for the adapter's own limit (lavapipe's is 32).
+pub(crate) const STORAGE_BUFFERS: u32 = 27;
 
 /// An adapter ready to step worlds: device, queue and pipelines. Cheap to share
 /// (`Arc<Gpu>`); the queue serialises the worlds' submissions.

@@ -14,7 +14,7 @@
 //! - `measure`: the statistics of what was read back; `timing`: stage times from timestamps.
 //!
 //! # What the GPU step does not have yet
-//! The viscosity solve, the conformation model, emitters and per-block materials: a world
+//! The conformation model, emitters and per-block materials: a world
 //! that needs them is refused by [`supported`], naming the field.
 
 #![warn(missing_docs)]

@@ -1,5 +1,5 @@
 //! The step's compute pipelines: one per entry point of `shaders/step.wgsl`, all on one bind
-//! group layout (the uniforms and the 16 storage buffers), compiled once per device.
+//! group layout (the uniforms and the storage buffers), compiled once per device.
 
 use super::device::STORAGE_BUFFERS;
 
@@ -25,6 +25,16 @@ pub(crate) struct Pipelines {
     pub update_velocities: wgpu::ComputePipeline,
     pub density_vorticity: wgpu::ComputePipeline,
     pub confine_and_smooth: wgpu::ComputePipeline,
+    pub viscosity_assemble: wgpu::ComputePipeline,
+    pub viscosity_residual: wgpu::ComputePipeline,
+    pub reduce_start: wgpu::ComputePipeline,
+    pub viscosity_product: wgpu::ComputePipeline,
+    pub reduce_alpha: wgpu::ComputePipeline,
+    pub viscosity_update: wgpu::ComputePipeline,
+    pub reduce_beta: wgpu::ComputePipeline,
+    pub viscosity_direction: wgpu::ComputePipeline,
+    pub viscosity_finish: wgpu::ComputePipeline,
+    pub reduce_finish: wgpu::ComputePipeline,
 }
 
 impl Pipelines {
@@ -86,6 +96,16 @@ impl Pipelines {
             update_velocities: pipeline("update_velocities"),
             density_vorticity: pipeline("density_vorticity"),
             confine_and_smooth: pipeline("confine_and_smooth"),
+            viscosity_assemble: pipeline("viscosity_assemble"),
+            viscosity_residual: pipeline("viscosity_residual"),
+            reduce_start: pipeline("reduce_start"),
+            viscosity_product: pipeline("viscosity_product"),
+            reduce_alpha: pipeline("reduce_alpha"),
+            viscosity_update: pipeline("viscosity_update"),
+            reduce_beta: pipeline("reduce_beta"),
+            viscosity_direction: pipeline("viscosity_direction"),
+            viscosity_finish: pipeline("viscosity_finish"),
+            reduce_finish: pipeline("reduce_finish"),
             layout,
         }
     }

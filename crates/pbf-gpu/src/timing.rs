@@ -4,16 +4,20 @@
 
 use pbf_sim::StageTimes;
 
-/// The stages timed, in [`StageTimes`]' order (the viscosity solve has no GPU passes yet).
+/// The stages timed, in [`StageTimes`]' order. The velocity update and the post passes are
+/// one stage with two timed spans (before and after the viscosity solve).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Stage {
     Prediction = 0,
     NeighbourSearch = 1,
     ConstraintSolve = 2,
-    VelocityAndPost = 3,
+    Viscosity = 3,
+    VelocityAndPost = 4,
+    /// The post passes after the solve, counted as [`Stage::VelocityAndPost`].
+    Post = 5,
 }
 
-const STAGES: u32 = 4;
+const STAGES: u32 = 6;
 /// Sub-steps a step may have (`SimParams::substeps` is at most 64).
 const MAX_SUBSTEPS: u32 = 64;
 const QUERIES: u32 = 2 * STAGES * MAX_SUBSTEPS;
@@ -94,13 +98,17 @@ impl Timing {
             .map_async(wgpu::MapMode::Read, |_| {});
     }
 
-    /// The stage times of the step just read back, ms, summed over its sub-steps.
-    pub fn read(&self, substeps: u32) -> StageTimes {
+    /// The stage times of the step just read back, ms, summed over its sub-steps; the
+    /// viscosity's only where the step solved it (its queries are not written otherwise).
+    pub fn read(&self, substeps: u32, viscous: bool) -> StageTimes {
         let mut times = [0.0f64; STAGES as usize];
         if let Ok(view) = self.readback.slice(..).get_mapped_range() {
             let ticks: &[u64] = bytemuck::cast_slice(&view);
             for substep in 0..substeps.min(MAX_SUBSTEPS) {
                 for (stage, time) in times.iter_mut().enumerate() {
+                    if stage == Stage::Viscosity as usize && !viscous {
+                        continue;
+                    }
                     let base = 2 * (substep * STAGES + stage as u32) as usize;
                     let elapsed = ticks[base + 1].saturating_sub(ticks[base]);
                     *time += elapsed as f64 * self.period_ns * 1e-6;
@@ -112,8 +120,8 @@ impl Timing {
             prediction: times[Stage::Prediction as usize],
             neighbour_search: times[Stage::NeighbourSearch as usize],
             constraint_solve: times[Stage::ConstraintSolve as usize],
-            viscosity: 0.0,
-            velocity_and_post: times[Stage::VelocityAndPost as usize],
+            viscosity: times[Stage::Viscosity as usize],
+            velocity_and_post: times[Stage::VelocityAndPost as usize] + times[Stage::Post as usize],
         }
     }
 }

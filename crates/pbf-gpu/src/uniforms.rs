@@ -4,9 +4,9 @@
 use pbf_sim::kernels::Kernels;
 use pbf_sim::scene::Container;
 use pbf_sim::walls::WallGeometry;
-use pbf_sim::{SimParams, MAX_CORRECTION_PER_SPACING};
+use pbf_sim::{SimParams, LAPLACIAN_EPSILON, LAPLACIAN_FACTOR, MAX_CORRECTION_PER_SPACING};
 
-use super::pipelines::SCAN;
+use super::pipelines::{SCAN, WORKGROUP};
 
 /// The most grid cells a world's grid may have: the prefix sum dispatches one workgroup per
 /// 256 cells, and a dispatch has at most 65,535 workgroups per dimension.
@@ -63,7 +63,7 @@ impl GridShape {
     }
 }
 
-/// `Params` of the shader, 320 bytes.
+/// `Params` of the shader, 352 bytes.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct Uniforms {
@@ -101,6 +101,14 @@ pub(crate) struct Uniforms {
     restitution: f32,
     volume: f32,
     pad: [f32; 2],
+    groups: u32,
+    pair_scale: f32,
+    wall_scale: f32,
+    laplacian_epsilon: f32,
+    shear_offset: f32,
+    tolerance2: f32,
+    speed_floor2: f32,
+    max_iterations: u32,
     planes: [[f32; 4]; 6],
 }
 
@@ -117,6 +125,14 @@ impl Uniforms {
             *slot = [plane.axis as f32, plane.position, plane.inward, 0.0];
         }
         let [gx, gy, gz] = params.gravity;
+        // The viscosity solve's constants, as `ViscositySolver::assemble` has them for one
+        // rheology (the GPU world has no per-block materials).
+        let dt = params.substep_length();
+        let h = params.smoothing_radius;
+        // Newtonian only (`supported`): the solve's viscosity and the walls' are `viscosity`.
+        let nu = params.viscosity / params.rest_density;
+        let wall_nu = nu;
+        let volume = mass / params.rest_density;
         Self {
             n: n as u32,
             cells: grid.cells(),
@@ -159,8 +175,18 @@ impl Uniforms {
             contact_distance: walls.contact_distance,
             friction: walls.friction,
             restitution: walls.restitution,
-            volume: mass / params.rest_density,
+            volume,
             pad: [0.0; 2],
+            groups: (n as u32).div_ceil(WORKGROUP),
+            pair_scale: -LAPLACIAN_FACTOR * nu * dt * volume * walls.laplacian_correction,
+            wall_scale: LAPLACIAN_FACTOR * wall_nu * dt / (h * h),
+            laplacian_epsilon: LAPLACIAN_EPSILON * h * h,
+            shear_offset: walls.shear_offset,
+            tolerance2: params.viscosity_tolerance * params.viscosity_tolerance,
+            // The CPU's floor: 1e-4 m/s per particle, so a fluid at rest does not chase
+            // round-off.
+            speed_floor2: n as f32 * 1e-8,
+            max_iterations: params.viscosity_max_iterations,
             planes,
         }
     }
@@ -179,8 +205,8 @@ mod tests {
 
     #[test]
     fn the_uniform_block_is_the_shaders_size() {
-        // Params in step.wgsl: 14 rows of 16 bytes, then 6 planes of 16.
-        assert_eq!(std::mem::size_of::<Uniforms>(), 320);
+        // Params in step.wgsl: 16 rows of 16 bytes, then 6 planes of 16.
+        assert_eq!(std::mem::size_of::<Uniforms>(), 352);
     }
 
     #[test]

@@ -5,13 +5,13 @@ use std::time::Instant;
 
 use glam::Vec3A;
 use pbf_sim::conformation::Conformation;
-use pbf_sim::walls::Walls;
+use pbf_sim::walls::{WallGeometry, Walls};
 use pbf_sim::{
     Interrupted, Limits, Rheology, Scene, SimError, SimParams, Simulation, StageTimes, StepStats,
     World,
 };
 
-use super::buffers::{Buffers, VEC4, WORD};
+use super::buffers::{Buffers, STEP_SCALARS_BYTES, STEP_SCALARS_OFFSET, VEC4, WORD};
 use super::device::Gpu;
 use super::error::GpuError;
 use super::measure::{measure, State};
@@ -50,6 +50,8 @@ pub struct GpuWorld {
     timing: Option<Timing>,
     /// Wall time of the last step, submission to readback, ms.
     wall_ms: f64,
+    /// The last step's viscosity solves: iterations summed, largest final residual.
+    viscosity: (u32, f64),
 }
 
 impl GpuWorld {
@@ -79,8 +81,8 @@ impl GpuWorld {
             return Err(SimError::TooManyParticles { count: n, cap }.into());
         }
         let grid = GridShape::new(&scene.container, params.smoothing_radius, n);
-        let uniforms = uniforms_of(&scene, &params, &grid, n);
-        let buffers = Buffers::new(&gpu, n, &grid, &uniforms);
+        let (uniforms, walls) = uniforms_of(&scene, &params, &grid, n);
+        let buffers = Buffers::new(&gpu, n, &grid, &uniforms, &walls.shear_table);
         let mut gpu_world = Self {
             params,
             scene,
@@ -96,6 +98,7 @@ impl GpuWorld {
             stats: world.stats().clone(),
             timing: Timing::new(&gpu.device, &gpu.queue),
             wall_ms: 0.0,
+            viscosity: (0, 0.0),
             gpu,
         };
         gpu_world.upload();
@@ -129,12 +132,22 @@ impl GpuWorld {
         let started = Instant::now();
         let n = self.position.len();
         if n > 0 {
+            // The viscosity statistics count from 0 each step.
+            self.gpu.queue.write_buffer(
+                &self.buffers.scalars,
+                STEP_SCALARS_OFFSET,
+                &[0u8; STEP_SCALARS_BYTES as usize],
+            );
             let mut encoder =
                 self.gpu
                     .device
                     .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                         label: Some("pbf step"),
                     });
+            if self.params.viscosity == 0.0 {
+                // Switching the viscosity off forgets the warm start, as on the CPU.
+                encoder.clear_buffer(&self.buffers.viscous_change, 0, None);
+            }
             for substep in 0..self.params.substeps {
                 self.record_substep(&mut encoder, substep);
             }
@@ -158,7 +171,7 @@ impl GpuWorld {
         }
         self.step += 1;
         let times = match &self.timing {
-            Some(timing) if n > 0 => timing.read(self.params.substeps),
+            Some(timing) if n > 0 => timing.read(self.params.substeps, self.params.viscosity > 0.0),
             _ => StageTimes::default(),
         };
         self.wall_ms = started.elapsed().as_secs_f64() * 1e3;
@@ -175,6 +188,12 @@ impl GpuWorld {
             },
             times,
         );
+        if self.params.viscosity > 0.0 {
+            (
+                self.stats.viscosity_iterations,
+                self.stats.viscosity_residual,
+            ) = self.viscosity;
+        }
         if let Some(failure) = self.gpu.failure() {
             self.stats.status = pbf_sim::WorldStatus::Diverged {
                 reason: format!("the GPU failed: {failure}"),
@@ -224,6 +243,7 @@ impl GpuWorld {
         encoder.copy_buffer_to_buffer(&b.sorted4, 0, &b.position, 0, vec4s);
         encoder.copy_buffer_to_buffer(&b.sorted4, vec4s, &b.velocity, 0, vec4s);
         encoder.copy_buffer_to_buffer(&b.sorted4, 2 * vec4s, &b.predicted, 0, vec4s);
+        encoder.copy_buffer_to_buffer(&b.sorted4, 3 * vec4s, &b.viscous_change, 0, vec4s);
         encoder.copy_buffer_to_buffer(&b.sorted1, 0, &b.ids, 0, words);
         encoder.copy_buffer_to_buffer(&b.sorted1, words, &b.cell_of, 0, words);
         // The density constraint's Jacobi iterations.
@@ -240,9 +260,36 @@ impl GpuWorld {
             );
             encoder.copy_buffer_to_buffer(&b.corrected, 0, &b.predicted, 0, vec4s);
         }
-        let post = Stage::VelocityAndPost;
-        pass(encoder, &p.update_velocities, particles, post, FIRST);
-        pass(encoder, &p.density_vorticity, particles, post, MIDDLE);
+        pass(
+            encoder,
+            &p.update_velocities,
+            particles,
+            Stage::VelocityAndPost,
+            ONLY,
+        );
+        if self.params.viscosity > 0.0 {
+            // The implicit solve on the constraint's velocities, every iteration recorded
+            // (each returns at once after convergence), then the motion with the solved
+            // velocity and one more constraint pass (world.rs).
+            let solve = Stage::Viscosity;
+            pass(encoder, &p.viscosity_assemble, particles, solve, FIRST);
+            pass(encoder, &p.viscosity_residual, particles, solve, MIDDLE);
+            pass(encoder, &p.reduce_start, 1, solve, MIDDLE);
+            for _ in 0..self.params.viscosity_max_iterations {
+                pass(encoder, &p.viscosity_product, particles, solve, MIDDLE);
+                pass(encoder, &p.reduce_alpha, 1, solve, MIDDLE);
+                pass(encoder, &p.viscosity_update, particles, solve, MIDDLE);
+                pass(encoder, &p.reduce_beta, 1, solve, MIDDLE);
+                pass(encoder, &p.viscosity_direction, particles, solve, MIDDLE);
+            }
+            pass(encoder, &p.viscosity_finish, particles, solve, MIDDLE);
+            pass(encoder, &p.reduce_finish, 1, solve, MIDDLE);
+            pass(encoder, &p.lambdas, particles, solve, MIDDLE);
+            pass(encoder, &p.corrections, particles, solve, LAST);
+            encoder.copy_buffer_to_buffer(&b.corrected, 0, &b.predicted, 0, vec4s);
+        }
+        let post = Stage::Post;
+        pass(encoder, &p.density_vorticity, particles, post, FIRST);
         pass(encoder, &p.confine_and_smooth, particles, post, LAST);
         encoder.copy_buffer_to_buffer(&b.new_velocity, 0, &b.velocity, 0, vec4s);
         encoder.copy_buffer_to_buffer(&b.predicted, 0, &b.position, 0, vec4s);
@@ -256,6 +303,13 @@ impl GpuWorld {
         encoder.copy_buffer_to_buffer(&b.density, 0, &b.staging, 2 * vec4s, vec4s);
         encoder.copy_buffer_to_buffer(&b.ids, 0, &b.staging, 3 * vec4s, words);
         encoder.copy_buffer_to_buffer(&b.neighbour_count, 0, &b.staging, 3 * vec4s + words, words);
+        encoder.copy_buffer_to_buffer(
+            &b.scalars,
+            STEP_SCALARS_OFFSET,
+            &b.staging,
+            3 * vec4s + 2 * words,
+            STEP_SCALARS_BYTES,
+        );
     }
 
     /// Maps the staging buffer and fills the mirrors from it.
@@ -294,8 +348,11 @@ impl GpuWorld {
             let ids: &[u32] = bytemuck::cast_slice(&bytes[3 * vec4s..3 * vec4s + words]);
             self.id.clear();
             self.id.extend_from_slice(ids);
-            let counts: &[u32] = bytemuck::cast_slice(&bytes[3 * vec4s + words..]);
+            let counts: &[u32] =
+                bytemuck::cast_slice(&bytes[3 * vec4s + words..3 * vec4s + 2 * words]);
             self.neighbours = counts.iter().map(|&c| u64::from(c)).sum();
+            let solve: &[f32] = bytemuck::cast_slice(&bytes[3 * vec4s + 2 * words..]);
+            self.viscosity = (solve[0] as u32, f64::from(solve[1]));
         }
         b.staging.unmap();
         Ok(())
@@ -318,7 +375,7 @@ impl GpuWorld {
         supported(&self.scene, &params)?;
         let n = self.position.len();
         let grid = GridShape::new(&self.scene.container, params.smoothing_radius, n);
-        let uniforms = uniforms_of(&self.scene, &params, &grid, n);
+        let (uniforms, walls) = uniforms_of(&self.scene, &params, &grid, n);
         if grid == self.grid {
             self.gpu
                 .queue
@@ -326,7 +383,7 @@ impl GpuWorld {
         } else {
             // The grid's buffers change size: new buffers, the particles from the mirrors
             // (which hold the state after the last step).
-            self.buffers = Buffers::new(&self.gpu, n, &grid, &uniforms);
+            self.buffers = Buffers::new(&self.gpu, n, &grid, &uniforms, &walls.shear_table);
             self.grid = grid;
             self.upload();
         }
@@ -460,13 +517,19 @@ impl Simulation for GpuWorld {
     }
 }
 
-fn uniforms_of(scene: &Scene, params: &SimParams, grid: &GridShape, n: usize) -> Uniforms {
+fn uniforms_of(
+    scene: &Scene,
+    params: &SimParams,
+    grid: &GridShape,
+    n: usize,
+) -> (Uniforms, WallGeometry) {
     let walls = Walls::new(
         &scene.container,
         params.particle_spacing,
         params.smoothing_radius,
-    );
-    Uniforms::new(params, &walls.geometry(), grid, n)
+    )
+    .geometry();
+    (Uniforms::new(params, &walls, grid, n), walls)
 }
 
 fn to_vec4(values: &[Vec3A]) -> Vec<[f32; 4]> {
@@ -481,13 +544,6 @@ pub fn supported(scene: &Scene, params: &SimParams) -> Result<(), SimError> {
         value,
         allowed: format!("{allowed}; the CPU backend has it"),
     };
-    if params.viscosity > 0.0 {
-        return Err(cpu_only(
-            "viscosity",
-            params.viscosity.to_string(),
-            "0 on the GPU backend, which has no viscosity solve yet",
-        ));
-    }
     if params.rheology != Rheology::Newtonian {
         return Err(cpu_only(
             "rheology",

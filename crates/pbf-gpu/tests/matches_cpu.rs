@@ -172,16 +172,49 @@ fn a_4k_dam_break_on_the_gpu_follows_the_cpu_for_100_steps() {
 }
 
 #[test]
+fn honey_on_the_gpu_follows_the_cpu_viscosity_solve_and_all_for_60_steps() {
+    let run = run(Preset::HoneyDrop, Some(2000), 60);
+    check("honey_drop 2k", &run);
+    // The solve converges as on the CPU: about as many iterations, to the tolerance.
+    let (mut gpu_iterations, mut cpu_iterations) = (0u64, 0u64);
+    for [cpu, _, gpu] in &run.stats {
+        assert!(
+            gpu.viscosity_residual <= 1.5e-3,
+            "step {}: residual {}",
+            gpu.step,
+            gpu.viscosity_residual
+        );
+        gpu_iterations += u64::from(gpu.viscosity_iterations);
+        cpu_iterations += u64::from(cpu.viscosity_iterations);
+    }
+    // (None while the block falls freely: its velocity is uniform, the warm start exact.)
+    assert!(gpu_iterations > 0, "no solve took an iteration");
+    let ratio = gpu_iterations as f64 / cpu_iterations as f64;
+    eprintln!(
+        "honey_drop 2k: {gpu_iterations} CG iterations on the GPU, {cpu_iterations} on the CPU"
+    );
+    assert!(
+        (0.8..=1.25).contains(&ratio),
+        "{gpu_iterations} against {cpu_iterations}"
+    );
+}
+
+#[test]
 fn a_world_the_gpu_cannot_step_yet_is_refused_naming_the_field() {
     let gpu = gpu();
-    let (scene, params) = Preset::HoneyDrop.build(Some(1000)).unwrap();
-    let Err(error) = GpuWorld::new(Arc::clone(&gpu), scene, params, &Limits::default()) else {
-        panic!("a viscous world was accepted");
-    };
-    let GpuError::Sim(sim) = &error else {
-        panic!("{error}");
-    };
-    assert_eq!(sim.field(), "viscosity", "{error}");
+    for (preset, field) in [
+        (Preset::HoneyPour, "emitters"),
+        (Preset::ViscoelasticDrop, "rheology"),
+    ] {
+        let (scene, params) = preset.build(Some(1000)).unwrap();
+        let Err(error) = GpuWorld::new(Arc::clone(&gpu), scene, params, &Limits::default()) else {
+            panic!("{} was accepted", preset.name());
+        };
+        let GpuError::Sim(sim) = &error else {
+            panic!("{error}");
+        };
+        assert_eq!(sim.field(), field, "{error}");
+    }
     let (scene, _) = Preset::Report2018.build(None).unwrap();
     let bad = SimParams {
         iterations: 0,

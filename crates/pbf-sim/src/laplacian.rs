@@ -16,10 +16,10 @@
 //! offset.
 
 /// The Laplacian's factor 2 (d + 2) for d = 3 dimensions.
-pub(crate) const LAPLACIAN_FACTOR: f32 = 10.0;
+pub const LAPLACIAN_FACTOR: f32 = 10.0;
 
 /// The regulariser 0.01 h² of the Laplacian's denominator, in units of h².
-pub(crate) const LAPLACIAN_EPSILON: f32 = 0.01;
+pub const LAPLACIAN_EPSILON: f32 = 0.01;
 
 /// The pair sum of the Laplacian's x x-block between one site of a cubic lattice and the sites
 /// of the layer `dm` spacings above it, for `dm` in `-reach..=reach` (reach = ceil(h / spacing)),

@@ -58,6 +58,7 @@ pub use checkpoint::Interrupted;
 pub use context::MAX_CORRECTION_PER_SPACING;
 pub use error::SimError;
 pub use imposed::ImposedFlow;
+pub use laplacian::{LAPLACIAN_EPSILON, LAPLACIAN_FACTOR};
 pub use materials::{Material, Viscoelasticity};
 pub use params::{Rheology, SimParams};
 pub use presets::Preset;

@@ -49,6 +49,18 @@ pub(crate) fn wall_shear(d: f32) -> WallShear {
 
 static TABLE: OnceLock<Table> = OnceLock::new();
 
+/// The table [`wall_shear`] interpolates, as (along, across) pairs at distances `k / 128` h,
+/// for a solver outside this crate that must interpolate the same values.
+pub(crate) fn wall_shear_table() -> Vec<[f32; 2]> {
+    let table = TABLE.get_or_init(integrate);
+    table
+        .along
+        .iter()
+        .zip(&table.across)
+        .map(|(&along, &across)| [along, across])
+        .collect()
+}
+
 /// Midpoint quadrature in cylindrical coordinates about the wall normal through the particle:
 /// z from d to 1 (depth behind the particle, along the normal), rho from 0 to sqrt(1 - z²).
 /// The integrand in units of h: -f r_a r_b / (r² + eps) with f = -(45 / pi) (1 - u)² / u.

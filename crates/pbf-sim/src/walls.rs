@@ -7,7 +7,7 @@ use glam::Vec3A;
 use super::kernels::Kernels;
 use super::laplacian::lattice_correction;
 use super::scene::Container;
-use super::wall_shear::{no_slip_offset, wall_shear};
+use super::wall_shear::{no_slip_offset, wall_shear, wall_shear_table};
 
 /// One wall: the plane `coordinate[axis] = position`, with the fluid on the side of `inward`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -44,6 +44,14 @@ pub struct WallGeometry {
     pub friction: f32,
     /// Normal velocity fraction kept, reversed, on impact.
     pub restitution: f32,
+    /// How far behind each plane the viscosity solve's virtual fluid starts, m (where its
+    /// no-slip plane is the wall plane).
+    pub shear_offset: f32,
+    /// The factor on the viscosity solve's pair coefficients (about 1.53 at h = 2 spacings).
+    pub laplacian_correction: f32,
+    /// The walls' drag integrals the solve interpolates, (along, across) at distances
+    /// `k / (len - 1)` h, k = 0 .. len - 1 (dimensionless; divide by h²).
+    pub shear_table: Vec<[f32; 2]>,
 }
 
 /// The walls of one container, ready for the solver.
@@ -138,6 +146,9 @@ impl Walls {
             contact_distance: self.contact_distance,
             friction: self.friction,
             restitution: self.restitution,
+            shear_offset: self.shear_offset,
+            laplacian_correction: self.laplacian_correction,
+            shear_table: wall_shear_table(),
         }
     }
 

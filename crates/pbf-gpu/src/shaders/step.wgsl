@@ -3,8 +3,10 @@
 //
 // The host records, per sub-step: predict, count, scan_blocks, scan_top, add_offsets, scatter
 // (then copies the sorted arrays back), `iterations` x (lambdas, corrections, copy), then
-// update_velocities, density_vorticity, confine_and_smooth (then copies). Each pass is its own
-// compute pass, so every write is visible to the next.
+// update_velocities; with viscosity, the solve (viscosity_assemble .. reduce_finish, at the
+// end of this file) and one more lambdas, corrections, copy; then density_vorticity,
+// confine_and_smooth (then copies). Each pass is its own compute pass, so every write is
+// visible to the next.
 //
 // Particles are kept sorted by grid cell, x fastest, so a neighbour query reads 9 contiguous
 // runs of particles (rows of 3 cells) instead of 27 cells. The cell of a particle is the one
@@ -52,6 +54,18 @@ struct Params {
     volume: f32,
     pad1: f32,
     pad2: f32,
+    // The viscosity solve (viscosity.rs): workgroups of the per-particle passes (the partial
+    // sums' count), the pair coefficient's scale -10 dt nu V (lattice-corrected), the walls'
+    // drag scale 10 dt nu_wall / h², the regulariser 0.01 h², the walls' no-slip offset (m),
+    // the squared relative tolerance, and the squared speed floor times n (m²/s²).
+    groups: u32,
+    pair_scale: f32,
+    wall_scale: f32,
+    laplacian_epsilon: f32,
+    shear_offset: f32,
+    tolerance2: f32,
+    speed_floor2: f32,
+    max_iterations: u32,
     // The walls: axis (as a float), plane position (m), inward sign, unused.
     planes: array<vec4<f32>, 6>,
 }
@@ -79,7 +93,7 @@ struct Params {
 @group(0) @binding(10) var<storage, read_write> block_sums: array<u32>;
 // Per cell (and one past the last): the index of its first sorted particle.
 @group(0) @binding(11) var<storage, read_write> cell_first: array<u32>;
-// Scatter targets: positions, velocities and predicted positions, n each.
+// Scatter targets: positions, velocities, predicted positions and viscous changes, n each.
 @group(0) @binding(12) var<storage, read_write> sorted4: array<vec4<f32>>;
 // Scatter targets: ids, then cells, n each.
 @group(0) @binding(13) var<storage, read_write> sorted1: array<u32>;
@@ -89,6 +103,25 @@ struct Params {
 @group(0) @binding(15) var<storage, read_write> new_velocity: array<vec4<f32>>;
 // Neighbours within h of each particle, for the statistics.
 @group(0) @binding(16) var<storage, read_write> neighbour_count: array<u32>;
+// The viscosity solve's vectors (m/s): b, r = b - A x, z = P^-1 r, the direction p, A p.
+@group(0) @binding(17) var<storage, read_write> cg_rhs: array<vec4<f32>>;
+@group(0) @binding(18) var<storage, read_write> cg_residual: array<vec4<f32>>;
+@group(0) @binding(19) var<storage, read_write> cg_preconditioned: array<vec4<f32>>;
+@group(0) @binding(20) var<storage, read_write> cg_direction: array<vec4<f32>>;
+@group(0) @binding(21) var<storage, read_write> cg_product: array<vec4<f32>>;
+// What the last solve added to each velocity (m/s): the next one's warm start, sorted with
+// the particles.
+@group(0) @binding(22) var<storage, read_write> viscous_change: array<vec4<f32>>;
+// The inverse of each particle's 3 x 3 diagonal block of A, by column (3 n).
+@group(0) @binding(23) var<storage, read_write> preconditioner: array<vec4<f32>>;
+// Each particle's walls' drag by axis, dimensionless.
+@group(0) @binding(24) var<storage, read_write> wall_drag: array<vec4<f32>>;
+// Per workgroup of a per-particle pass: its partial dot products, three arrays of `groups`.
+@group(0) @binding(25) var<storage, read_write> partials: array<f32>;
+// The solve's scalars (the SCALAR_* indices below).
+@group(0) @binding(26) var<storage, read_write> scalars: array<f32>;
+// The walls' drag integrals (along, across) at distances k / 128 h (wall_shear.rs).
+@group(0) @binding(27) var<storage, read_write> shear_table: array<vec2<f32>>;
 
 const WORKGROUP: u32 = 128u;
 const SCAN: u32 = 256u;
@@ -405,6 +438,7 @@ fn scatter(@builtin(global_invocation_id) g: vec3<u32>) {
     sorted4[to] = position[i];
     sorted4[P.n + to] = velocity[i];
     sorted4[2u * P.n + to] = predicted[i];
+    sorted4[3u * P.n + to] = viscous_change[i];
     sorted1[to] = ids[i];
     sorted1[P.n + to] = cell;
 }
@@ -564,4 +598,367 @@ fn confine_and_smooth(@builtin(global_invocation_id) g: vec3<u32>) {
         next += average * (P.xsph * P.volume);
     }
     new_velocity[i] = vec4<f32>(next, 0.0);
+}
+
+// --- The implicit viscosity solve (viscosity.rs) ----------------------------------------------
+//
+// Matrix-free conjugate gradient with the 3 x 3 block-Jacobi preconditioner and the warm
+// start, as on the CPU, on the velocities in `velocity` (the guess, then the solution). Every
+// pass of every iteration is recorded; once the solve has converged (`SCALAR_DONE`) they
+// return at once, so nothing is read back inside the step. Dot products are summed per
+// workgroup (`partials`), then by one workgroup (`reduce_*`), in f32.
+
+const SCALAR_RZ: u32 = 0u;
+const SCALAR_RR: u32 = 1u;
+const SCALAR_ALPHA: u32 = 2u;
+const SCALAR_BETA: u32 = 3u;
+const SCALAR_THRESHOLD: u32 = 4u;
+const SCALAR_SCALE: u32 = 5u;
+const SCALAR_DONE: u32 = 6u;
+const SCALAR_ITERATIONS: u32 = 7u;
+// Summed over the step's sub-steps, and the largest final relative residual: the statistics.
+const SCALAR_STEP_ITERATIONS: u32 = 8u;
+const SCALAR_STEP_RESIDUAL: u32 = 9u;
+
+var<workgroup> sums: array<vec3<f32>, WORKGROUP>;
+var<workgroup> flag: f32;
+
+// Whether the solve has converged, the same for the whole workgroup.
+fn solve_done(l: u32) -> bool {
+    if l == 0u {
+        flag = scalars[SCALAR_DONE];
+    }
+    return workgroupUniformLoad(&flag) > 0.5;
+}
+
+// Sums `value` over the workgroup into partials[k * groups + w] for k = 0, 1, 2.
+fn partial_sums(value: vec3<f32>, l: u32, w: u32) {
+    sums[l] = value;
+    workgroupBarrier();
+    for (var half = WORKGROUP / 2u; half > 0u; half >>= 1u) {
+        if l < half {
+            sums[l] += sums[l + half];
+        }
+        workgroupBarrier();
+    }
+    if l == 0u {
+        partials[w] = sums[0].x;
+        partials[P.groups + w] = sums[0].y;
+        partials[2u * P.groups + w] = sums[0].z;
+    }
+}
+
+var<workgroup> totals: array<vec3<f32>, SCAN>;
+
+// The sums over all workgroups of the three partial arrays, by one workgroup of SCAN.
+fn total_sums(l: u32) -> vec3<f32> {
+    var acc = vec3<f32>(0.0);
+    for (var k = l; k < P.groups; k += SCAN) {
+        acc += vec3<f32>(partials[k], partials[P.groups + k], partials[2u * P.groups + k]);
+    }
+    totals[l] = acc;
+    workgroupBarrier();
+    for (var half = SCAN / 2u; half > 0u; half >>= 1u) {
+        if l < half {
+            totals[l] += totals[l + half];
+        }
+        workgroupBarrier();
+    }
+    return totals[0];
+}
+
+fn wall_shear(d: f32) -> vec2<f32> {
+    if d >= 1.0 {
+        return vec2<f32>(0.0);
+    }
+    let x = max(d, 0.0) * 128.0;
+    let k = min(u32(x), 127u);
+    let t = x - f32(k);
+    return shear_table[k] + (shear_table[k + 1u] - shear_table[k]) * t;
+}
+
+// The walls' viscous drag at p by world axis, dimensionless (Walls::shear, times h²).
+fn wall_shear_drag(p: vec3<f32>) -> vec3<f32> {
+    var drag = vec3<f32>(0.0);
+    if inside_inner(p) {
+        return drag;
+    }
+    for (var k = 0u; k < P.plane_count; k++) {
+        let plane = P.planes[k];
+        let axis = u32(plane.x);
+        let distance = (p[axis] - plane.y) * plane.z + P.shear_offset;
+        if distance < P.h {
+            let wall = wall_shear(distance / P.h);
+            var block = vec3<f32>(wall.x);
+            block[axis] = wall.y;
+            drag += block;
+        }
+    }
+    return drag;
+}
+
+// c_ij of the pair at offset r (r2 = |r|²), m/s per (m/s · m²): >= 0.
+fn pair_coefficient(r2: f32) -> f32 {
+    return P.pair_scale * spiky_factor(r2) / (r2 + P.laplacian_epsilon);
+}
+
+fn preconditioned(i: u32, r: vec3<f32>) -> vec3<f32> {
+    let m = mat3x3<f32>(
+        preconditioner[3u * i].xyz,
+        preconditioner[3u * i + 1u].xyz,
+        preconditioner[3u * i + 2u].xyz,
+    );
+    return m * r;
+}
+
+// (A x)_i for x in `velocity` (guess) or `cg_direction` (direction): x_i (1 + w_i) + sum_j
+// c_ij (x_ij . (x_i - x_j)) x_ij over the sub-step's neighbours at the predicted positions.
+fn product_of_velocity(i: u32) -> vec3<f32> {
+    let p = predicted[i].xyz;
+    let v = velocity[i].xyz;
+    let cell = unlinear(cell_of[i]);
+    let built = built_position(i);
+    var sum = vec3<f32>(0.0);
+    for (var k = 0; k < 9; k++) {
+        let run = row_run(cell, k);
+        for (var j = run.x; j < run.y; j++) {
+            if is_neighbour(built, i, j) {
+                let r = p - predicted[j].xyz;
+                let c = max(pair_coefficient(dot(r, r)), 0.0);
+                sum += r * (c * dot(r, v - velocity[j].xyz));
+            }
+        }
+    }
+    return v * (vec3<f32>(1.0) + wall_drag[i].xyz) + sum;
+}
+
+fn product_of_direction(i: u32) -> vec3<f32> {
+    let p = predicted[i].xyz;
+    let v = cg_direction[i].xyz;
+    let cell = unlinear(cell_of[i]);
+    let built = built_position(i);
+    var sum = vec3<f32>(0.0);
+    for (var k = 0; k < 9; k++) {
+        let run = row_run(cell, k);
+        for (var j = run.x; j < run.y; j++) {
+            if is_neighbour(built, i, j) {
+                let r = p - predicted[j].xyz;
+                let c = max(pair_coefficient(dot(r, r)), 0.0);
+                sum += r * (c * dot(r, v - cg_direction[j].xyz));
+            }
+        }
+    }
+    return v * (vec3<f32>(1.0) + wall_drag[i].xyz) + sum;
+}
+
+fn inverse3(m: mat3x3<f32>) -> mat3x3<f32> {
+    let a = m[0];
+    let b = m[1];
+    let c = m[2];
+    let bc = cross(b, c);
+    let ca = cross(c, a);
+    let ab = cross(a, b);
+    let det = dot(a, bc);
+    return transpose(mat3x3<f32>(bc, ca, ab)) * (1.0 / det);
+}
+
+// The walls' drag and the preconditioner at the predicted positions; b = v; the guess
+// x = v + the last solve's change.
+@compute @workgroup_size(WORKGROUP)
+fn viscosity_assemble(@builtin(global_invocation_id) g: vec3<u32>) {
+    let i = g.x;
+    if i >= P.n {
+        return;
+    }
+    let p = predicted[i].xyz;
+    let wall = wall_shear_drag(p) * P.wall_scale;
+    wall_drag[i] = vec4<f32>(wall, 0.0);
+    let cell = unlinear(cell_of[i]);
+    let built = built_position(i);
+    var xx = 0.0;
+    var yy = 0.0;
+    var zz = 0.0;
+    var xy = 0.0;
+    var xz = 0.0;
+    var yz = 0.0;
+    for (var k = 0; k < 9; k++) {
+        let run = row_run(cell, k);
+        for (var j = run.x; j < run.y; j++) {
+            if is_neighbour(built, i, j) {
+                let r = p - predicted[j].xyz;
+                let c = pair_coefficient(dot(r, r));
+                xx += c * r.x * r.x;
+                yy += c * r.y * r.y;
+                zz += c * r.z * r.z;
+                xy += c * r.x * r.y;
+                xz += c * r.x * r.z;
+                yz += c * r.y * r.z;
+            }
+        }
+    }
+    let block = mat3x3<f32>(
+        vec3<f32>(1.0 + wall.x + xx, xy, xz),
+        vec3<f32>(xy, 1.0 + wall.y + yy, yz),
+        vec3<f32>(xz, yz, 1.0 + wall.z + zz),
+    );
+    let inverse = inverse3(block);
+    preconditioner[3u * i] = vec4<f32>(inverse[0], 0.0);
+    preconditioner[3u * i + 1u] = vec4<f32>(inverse[1], 0.0);
+    preconditioner[3u * i + 2u] = vec4<f32>(inverse[2], 0.0);
+    let v = velocity[i].xyz;
+    cg_rhs[i] = vec4<f32>(v, 0.0);
+    velocity[i] = vec4<f32>(v + viscous_change[i].xyz, 0.0);
+}
+
+// r = b - A x, z = P^-1 r, p = z; partial sums of r . z, r . r and b . b.
+@compute @workgroup_size(WORKGROUP)
+fn viscosity_residual(
+    @builtin(global_invocation_id) g: vec3<u32>,
+    @builtin(local_invocation_index) l: u32,
+    @builtin(workgroup_id) w: vec3<u32>,
+) {
+    let i = g.x;
+    var value = vec3<f32>(0.0);
+    if i < P.n {
+        let b = cg_rhs[i].xyz;
+        let r = b - product_of_velocity(i);
+        let z = preconditioned(i, r);
+        cg_residual[i] = vec4<f32>(r, 0.0);
+        cg_preconditioned[i] = vec4<f32>(z, 0.0);
+        cg_direction[i] = vec4<f32>(z, 0.0);
+        value = vec3<f32>(dot(r, z), dot(r, r), dot(b, b));
+    }
+    partial_sums(value, l, w.x);
+}
+
+@compute @workgroup_size(SCAN)
+fn reduce_start(@builtin(local_invocation_index) l: u32) {
+    let total = total_sums(l);
+    if l == 0u {
+        let scale = max(total.z, P.speed_floor2);
+        let threshold = P.tolerance2 * scale;
+        scalars[SCALAR_RZ] = total.x;
+        scalars[SCALAR_RR] = total.y;
+        scalars[SCALAR_SCALE] = scale;
+        scalars[SCALAR_THRESHOLD] = threshold;
+        scalars[SCALAR_ITERATIONS] = 0.0;
+        scalars[SCALAR_DONE] = select(0.0, 1.0, total.y <= threshold || P.max_iterations == 0u);
+    }
+}
+
+// A p; partial sums of p . A p.
+@compute @workgroup_size(WORKGROUP)
+fn viscosity_product(
+    @builtin(global_invocation_id) g: vec3<u32>,
+    @builtin(local_invocation_index) l: u32,
+    @builtin(workgroup_id) w: vec3<u32>,
+) {
+    if solve_done(l) {
+        return;
+    }
+    let i = g.x;
+    var value = vec3<f32>(0.0);
+    if i < P.n {
+        let ap = product_of_direction(i);
+        cg_product[i] = vec4<f32>(ap, 0.0);
+        value = vec3<f32>(dot(cg_direction[i].xyz, ap), 0.0, 0.0);
+    }
+    partial_sums(value, l, w.x);
+}
+
+@compute @workgroup_size(SCAN)
+fn reduce_alpha(@builtin(local_invocation_index) l: u32) {
+    if solve_done(l) {
+        return;
+    }
+    let total = total_sums(l);
+    if l == 0u {
+        scalars[SCALAR_ITERATIONS] += 1.0;
+        let p_ap = total.x;
+        // Only round-off can make it so (A is positive definite): stop where we are.
+        let finite = p_ap == p_ap && abs(p_ap) < 3.0e38;
+        if p_ap <= 0.0 || !finite {
+            scalars[SCALAR_DONE] = 1.0;
+        } else {
+            scalars[SCALAR_ALPHA] = scalars[SCALAR_RZ] / p_ap;
+        }
+    }
+}
+
+// x += alpha p, r -= alpha A p, z = P^-1 r; partial sums of r . z and r . r.
+@compute @workgroup_size(WORKGROUP)
+fn viscosity_update(
+    @builtin(global_invocation_id) g: vec3<u32>,
+    @builtin(local_invocation_index) l: u32,
+    @builtin(workgroup_id) w: vec3<u32>,
+) {
+    if solve_done(l) {
+        return;
+    }
+    let i = g.x;
+    var value = vec3<f32>(0.0);
+    if i < P.n {
+        let alpha = scalars[SCALAR_ALPHA];
+        velocity[i] = vec4<f32>(velocity[i].xyz + cg_direction[i].xyz * alpha, 0.0);
+        let r = cg_residual[i].xyz - cg_product[i].xyz * alpha;
+        let z = preconditioned(i, r);
+        cg_residual[i] = vec4<f32>(r, 0.0);
+        cg_preconditioned[i] = vec4<f32>(z, 0.0);
+        value = vec3<f32>(dot(r, z), dot(r, r), 0.0);
+    }
+    partial_sums(value, l, w.x);
+}
+
+@compute @workgroup_size(SCAN)
+fn reduce_beta(@builtin(local_invocation_index) l: u32) {
+    if solve_done(l) {
+        return;
+    }
+    let total = total_sums(l);
+    if l == 0u {
+        scalars[SCALAR_RR] = total.y;
+        let out_of_iterations = scalars[SCALAR_ITERATIONS] >= f32(P.max_iterations);
+        if total.y <= scalars[SCALAR_THRESHOLD] || out_of_iterations {
+            scalars[SCALAR_DONE] = 1.0;
+        } else {
+            scalars[SCALAR_BETA] = total.x / scalars[SCALAR_RZ];
+            scalars[SCALAR_RZ] = total.x;
+        }
+    }
+}
+
+// p = z + beta p.
+@compute @workgroup_size(WORKGROUP)
+fn viscosity_direction(
+    @builtin(global_invocation_id) g: vec3<u32>,
+    @builtin(local_invocation_index) l: u32,
+) {
+    if solve_done(l) {
+        return;
+    }
+    let i = g.x;
+    if i < P.n {
+        let beta = scalars[SCALAR_BETA];
+        cg_direction[i] = vec4<f32>(cg_preconditioned[i].xyz + cg_direction[i].xyz * beta, 0.0);
+    }
+}
+
+// The change the solve made (the next one's warm start), then the motion with the solved
+// velocity: the constraint's displacement is dropped (world.rs says why).
+@compute @workgroup_size(WORKGROUP)
+fn viscosity_finish(@builtin(global_invocation_id) g: vec3<u32>) {
+    let i = g.x;
+    if i >= P.n {
+        return;
+    }
+    let v = velocity[i].xyz;
+    viscous_change[i] = vec4<f32>(v - cg_rhs[i].xyz, 0.0);
+    predicted[i] = vec4<f32>(clamp_inside(position[i].xyz + v * P.dt, ids[i]), 0.0);
+}
+
+@compute @workgroup_size(1)
+fn reduce_finish() {
+    scalars[SCALAR_STEP_ITERATIONS] += scalars[SCALAR_ITERATIONS];
+    let residual = sqrt(scalars[SCALAR_RR] / scalars[SCALAR_SCALE]);
+    scalars[SCALAR_STEP_RESIDUAL] = max(scalars[SCALAR_STEP_RESIDUAL], residual);
 }
