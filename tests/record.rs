@@ -46,6 +46,25 @@ async fn receive(socket: &mut Socket, within: Duration) -> Option<Received> {
     }
 }
 
+/// The positions the stream sends, by step, until the session says it finished (or nothing
+/// comes for `within`).
+async fn streamed_until_finished(
+    socket: &mut Socket,
+    within: Duration,
+) -> BTreeMap<u64, Vec<[f32; 3]>> {
+    let mut streamed = BTreeMap::new();
+    while let Some(received) = receive(socket, within).await {
+        match received {
+            Received::Frame(f) => {
+                streamed.insert(f.header.step, f.positions);
+            }
+            Received::Text(t) if t["type"] == "state" && t["state"] == "finished" => break,
+            Received::Text(_) => {}
+        }
+    }
+    streamed
+}
+
 /// Every frame of a recording, by step, read with the crate's reader.
 fn recorded_frames(path: &Path) -> BTreeMap<u64, (u64, Vec<[f32; 3]>)> {
     let recording = Recording::open(path).unwrap();
@@ -97,16 +116,7 @@ async fn a_recording_reads_back_with_both_readers_as_the_stream_sent_it() {
 
     // What the stream sends, by step, until the session finishes.
     let mut socket = server.connect(&id, "").await;
-    let mut streamed = BTreeMap::new();
-    while let Some(received) = receive(&mut socket, Duration::from_secs(10)).await {
-        match received {
-            Received::Frame(f) => {
-                streamed.insert(f.header.step, f.positions);
-            }
-            Received::Text(t) if t["type"] == "state" && t["state"] == "finished" => break,
-            Received::Text(_) => {}
-        }
-    }
+    let streamed = streamed_until_finished(&mut socket, Duration::from_secs(10)).await;
     let session = server.recording_state(&id, "finished").await;
     let recording = &session["recording"];
     assert_eq!(recording["frames"], STEPS + 1, "{recording}");
@@ -921,16 +931,7 @@ async fn a_gpu_session_streams_records_and_replays_like_a_cpu_session() {
     assert_eq!(session["backend"], "gpu");
     let id = session["id"].as_str().unwrap().to_string();
     let mut socket = server.connect(&id, "").await;
-    let mut streamed = BTreeMap::new();
-    while let Some(received) = receive(&mut socket, Duration::from_secs(30)).await {
-        match received {
-            Received::Frame(f) => {
-                streamed.insert(f.header.step, f.positions);
-            }
-            Received::Text(t) if t["type"] == "state" && t["state"] == "finished" => break,
-            Received::Text(_) => {}
-        }
-    }
+    let streamed = streamed_until_finished(&mut socket, Duration::from_secs(30)).await;
     let session = server.recording_state(&id, "finished").await;
     assert_eq!(session["recording"]["frames"], steps + 1, "{session}");
     let path = dir.0.join("g.mcap");

@@ -336,24 +336,24 @@ fn manifests_list_only_allowed_dependencies() {
 // (b), (c) What the sources name
 // ---------------------------------------------------------------------------------------------
 
+/// What a crate that only computes may not name: files, sockets, processes, printing.
+const COMPUTATION_ONLY: &[&str] = &[
+    "std::fs",
+    "std::net",
+    "std::process",
+    "println!",
+    "eprintln!",
+    "print!",
+    "eprint!",
+    "dbg!",
+];
+
 /// (b) The solver is pure computation.
 #[test]
 fn sim_is_pure_computation() {
     assert_none(
         "crates/pbf-sim must be pure computation: no files, sockets, processes or printing",
-        violations(
-            "crates/pbf-sim/src",
-            &[
-                "std::fs",
-                "std::net",
-                "std::process",
-                "println!",
-                "eprintln!",
-                "print!",
-                "eprint!",
-                "dbg!",
-            ],
-        ),
+        violations("crates/pbf-sim/src", COMPUTATION_ONLY),
     );
 }
 
@@ -362,19 +362,7 @@ fn sim_is_pure_computation() {
 fn gpu_backend_is_pure_computation() {
     assert_none(
         "crates/pbf-gpu must be computation only: no files, sockets, processes or printing",
-        violations(
-            "crates/pbf-gpu/src",
-            &[
-                "std::fs",
-                "std::net",
-                "std::process",
-                "println!",
-                "eprintln!",
-                "print!",
-                "eprint!",
-                "dbg!",
-            ],
-        ),
+        violations("crates/pbf-gpu/src", COMPUTATION_ONLY),
     );
 }
 

@@ -28,7 +28,7 @@ pub const MAX_GPU_PARTICLES: usize = 65_535 * WORKGROUP as usize;
 /// Nothing leaves the GPU inside a step; after it, positions, velocities, densities, ids and
 /// neighbour counts are read back once, and the statistics are computed from them as the
 /// CPU computes its own. The arrays are in the GPU's cell-sorted order, which is not the
-/// CPU's: [`GpuWorld::ids`] gives each slot's stable id.
+/// CPU's: [`Simulation::ids`] gives each slot's stable id.
 ///
 /// The order of particles within a cell follows the GPU's atomics, so two runs of the same
 /// world agree to round-off, not bit for bit.
@@ -392,7 +392,7 @@ impl GpuWorld {
     }
 
     /// Wall time of the last step from its submission to the end of its readback, ms: what
-    /// a caller waits per step (the stage times in [`GpuWorld::stats`] are the GPU's own).
+    /// a caller waits per step (the stage times in [`Simulation::stats`] are the GPU's own).
     pub fn last_step_wall_ms(&self) -> f64 {
         self.wall_ms
     }
@@ -402,59 +402,14 @@ impl GpuWorld {
         &self.gpu
     }
 
-    /// The parameters in force.
-    pub fn params(&self) -> &SimParams {
-        &self.params
-    }
-
-    /// The scene the world was built from.
-    pub fn scene(&self) -> &Scene {
-        &self.scene
-    }
-
-    /// Particle positions, m, as read back after the last step (cell-sorted order).
-    pub fn positions(&self) -> &[Vec3A] {
-        &self.position
-    }
-
-    /// Particle velocities, m/s, in the same order as [`GpuWorld::positions`].
-    pub fn velocities(&self) -> &[Vec3A] {
-        &self.velocity
-    }
-
     /// Particle densities, kg/m³, at the last step's final positions, in the same order as
-    /// [`GpuWorld::positions`] (empty before the first step).
+    /// the positions (empty before the first step).
     pub fn densities(&self) -> &[f32] {
         if self.density.len() == self.position.len() {
             &self.density
         } else {
             &[]
         }
-    }
-
-    /// Stable particle ids, in the same order as [`GpuWorld::positions`].
-    pub fn ids(&self) -> &[u32] {
-        &self.id
-    }
-
-    /// Statistics of the last step (before the first step: of the initial state).
-    pub fn stats(&self) -> &StepStats {
-        &self.stats
-    }
-
-    /// Steps taken.
-    pub fn step_count(&self) -> u64 {
-        self.step
-    }
-
-    /// Simulated time, s.
-    pub fn time(&self) -> f64 {
-        self.time
-    }
-
-    /// Particles in the world.
-    pub fn particle_count(&self) -> usize {
-        self.position.len()
     }
 }
 

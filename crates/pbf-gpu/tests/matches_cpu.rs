@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use glam::Vec3A;
 use pbf_gpu::{Gpu, GpuError, GpuWorld};
-use pbf_sim::{Limits, Preset, SimParams, StepStats, World, WorldStatus};
+use pbf_sim::{Limits, Preset, SimParams, Simulation, StepStats, World, WorldStatus};
 
 fn gpu() -> Arc<Gpu> {
     let wanted = std::env::var("PBF_GPU_ADAPTER").ok();

@@ -711,30 +711,20 @@ fn preconditioned(i: u32, r: vec3<f32>) -> vec3<f32> {
     return m * r;
 }
 
-// (A x)_i for x in `velocity` (guess) or `cg_direction` (direction): x_i (1 + w_i) + sum_j
-// c_ij (x_ij . (x_i - x_j)) x_ij over the sub-step's neighbours at the predicted positions.
-fn product_of_velocity(i: u32) -> vec3<f32> {
-    let p = predicted[i].xyz;
-    let v = velocity[i].xyz;
-    let cell = unlinear(cell_of[i]);
-    let built = built_position(i);
-    var sum = vec3<f32>(0.0);
-    for (var k = 0; k < 9; k++) {
-        let run = row_run(cell, k);
-        for (var j = run.x; j < run.y; j++) {
-            if is_neighbour(built, i, j) {
-                let r = p - predicted[j].xyz;
-                let c = max(pair_coefficient(dot(r, r)), 0.0);
-                sum += r * (c * dot(r, v - velocity[j].xyz));
-            }
-        }
+// Component j of the vector A multiplies: the guess (`velocity`) or the direction.
+fn operand(j: u32, of_direction: bool) -> vec3<f32> {
+    if of_direction {
+        return cg_direction[j].xyz;
     }
-    return v * (vec3<f32>(1.0) + wall_drag[i].xyz) + sum;
+    return velocity[j].xyz;
 }
 
-fn product_of_direction(i: u32) -> vec3<f32> {
+// (A x)_i for x the guess in `velocity` or the direction in `cg_direction`: x_i (1 + w_i) +
+// sum_j c_ij (x_ij . (x_i - x_j)) x_ij over the sub-step's neighbours at the predicted
+// positions.
+fn product(i: u32, of_direction: bool) -> vec3<f32> {
     let p = predicted[i].xyz;
-    let v = cg_direction[i].xyz;
+    let v = operand(i, of_direction);
     let cell = unlinear(cell_of[i]);
     let built = built_position(i);
     var sum = vec3<f32>(0.0);
@@ -744,7 +734,7 @@ fn product_of_direction(i: u32) -> vec3<f32> {
             if is_neighbour(built, i, j) {
                 let r = p - predicted[j].xyz;
                 let c = max(pair_coefficient(dot(r, r)), 0.0);
-                sum += r * (c * dot(r, v - cg_direction[j].xyz));
+                sum += r * (c * dot(r, v - operand(j, of_direction)));
             }
         }
     }
@@ -821,7 +811,7 @@ fn viscosity_residual(
     var value = vec3<f32>(0.0);
     if i < P.n {
         let b = cg_rhs[i].xyz;
-        let r = b - product_of_velocity(i);
+        let r = b - product(i, false);
         let z = preconditioned(i, r);
         cg_residual[i] = vec4<f32>(r, 0.0);
         cg_preconditioned[i] = vec4<f32>(z, 0.0);
@@ -859,7 +849,7 @@ fn viscosity_product(
     let i = g.x;
     var value = vec3<f32>(0.0);
     if i < P.n {
-        let ap = product_of_direction(i);
+        let ap = product(i, true);
         cg_product[i] = vec4<f32>(ap, 0.0);
         value = vec3<f32>(dot(cg_direction[i].xyz, ap), 0.0, 0.0);
     }
