@@ -33,6 +33,12 @@ pub(crate) struct Buffers {
     pub neighbour_count: wgpu::Buffer,
     pub viscous_change: wgpu::Buffer,
     pub scalars: wgpu::Buffer,
+    /// The workgroup counts (x, y, z) of the viscosity solve's per-particle passes: all the
+    /// particles' workgroups while the solve runs, 0 once it has converged, so that the
+    /// iterations recorded past convergence dispatch nothing.
+    pub solve_dispatch: wgpu::Buffer,
+    /// Binds `solve_dispatch` for the reductions that write it (group 1).
+    pub dispatch_group: wgpu::BindGroup,
     /// Positions, velocities, densities (vec4 each), ids and neighbour counts (u32 each),
     /// then the viscosity solve's step statistics (2 f32), one after the other, for the
     /// readback.
@@ -102,6 +108,20 @@ impl Buffers {
         let partials = storage("partials", 3 * groups * WORD);
         let scalars = storage("scalars", SCALARS * WORD);
         let shear_table = storage("shear_table", shear.len() as u64 * 8);
+        let solve_dispatch = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("solve_dispatch"),
+            size: 3 * WORD,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
+            mapped_at_creation: false,
+        });
+        let dispatch_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("pbf solve dispatch"),
+            layout: &gpu.pipelines.dispatch_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: solve_dispatch.as_entire_binding(),
+            }],
+        });
         gpu.queue
             .write_buffer(&shear_table, 0, bytemuck::cast_slice(shear));
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
@@ -169,6 +189,8 @@ impl Buffers {
             neighbour_count,
             viscous_change,
             scalars,
+            solve_dispatch,
+            dispatch_group,
             staging,
             bind_group,
             n,

@@ -6,9 +6,13 @@ use std::sync::{Arc, Mutex};
 use super::error::GpuError;
 use super::pipelines::Pipelines;
 
-/// Storage buffers one pass binds (`shaders/step.wgsl`, group 0): more than the 8 WebGPU
-/// guarantees, so the device is asked for the adapter's own limit (lavapipe's is 32).
+/// Storage buffers of the step's main bind group (`shaders/step.wgsl`, group 0): more than
+/// the 8 WebGPU guarantees, so the device is asked for the adapter's own limit (lavapipe's is
+/// 32).
 pub(crate) const STORAGE_BUFFERS: u32 = 27;
+/// The most storage buffers one pass binds: the viscosity solve's reductions bind group 1 (the
+/// indirect dispatch arguments they write) beside group 0.
+const STORAGE_BUFFERS_PER_PASS: u32 = STORAGE_BUFFERS + 1;
 
 /// An adapter ready to step worlds: device, queue and pipelines. Cheap to share
 /// (`Arc<Gpu>`); the queue serialises the worlds' submissions.
@@ -63,9 +67,10 @@ impl Gpu {
             adapter: info.name.clone(),
             reason,
         };
-        if limits.max_storage_buffers_per_shader_stage < STORAGE_BUFFERS {
+        if limits.max_storage_buffers_per_shader_stage < STORAGE_BUFFERS_PER_PASS {
             return Err(refuse(format!(
-                "it binds {} storage buffers per pass, the step needs {STORAGE_BUFFERS}",
+                "it binds {} storage buffers per pass, the step needs \
+                 {STORAGE_BUFFERS_PER_PASS}",
                 limits.max_storage_buffers_per_shader_stage
             )));
         }

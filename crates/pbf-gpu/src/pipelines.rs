@@ -1,5 +1,8 @@
-//! The step's compute pipelines: one per entry point of `shaders/step.wgsl`, all on one bind
-//! group layout (the uniforms and the storage buffers), compiled once per device.
+//! The step's compute pipelines: one per entry point of `shaders/step.wgsl`, compiled once per
+//! device, all on one bind group layout (the uniforms and the storage buffers, group 0); the
+//! viscosity solve's three reductions also bind group 1, the indirect dispatch arguments of
+//! the solve's per-particle passes, which those passes then read as their workgroup count (a
+//! buffer may not be both in one dispatch, so the passes that read it do not bind it).
 
 use super::device::STORAGE_BUFFERS;
 
@@ -14,6 +17,9 @@ pub(crate) const SCAN: u32 = 256;
 /// One pipeline per pass.
 pub(crate) struct Pipelines {
     pub layout: wgpu::BindGroupLayout,
+    /// Group 1: the solve's dispatch arguments, written by `reduce_start`, `reduce_alpha` and
+    /// `reduce_beta`.
+    pub dispatch_layout: wgpu::BindGroupLayout,
     pub predict: wgpu::ComputePipeline,
     pub count: wgpu::ComputePipeline,
     pub scan_blocks: wgpu::ComputePipeline,
@@ -43,6 +49,16 @@ impl Pipelines {
             label: Some("pbf step"),
             source: wgpu::ShaderSource::Wgsl(SOURCE.into()),
         });
+        let storage = |binding: u32| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: false },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
         let mut entries = vec![wgpu::BindGroupLayoutEntry {
             binding: 0,
             visibility: wgpu::ShaderStages::COMPUTE,
@@ -53,37 +69,37 @@ impl Pipelines {
             },
             count: None,
         }];
-        entries.extend(
-            (1..=STORAGE_BUFFERS).map(|binding| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Storage { read_only: false },
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }),
-        );
+        entries.extend((1..=STORAGE_BUFFERS).map(storage));
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("pbf step"),
             entries: &entries,
         });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        let dispatch_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("pbf solve dispatch"),
+            entries: &[storage(0)],
+        });
+        let main = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("pbf step"),
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = |entry: &str| {
+        let with_dispatch = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("pbf solve reduction"),
+            bind_group_layouts: &[Some(&layout), Some(&dispatch_layout)],
+            immediate_size: 0,
+        });
+        let on = |layout: &wgpu::PipelineLayout, entry: &str| {
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(entry),
-                layout: Some(&pipeline_layout),
+                layout: Some(layout),
                 module: &module,
                 entry_point: Some(entry),
                 compilation_options: Default::default(),
                 cache: None,
             })
         };
+        let pipeline = |entry: &str| on(&main, entry);
+        let reduction = |entry: &str| on(&with_dispatch, entry);
         Self {
             predict: pipeline("predict"),
             count: pipeline("count"),
@@ -98,15 +114,16 @@ impl Pipelines {
             confine_and_smooth: pipeline("confine_and_smooth"),
             viscosity_assemble: pipeline("viscosity_assemble"),
             viscosity_residual: pipeline("viscosity_residual"),
-            reduce_start: pipeline("reduce_start"),
+            reduce_start: reduction("reduce_start"),
             viscosity_product: pipeline("viscosity_product"),
-            reduce_alpha: pipeline("reduce_alpha"),
+            reduce_alpha: reduction("reduce_alpha"),
             viscosity_update: pipeline("viscosity_update"),
-            reduce_beta: pipeline("reduce_beta"),
+            reduce_beta: reduction("reduce_beta"),
             viscosity_direction: pipeline("viscosity_direction"),
             viscosity_finish: pipeline("viscosity_finish"),
             reduce_finish: pipeline("reduce_finish"),
             layout,
+            dispatch_layout,
         }
     }
 }

@@ -212,18 +212,32 @@ impl GpuWorld {
         let timing = self.timing.as_ref();
         // One compute pass per dispatch, so that each sees the writes of the one before;
         // the first and last pass of a stage carry its timestamps.
-        let pass = |encoder: &mut wgpu::CommandEncoder,
-                    pipeline: &wgpu::ComputePipeline,
-                    groups: u32,
-                    stage: Stage,
-                    (first, last): (bool, bool)| {
+        let dispatch = |encoder: &mut wgpu::CommandEncoder,
+                        pipeline: &wgpu::ComputePipeline,
+                        groups: Groups,
+                        stage: Stage,
+                        (first, last): (bool, bool)| {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: None,
                 timestamp_writes: timing.and_then(|t| t.writes(substep, stage, first, last)),
             });
             pass.set_pipeline(pipeline);
             pass.set_bind_group(0, &b.bind_group, &[]);
-            pass.dispatch_workgroups(groups, 1, 1);
+            match groups {
+                Groups::Count(count) => pass.dispatch_workgroups(count, 1, 1),
+                Groups::Reduction => {
+                    pass.set_bind_group(1, &b.dispatch_group, &[]);
+                    pass.dispatch_workgroups(1, 1, 1);
+                }
+                Groups::WhileSolving => pass.dispatch_workgroups_indirect(&b.solve_dispatch, 0),
+            }
+        };
+        let pass = |encoder: &mut wgpu::CommandEncoder,
+                    pipeline: &wgpu::ComputePipeline,
+                    groups: u32,
+                    stage: Stage,
+                    at: (bool, bool)| {
+            dispatch(encoder, pipeline, Groups::Count(groups), stage, at);
         };
         const ONLY: (bool, bool) = (true, true);
         const FIRST: (bool, bool) = (true, false);
@@ -269,18 +283,20 @@ impl GpuWorld {
         );
         if self.params.viscosity > 0.0 {
             // The implicit solve on the constraint's velocities, every iteration recorded
-            // (each returns at once after convergence), then the motion with the solved
-            // velocity and one more constraint pass (world.rs).
+            // (after convergence the reductions return at once and the per-particle passes
+            // dispatch no workgroup), then the motion with the solved velocity and one more
+            // constraint pass (world.rs).
             let solve = Stage::Viscosity;
+            let (reduction, solving) = (Groups::Reduction, Groups::WhileSolving);
             pass(encoder, &p.viscosity_assemble, particles, solve, FIRST);
             pass(encoder, &p.viscosity_residual, particles, solve, MIDDLE);
-            pass(encoder, &p.reduce_start, 1, solve, MIDDLE);
+            dispatch(encoder, &p.reduce_start, reduction, solve, MIDDLE);
             for _ in 0..self.params.viscosity_max_iterations {
-                pass(encoder, &p.viscosity_product, particles, solve, MIDDLE);
-                pass(encoder, &p.reduce_alpha, 1, solve, MIDDLE);
-                pass(encoder, &p.viscosity_update, particles, solve, MIDDLE);
-                pass(encoder, &p.reduce_beta, 1, solve, MIDDLE);
-                pass(encoder, &p.viscosity_direction, particles, solve, MIDDLE);
+                dispatch(encoder, &p.viscosity_product, solving, solve, MIDDLE);
+                dispatch(encoder, &p.reduce_alpha, reduction, solve, MIDDLE);
+                dispatch(encoder, &p.viscosity_update, solving, solve, MIDDLE);
+                dispatch(encoder, &p.reduce_beta, reduction, solve, MIDDLE);
+                dispatch(encoder, &p.viscosity_direction, solving, solve, MIDDLE);
             }
             pass(encoder, &p.viscosity_finish, particles, solve, MIDDLE);
             pass(encoder, &p.reduce_finish, 1, solve, MIDDLE);
@@ -470,6 +486,18 @@ impl Simulation for GpuWorld {
     fn time(&self) -> f64 {
         self.time
     }
+}
+
+/// How many workgroups a pass dispatches.
+#[derive(Clone, Copy)]
+enum Groups {
+    /// This many, with group 0 bound.
+    Count(u32),
+    /// One, with group 1 (the solve's dispatch arguments, which it writes) bound too.
+    Reduction,
+    /// The count in the solve's dispatch arguments: the particles' while the viscosity solve
+    /// runs, none once it has converged.
+    WhileSolving,
 }
 
 fn uniforms_of(

@@ -123,6 +123,10 @@ struct Params {
 // The walls' drag integrals (along, across) at distances k / 128 h (wall_shear.rs).
 @group(0) @binding(27) var<storage, read_write> shear_table: array<vec2<f32>>;
 
+// The viscosity solve's per-particle passes' workgroup counts (x, y, z), which they are
+// dispatched with indirectly: only the reductions bind it (pipelines.rs says why).
+@group(1) @binding(0) var<storage, read_write> solve_dispatch: array<u32, 3>;
+
 const WORKGROUP: u32 = 128u;
 const SCAN: u32 = 256u;
 
@@ -604,9 +608,11 @@ fn confine_and_smooth(@builtin(global_invocation_id) g: vec3<u32>) {
 //
 // Matrix-free conjugate gradient with the 3 x 3 block-Jacobi preconditioner and the warm
 // start, as on the CPU, on the velocities in `velocity` (the guess, then the solution). Every
-// pass of every iteration is recorded; once the solve has converged (`SCALAR_DONE`) they
-// return at once, so nothing is read back inside the step. Dot products are summed per
-// workgroup (`partials`), then by one workgroup (`reduce_*`), in f32.
+// pass of every iteration is recorded, so nothing is read back inside the step; once the
+// solve has converged (`SCALAR_DONE`), the reductions return at once and the per-particle
+// passes, dispatched with the workgroup counts in `solve_dispatch`, which the reductions set
+// to 0, run no workgroup at all. Dot products are summed per workgroup (`partials`), then by
+// one workgroup (`reduce_*`), in f32.
 
 const SCALAR_RZ: u32 = 0u;
 const SCALAR_RR: u32 = 1u;
@@ -623,7 +629,14 @@ const SCALAR_STEP_RESIDUAL: u32 = 9u;
 var<workgroup> sums: array<vec3<f32>, WORKGROUP>;
 var<workgroup> flag: f32;
 
-// Whether the solve has converged, the same for the whole workgroup.
+// Ends the solve: the reductions return from now on, the per-particle passes dispatch none.
+fn end_solve() {
+    scalars[SCALAR_DONE] = 1.0;
+    solve_dispatch[0] = 0u;
+}
+
+// Whether the solve has converged, the same for the whole workgroup (the per-particle passes
+// ask too, so that they stay correct when dispatched directly).
 fn solve_done(l: u32) -> bool {
     if l == 0u {
         flag = scalars[SCALAR_DONE];
@@ -832,7 +845,11 @@ fn reduce_start(@builtin(local_invocation_index) l: u32) {
         scalars[SCALAR_SCALE] = scale;
         scalars[SCALAR_THRESHOLD] = threshold;
         scalars[SCALAR_ITERATIONS] = 0.0;
-        scalars[SCALAR_DONE] = select(0.0, 1.0, total.y <= threshold || P.max_iterations == 0u);
+        scalars[SCALAR_DONE] = 0.0;
+        solve_dispatch = array<u32, 3>(P.groups, 1u, 1u);
+        if total.y <= threshold || P.max_iterations == 0u {
+            end_solve();
+        }
     }
 }
 
@@ -868,7 +885,7 @@ fn reduce_alpha(@builtin(local_invocation_index) l: u32) {
         // Only round-off can make it so (A is positive definite): stop where we are.
         let finite = p_ap == p_ap && abs(p_ap) < 3.0e38;
         if p_ap <= 0.0 || !finite {
-            scalars[SCALAR_DONE] = 1.0;
+            end_solve();
         } else {
             scalars[SCALAR_ALPHA] = scalars[SCALAR_RZ] / p_ap;
         }
@@ -909,7 +926,7 @@ fn reduce_beta(@builtin(local_invocation_index) l: u32) {
         scalars[SCALAR_RR] = total.y;
         let out_of_iterations = scalars[SCALAR_ITERATIONS] >= f32(P.max_iterations);
         if total.y <= scalars[SCALAR_THRESHOLD] || out_of_iterations {
-            scalars[SCALAR_DONE] = 1.0;
+            end_solve();
         } else {
             scalars[SCALAR_BETA] = total.x / scalars[SCALAR_RZ];
             scalars[SCALAR_RZ] = total.x;
