@@ -30,8 +30,9 @@ pub const MAX_GPU_PARTICLES: usize = 65_535 * WORKGROUP as usize;
 /// CPU computes its own. The arrays are in the GPU's cell-sorted order, which is not the
 /// CPU's: [`Simulation::ids`] gives each slot's stable id.
 ///
-/// The order of particles within a cell follows the GPU's atomics, so two runs of the same
-/// world agree to round-off, not bit for bit.
+/// Particles within a cell keep their order from the sub-step before (a stable counting
+/// sort, as on the CPU), whatever order the GPU's atomics ran in, so two runs of the same world
+/// on the same adapter are the same bit for bit.
 pub struct GpuWorld {
     gpu: Arc<Gpu>,
     params: SimParams,
@@ -251,6 +252,8 @@ impl GpuWorld {
         pass(encoder, &p.scan_blocks, blocks, search, MIDDLE);
         pass(encoder, &p.scan_top, 1, search, MIDDLE);
         pass(encoder, &p.add_offsets, blocks, search, MIDDLE);
+        pass(encoder, &p.place_slots, particles, search, MIDDLE);
+        pass(encoder, &p.stable_ranks, particles, search, MIDDLE);
         pass(encoder, &p.scatter, particles, search, LAST);
         let vec4s = n * VEC4;
         let words = n * WORD;

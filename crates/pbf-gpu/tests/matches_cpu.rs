@@ -1,6 +1,6 @@
 //! The GPU step against the CPU step (the reference), on a real adapter: a GPU where there is
 //! one, Mesa's lavapipe in CI (the test command installs it). Not bitwise: the GPU sums in
-//! another order (and sorts within a cell by its atomics), and a splashing fluid amplifies
+//! another order (and keeps another order within a cell), and a splashing fluid amplifies
 //! round-off. The tolerance is the CPU's own: the same world given its particles in another
 //! order sums the same terms in another order too, so the GPU must stay as close to the CPU
 //! as a few times that spread, with a floor where the spread is near zero.
@@ -106,10 +106,10 @@ fn check(name: &str, run: &Run) {
     assert_eq!(gpu.outside, 0, "{name}");
     for (step, (g, c)) in run.gpu_distance.iter().zip(&run.cpu_distance).enumerate() {
         // Ten times the reordered CPU's spread (the GPU also fuses multiply-adds where the
-        // CPU does not, and its order within a cell changes from run to run: measured up to
-        // 4.1 times on lavapipe), or a thousandth of a spacing where that is less (both start
-        // at round-off, 1e-7 to 1e-6 spacings after one step, and grow alike). A wrong term
-        // shows at once: its error is not round-off.
+        // CPU does not: measured up to 4.1 times on lavapipe, when its order within a cell
+        // still followed its atomics), or a thousandth of a spacing where that is less (both
+        // start at round-off, 1e-7 to 1e-6 spacings after one step, and grow alike). A wrong
+        // term shows at once: its error is not round-off.
         let allowed = (10.0 * c).max(1e-3);
         assert!(
             *g <= allowed,
@@ -197,6 +197,43 @@ fn honey_on_the_gpu_follows_the_cpu_viscosity_solve_and_all_for_60_steps() {
         (0.8..=1.25).contains(&ratio),
         "{gpu_iterations} against {cpu_iterations}"
     );
+}
+
+/// Two runs of the same world on the same adapter are the same bit for bit, step after step:
+/// the sort within a cell is stable whatever order the atomics ran in, and every sum (over
+/// neighbours, over workgroups) has a fixed order. A splashing dam break would amplify any
+/// difference of order to a visible one within these steps; honey covers the viscosity
+/// solve, whose iterations past convergence are dispatched empty.
+#[test]
+fn two_gpu_runs_of_the_same_world_are_the_same_bit_for_bit() {
+    let gpu = gpu();
+    for (preset, steps) in [(Preset::DamBreak, 40), (Preset::HoneyDrop, 30)] {
+        let (scene, params) = preset.build(Some(2000)).unwrap();
+        let limits = Limits::default();
+        let mut first =
+            GpuWorld::new(Arc::clone(&gpu), scene.clone(), params.clone(), &limits).unwrap();
+        let mut second = GpuWorld::new(Arc::clone(&gpu), scene, params, &limits).unwrap();
+        for step in 1..=steps {
+            let (a, b) = (first.step().clone(), second.step().clone());
+            let name = preset.name();
+            assert_eq!(a.status, WorldStatus::Running, "{name}, step {step}");
+            assert_eq!(
+                first.ids(),
+                second.ids(),
+                "{name}, step {step}: another order"
+            );
+            let bits = |v: &[Vec3A]| -> Vec<[u32; 3]> {
+                v.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
+            };
+            assert!(
+                bits(first.positions()) == bits(second.positions())
+                    && bits(first.velocities()) == bits(second.velocities()),
+                "{name}, step {step}: the two runs differ"
+            );
+            assert_eq!(a.viscosity_iterations, b.viscosity_iterations, "{name}");
+            assert_eq!(a.mean_density_error, b.mean_density_error, "{name}");
+        }
+    }
 }
 
 #[test]

@@ -1,12 +1,12 @@
 // One PBF sub-step (the report's Algorithm 1) as compute passes, the CPU solver's maths
 // (crates/pbf-sim: kernels.rs, walls.rs, constraint.rs, post.rs) pass for pass.
 //
-// The host records, per sub-step: predict, count, scan_blocks, scan_top, add_offsets, scatter
-// (then copies the sorted arrays back), `iterations` x (lambdas, corrections, copy), then
-// update_velocities; with viscosity, the solve (viscosity_assemble .. reduce_finish, at the
-// end of this file) and one more lambdas, corrections, copy; then density_vorticity,
-// confine_and_smooth (then copies). Each pass is its own compute pass, so every write is
-// visible to the next.
+// The host records, per sub-step: predict, count, scan_blocks, scan_top, add_offsets,
+// place_slots, stable_ranks, scatter (then copies the sorted arrays back), `iterations` x
+// (lambdas, corrections, copy), then update_velocities; with viscosity, the solve
+// (viscosity_assemble .. reduce_finish, at the end of this file) and one more lambdas,
+// corrections, copy; then density_vorticity, confine_and_smooth (then copies). Each pass is
+// its own compute pass, so every write is visible to the next.
 //
 // Particles are kept sorted by grid cell, x fastest, so a neighbour query reads 9 contiguous
 // runs of particles (rows of 3 cells) instead of 27 cells. The cell of a particle is the one
@@ -85,7 +85,7 @@ struct Params {
 @group(0) @binding(6) var<storage, read_write> ids: array<u32>;
 // The grid cell each particle was sorted into.
 @group(0) @binding(7) var<storage, read_write> cell_of: array<u32>;
-// Each particle's rank within its cell (from the count pass's atomics).
+// Each particle's rank within its cell (from the count pass's atomics, then by slot).
 @group(0) @binding(8) var<storage, read_write> rank: array<u32>;
 // Per cell: the particle count, then (in place) its block-local exclusive prefix sum.
 @group(0) @binding(9) var<storage, read_write> cell_count: array<atomic<u32>>;
@@ -429,6 +429,35 @@ fn add_offsets(@builtin(global_invocation_id) g: vec3<u32>, @builtin(workgroup_i
     if i <= P.cells {
         cell_first[i] = atomicLoad(&cell_count[i]) + block_sums[w.x];
     }
+}
+
+// The count's ranks follow the order its atomics ran in, which changes run to run. The two
+// passes below replace them with each particle's rank by slot within its cell, the CPU's
+// stable counting sort (grid.rs), so that the sorted order, and with it every sum over
+// neighbours, is the same in every run: first each particle's slot goes to the place its
+// atomic rank gives it (sorted1 is free until the scatter), then each counts the smaller
+// slots in its cell.
+@compute @workgroup_size(WORKGROUP)
+fn place_slots(@builtin(global_invocation_id) g: vec3<u32>) {
+    let i = g.x;
+    if i >= P.n {
+        return;
+    }
+    sorted1[cell_first[cell_of[i]] + rank[i]] = i;
+}
+
+@compute @workgroup_size(WORKGROUP)
+fn stable_ranks(@builtin(global_invocation_id) g: vec3<u32>) {
+    let i = g.x;
+    if i >= P.n {
+        return;
+    }
+    let cell = cell_of[i];
+    var below = 0u;
+    for (var k = cell_first[cell]; k < cell_first[cell + 1u]; k++) {
+        below += select(0u, 1u, sorted1[k] < i);
+    }
+    rank[i] = below;
 }
 
 @compute @workgroup_size(WORKGROUP)
