@@ -448,6 +448,50 @@ fn bench_scene_times_a_preset_with_its_viscosity_solve_and_refuses_mistakes() {
     assert_mentions(&line, &["--steps"]);
 }
 
+#[test]
+fn bench_scene_on_the_gpu_names_the_adapter_and_times_the_same_scene() {
+    // lavapipe in CI (the test command installs it); PBF_GPU_ADAPTER picks another.
+    let adapter = std::env::var("PBF_GPU_ADAPTER").ok();
+    let mut args = vec![
+        "bench",
+        "--scene",
+        "report2018",
+        "--steps",
+        "3",
+        "--backend",
+        "gpu",
+    ];
+    if let Some(name) = adapter.as_deref() {
+        args.extend(["--gpu-adapter", name]);
+    }
+    let text = succeeds(&args);
+    assert_mentions(&text, &["report2018", "gpu: ", "ms/step"]);
+    args.push("--json");
+    let report = one_json_object(&succeeds(&args));
+    let backend = report["backend"].as_str().unwrap_or_default();
+    assert!(
+        backend.starts_with("gpu: ") && backend.len() > 5,
+        "{report:?}"
+    );
+    assert_eq!(report["particles"], 512);
+    assert_eq!(report["steps"], 3);
+    assert_eq!(report["diverged"], Value::Null);
+    assert!(
+        report["ms_per_step"].as_f64().is_some_and(|v| v > 0.0),
+        "{report:?}"
+    );
+    // The CPU's report says so too.
+    let cpu = one_json_object(&succeeds(&[
+        "bench",
+        "--scene",
+        "report2018",
+        "--steps",
+        "1",
+        "--json",
+    ]));
+    assert_eq!(cpu["backend"], "cpu");
+}
+
 // ---------------------------------------------------------------------------------------------
 // export
 // ---------------------------------------------------------------------------------------------

@@ -52,11 +52,11 @@ pub(crate) struct BenchArgs {
     /// With --mesh: timed reconstructions per size.
     #[arg(long, default_value_t = 5, requires = "mesh")]
     rounds: usize,
-    /// The solver to time: `cpu`, or `gpu` (the dam-break sizes only; the adapter's name is
-    /// printed). The GPU's stage times are its timestamps; its per-step times are wall clock
-    /// from submission to the end of the frame's readback.
+    /// The solver to time: `cpu`, or `gpu` (the dam-break sizes or `--scene`; the adapter's
+    /// name is printed). The GPU's stage times are its timestamps; its per-step times are
+    /// wall clock from submission to the end of the frame's readback.
     #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"],
-          conflicts_with_all = ["scene", "mesh", "viscosity"])]
+          conflicts_with_all = ["mesh", "viscosity"])]
     backend: String,
     /// With --backend gpu: the adapter, by a part of its name (default the best).
     #[arg(long)]
@@ -259,9 +259,23 @@ fn bench_scene(args: &BenchArgs, name: &str) -> Result<()> {
         max_particles: scene.max_particle_count(params.particle_spacing).max(1),
     };
     let pool = thread_pool(args.threads)?;
+    let gpu = match args.backend.as_str() {
+        "gpu" => Some(open_gpu(args.gpu_adapter.as_deref())?),
+        _ => None,
+    };
+    let build = |scene, params, limits: &Limits| match &gpu {
+        Some(gpu) => gpu_world(gpu, scene, params, limits),
+        None => bench::cpu_world(scene, params, limits),
+    };
+    let backend = match &gpu {
+        Some(gpu) => format!("gpu: {}", gpu.adapter_name()),
+        None => "cpu".to_string(),
+    };
     let spinner = ProgressBar::new_spinner();
     let report = pool.install(|| {
-        bench::scene_cost(
+        bench::scene_cost_on(
+            &backend,
+            &build,
             scene,
             params,
             &limits,
@@ -280,12 +294,14 @@ fn bench_scene(args: &BenchArgs, name: &str) -> Result<()> {
     } else {
         let stages = stage_list(&report.stages);
         println!(
-            "{}: {} particles, {} threads, {}, {} sub-steps x {} iterations, steps {}..{}: \
+            "{}: {} particles, {}, {} sub-steps x {} iterations, steps {}..{}: \
              {:.2} ms/step, {:.2} steps/s, {:.3} x realtime (medians; {})",
             report.scene,
             report.particles,
-            report.threads,
-            report.simd,
+            match &gpu {
+                Some(_) => report.backend.clone(),
+                None => format!("{} threads, {}", report.threads, report.simd),
+            },
             report.substeps,
             report.iterations,
             report.warmup_steps,

@@ -5,15 +5,18 @@
 
 use serde::Serialize;
 
-use super::{median, StageSeries};
-use pbf_sim::{Limits, Scene, SimError, SimParams, World, WorldStatus};
+use super::{cpu_world, median, timed_step, Builder, StageSeries};
+use pbf_sim::{Limits, Scene, SimError, SimParams, Simd, WorldStatus};
 
-/// What one scene's run measured. Times are wall clock around [`World::step`]; per-step
-/// figures are medians over the timed steps.
+/// What one scene's run measured. Times are wall clock around each step (for the GPU,
+/// submission to the end of the frame's readback); per-step figures are medians over the
+/// timed steps.
 #[derive(Clone, Debug, Serialize)]
 pub struct SceneReport {
     /// The scene's name.
     pub scene: String,
+    /// The backend that stepped it: `cpu`, or `gpu: ` and the adapter's name.
+    pub backend: String,
     /// Threads of the rayon pool.
     pub threads: usize,
     /// The SIMD path of the pair loops (`scalar`, `sse2`, `avx2`, `avx512`; `PBF_SIMD`).
@@ -40,7 +43,7 @@ pub struct SceneReport {
     pub cg_iterations_per_substep: f64,
     /// Largest final relative residual of the viscosity solve over the timed steps.
     pub max_viscosity_residual: f64,
-    /// Median per stage of one step, ms.
+    /// Median per stage of one step, ms (the GPU's from its timestamps, where it has them).
     pub stages: std::collections::BTreeMap<String, f64>,
     /// Mean over the timed steps of the mean compression, a fraction.
     pub mean_compression: f64,
@@ -62,8 +65,25 @@ pub fn scene_cost(
     steps: u64,
     progress: &mut dyn FnMut(&str),
 ) -> Result<SceneReport, SimError> {
+    scene_cost_on(
+        "cpu", &cpu_world, scene, params, limits, warmup, steps, progress,
+    )
+}
+
+/// [`scene_cost`] on the world `build` makes, reported as stepped by `backend`.
+#[allow(clippy::too_many_arguments)]
+pub fn scene_cost_on(
+    backend: &str,
+    build: Builder,
+    scene: Scene,
+    params: SimParams,
+    limits: &Limits,
+    warmup: u64,
+    steps: u64,
+    progress: &mut dyn FnMut(&str),
+) -> Result<SceneReport, SimError> {
     let name = scene.name.clone();
-    let mut world = World::new(scene, params, limits)?;
+    let mut world = build(scene, params, limits)?;
     let substeps = world.params().substeps;
     let iterations = world.params().iterations;
     let time_step = f64::from(world.params().time_step);
@@ -88,13 +108,14 @@ pub fn scene_cost(
     if diverged.is_none() {
         for k in 0..steps {
             progress(&format!("step {}/{steps}", k + 1));
-            let stats = world.step();
+            let ms = timed_step(world.as_mut());
+            let stats = world.stats();
             if let WorldStatus::Diverged { reason, .. } = &stats.status {
                 diverged = Some(reason.clone());
                 break;
             }
             timed += 1;
-            totals.push(stats.stage_ms.total());
+            totals.push(ms);
             per_stage.push(&stats.stage_ms);
             solve.push(stats.stage_ms.viscosity / f64::from(substeps));
             cg.push(f64::from(stats.viscosity_iterations) / f64::from(substeps));
@@ -113,8 +134,9 @@ pub fn scene_cost(
     };
     Ok(SceneReport {
         scene: name,
+        backend: backend.to_string(),
         threads: rayon::current_num_threads(),
-        simd: world.simd().name(),
+        simd: Simd::default_path().name(),
         particles: world.particle_count(),
         warmup_steps: warmup,
         steps: timed,
