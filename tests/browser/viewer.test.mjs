@@ -174,7 +174,16 @@ test('the create form refuses a bad value at its field and creates a session', {
   assert.match(await message.innerText(), /xsph/);
   assert.equal((await getJson('/api/v1/sessions')).length, before.length);
 
+  // This server was started without --gpu: the GPU backend is refused at its own field.
   await page.fill('#create-xsph', '0.001');
+  await page.selectOption('#create-backend', 'gpu');
+  await page.click('#create [type=submit]');
+  const backend = page.locator('#create [data-field=backend] .message');
+  await backend.waitFor({ state: 'visible' });
+  assert.match(await backend.innerText(), /--gpu/);
+  assert.equal((await getJson('/api/v1/sessions')).length, before.length);
+
+  await page.selectOption('#create-backend', 'cpu');
   await page.click('#create [type=submit]');
   await page.waitForFunction((n) => document.querySelectorAll('#sessions li').length === n, before.length + 1, { timeout: 10000 });
   const sessions = await getJson('/api/v1/sessions');
@@ -182,6 +191,7 @@ test('the create form refuses a bad value at its field and creates a session', {
   const created = sessions.find((s) => !before.some((b) => b.id === s.id));
   assert.equal(created.scene, 'report2018');
   assert.equal(created.particles, 512);
+  assert.equal(created.backend, 'cpu');
   assert.ok(Math.abs(created.params.xsph - 0.001) < 1e-9);
   // The viewer switches to it and streams its 512 particles.
   await page.waitForFunction((id) => window.pbfViewer.sessionId === id && window.pbfViewer.particles === 512, created.id, { timeout: 15000 });

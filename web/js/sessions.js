@@ -39,7 +39,9 @@ export class SessionBar {
       name.textContent = session.id;
       const detail = document.createElement('span');
       detail.className = `state state-${session.state}`;
-      detail.textContent = `${session.scene} · ${session.state} · ${session.particles.toLocaleString('en')} particles · ${session.steps_per_s.toFixed(0)} steps/s`;
+      // The backend only where it is not the default, the CPU.
+      const backend = session.backend && session.backend !== 'cpu' ? ` · ${session.backend}` : '';
+      detail.textContent = `${session.scene}${backend} · ${session.state} · ${session.particles.toLocaleString('en')} particles · ${session.steps_per_s.toFixed(0)} steps/s`;
       pick.append(name, detail);
       pick.addEventListener('click', () => this.actions.select(session.id));
       const remove = document.createElement('button');
@@ -218,6 +220,7 @@ export class CreateForm {
       scene: elements.scene.value,
       particles: Number(elements.particles.value),
       pace: elements.pace.value,
+      backend: elements.backend.value,
       publish_every: Number(elements.publish_every.value),
       params,
     };
