@@ -766,6 +766,42 @@ impl World {
         &self.id
     }
 
+    /// Where each particle's rheology comes from, in the same order as [`World::positions`]:
+    /// 0 the parameters, k + 1 the material of the scene's block k. Empty when no block names
+    /// a material (every particle follows the parameters).
+    pub fn rheology_sources(&self) -> &[u16] {
+        &self.material
+    }
+
+    /// Gives the particles their rheology's sources ([`World::rheology_sources`]), for a state
+    /// given with [`World::with_particles`], which takes every particle's from the parameters.
+    /// One per particle, each at most the scene's block count, or none: every particle's from
+    /// the parameters. Where no block names a material they are ignored.
+    pub fn set_rheology_sources(&mut self, sources: Vec<u16>) -> Result<(), SimError> {
+        let blocks = self.scene.blocks.len();
+        let invalid = |reason: String| SimError::InvalidScene {
+            field: "rheology_sources".into(),
+            reason,
+        };
+        if !sources.is_empty() && sources.len() != self.position.len() {
+            return Err(invalid(format!(
+                "{} sources for {} particles: give one per particle",
+                sources.len(),
+                self.position.len()
+            )));
+        }
+        if let Some(i) = sources.iter().position(|&k| usize::from(k) > blocks) {
+            return Err(invalid(format!(
+                "particle {i} names source {}, past the scene's {blocks} blocks",
+                sources[i]
+            )));
+        }
+        if self.scene.blocks.iter().any(|b| b.material.is_some()) {
+            self.material = sources;
+        }
+        Ok(())
+    }
+
     /// Statistics of the last step (before the first step: of the initial state).
     pub fn stats(&self) -> &StepStats {
         &self.stats
@@ -851,6 +887,40 @@ mod tests {
             world.step_count(),
             world.time().to_bits(),
         )
+    }
+
+    #[test]
+    fn rheology_sources_given_to_a_world_of_given_particles_make_it_the_built_one() {
+        let (scene, params) = Preset::ViscoelasticDrop.build(Some(300)).unwrap();
+        let limits = Limits::default();
+        let mut built = World::new(scene.clone(), params.clone(), &limits).unwrap();
+        let sources = built.rheology_sources().to_vec();
+        assert_eq!(&sources[..3], &[0, 0, 0]);
+        assert_eq!(*sources.last().unwrap(), 3, "the third block's material");
+        let (positions, velocities) = (built.positions().to_vec(), built.velocities().to_vec());
+        let given = |sources: Vec<u16>| {
+            let (p, v) = (positions.clone(), velocities.clone());
+            let mut world =
+                World::with_particles(scene.clone(), params.clone(), p, v, &limits).unwrap();
+            world.set_rheology_sources(sources).map(|()| world)
+        };
+        let mut world = given(sources.clone()).unwrap();
+        for _ in 0..3 {
+            world.step();
+            built.step();
+            assert_eq!(state(&world), state(&built));
+        }
+        // One per particle, each naming a block or the parameters.
+        let short = given(sources[1..].to_vec()).err().unwrap();
+        assert_eq!(short.field(), "rheology_sources", "{short}");
+        let mut past = sources.clone();
+        past[0] = 4;
+        let past = given(past).err().unwrap();
+        assert!(
+            past.to_string().contains("past the scene's 3 blocks"),
+            "{past}"
+        );
+        assert!(given(Vec::new()).unwrap().rheology_sources().is_empty());
     }
 
     #[test]
