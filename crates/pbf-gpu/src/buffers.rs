@@ -33,6 +33,9 @@ pub(crate) struct Buffers {
     pub neighbour_count: wgpu::Buffer,
     pub viscous_change: wgpu::Buffer,
     pub scalars: wgpu::Buffer,
+    /// By rheology source, the kinematic viscosities (`rheology::viscosity_table`), rewritten
+    /// when the parameters change.
+    pub viscosity_table: wgpu::Buffer,
     /// The workgroup counts (x, y, z) of the viscosity solve's per-particle passes: all the
     /// particles' workgroups while the solve runs, 0 once it has converged, so that the
     /// iterations recorded past convergence dispatch nothing.
@@ -50,13 +53,15 @@ pub(crate) struct Buffers {
 
 impl Buffers {
     /// Buffers for `n` particles on `grid`, the uniforms `uniforms`, the walls' drag table
-    /// `shear` (`WallGeometry::shear_table`).
+    /// `shear` (`WallGeometry::shear_table`), and the per-particle viscosities: each id's
+    /// rheology source and the table by source (`rheology.rs`; both empty for one rheology).
     pub fn new(
         gpu: &Gpu,
         n: usize,
         grid: &GridShape,
         uniforms: &Uniforms,
         shear: &[[f32; 2]],
+        (sources_by_id, table): (&[u32], &[[f32; 2]]),
     ) -> Self {
         let device = &gpu.device;
         let n = n as u64;
@@ -108,6 +113,14 @@ impl Buffers {
         let partials = storage("partials", 3 * groups * WORD);
         let scalars = storage("scalars", SCALARS * WORD);
         let shear_table = storage("shear_table", shear.len() as u64 * 8);
+        let source_of_id = storage("source_of_id", sources_by_id.len() as u64 * WORD);
+        let viscosity_table = storage("viscosity_table", table.len() as u64 * 8);
+        if !table.is_empty() {
+            gpu.queue
+                .write_buffer(&source_of_id, 0, bytemuck::cast_slice(sources_by_id));
+            gpu.queue
+                .write_buffer(&viscosity_table, 0, bytemuck::cast_slice(table));
+        }
         let solve_dispatch = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("solve_dispatch"),
             size: 3 * WORD,
@@ -159,6 +172,8 @@ impl Buffers {
             &partials,
             &scalars,
             &shear_table,
+            &source_of_id,
+            &viscosity_table,
         ];
         let entries: Vec<wgpu::BindGroupEntry> = bound
             .iter()
@@ -189,6 +204,7 @@ impl Buffers {
             neighbour_count,
             viscous_change,
             scalars,
+            viscosity_table,
             solve_dispatch,
             dispatch_group,
             staging,

@@ -11,11 +11,13 @@
 //! - `pipelines`: the compute pipelines, one per pass; `shaders/step.wgsl`: the passes.
 //! - `uniforms`: the sub-step's constants and the grid's shape, as the shader reads them.
 //! - `buffers`: a world's storage; [`world`]: [`GpuWorld`], the step and its readback.
+//! - `rheology`: the per-particle viscosities of blocks of Newtonian materials.
 //! - `measure`: the statistics of what was read back; `timing`: stage times from timestamps.
 //!
 //! # What the GPU step does not have yet
-//! The conformation model, emitters and per-block materials: a world
-//! that needs them is refused by [`supported`], naming the field.
+//! The conformation model (so viscoelastic materials, as the parameters' rheology or a
+//! block's) and emitters: a world that needs them is refused by [`supported`], naming the
+//! field.
 
 #![warn(missing_docs)]
 
@@ -24,6 +26,7 @@ pub mod device;
 pub mod error;
 mod measure;
 mod pipelines;
+mod rheology;
 mod timing;
 mod uniforms;
 pub mod world;

@@ -100,7 +100,8 @@ pub(crate) struct Uniforms {
     friction: f32,
     restitution: f32,
     volume: f32,
-    pad: [f32; 2],
+    materials: u32,
+    pad: f32,
     groups: u32,
     pair_scale: f32,
     wall_scale: f32,
@@ -114,8 +115,15 @@ pub(crate) struct Uniforms {
 
 impl Uniforms {
     /// The constants of a sub-step of `params` for `n` particles inside `walls`, on `grid`:
-    /// what `pbf_sim`'s `Context` derives for the CPU passes.
-    pub fn new(params: &SimParams, walls: &WallGeometry, grid: &GridShape, n: usize) -> Self {
+    /// what `pbf_sim`'s `Context` derives for the CPU passes. `materials` is the length of
+    /// the viscosity table (`rheology.rs`), 0 where the parameters' viscosity is everyone's.
+    pub fn new(
+        params: &SimParams,
+        walls: &WallGeometry,
+        grid: &GridShape,
+        n: usize,
+        materials: u32,
+    ) -> Self {
         let kernels = Kernels::new(params.smoothing_radius);
         let mass = params.particle_mass();
         let delta_q = params.s_corr_delta_q * params.smoothing_radius;
@@ -125,13 +133,18 @@ impl Uniforms {
             *slot = [plane.axis as f32, plane.position, plane.inward, 0.0];
         }
         let [gx, gy, gz] = params.gravity;
-        // The viscosity solve's constants, as `ViscositySolver::assemble` has them for one
-        // rheology (the GPU world has no per-block materials).
+        // The viscosity solve's constants, as `ViscositySolver::assemble` has them: for one
+        // rheology the scales hold its nu; per particle they hold dt alone and the shader
+        // multiplies in each pair's mean nu and each particle's nu against the walls.
         let dt = params.substep_length();
         let h = params.smoothing_radius;
         // Newtonian only (`supported`): the solve's viscosity and the walls' are `viscosity`.
-        let nu = params.viscosity / params.rest_density;
-        let wall_nu = nu;
+        let (nu, wall_nu) = if materials > 0 {
+            (1.0, 1.0)
+        } else {
+            let nu = params.viscosity / params.rest_density;
+            (nu, nu)
+        };
         let volume = mass / params.rest_density;
         Self {
             n: n as u32,
@@ -176,7 +189,8 @@ impl Uniforms {
             friction: walls.friction,
             restitution: walls.restitution,
             volume,
-            pad: [0.0; 2],
+            materials,
+            pad: 0.0,
             groups: (n as u32).div_ceil(WORKGROUP),
             pair_scale: -LAPLACIAN_FACTOR * nu * dt * volume * walls.laplacian_correction,
             wall_scale: LAPLACIAN_FACTOR * wall_nu * dt / (h * h),

@@ -7,8 +7,8 @@ use glam::Vec3A;
 use pbf_sim::conformation::Conformation;
 use pbf_sim::walls::{WallGeometry, Walls};
 use pbf_sim::{
-    Interrupted, Limits, Rheology, Scene, SimError, SimParams, Simulation, StageTimes, StepStats,
-    World,
+    Interrupted, Limits, Material, Rheology, Scene, SimError, SimParams, Simulation, StageTimes,
+    StepStats, World,
 };
 
 use super::buffers::{Buffers, STEP_SCALARS_BYTES, STEP_SCALARS_OFFSET, VEC4, WORD};
@@ -16,6 +16,7 @@ use super::device::Gpu;
 use super::error::GpuError;
 use super::measure::{measure, State};
 use super::pipelines::{Pipelines, WORKGROUP};
+use super::rheology;
 use super::timing::{Stage, Timing};
 use super::uniforms::{GridShape, Uniforms};
 
@@ -53,6 +54,10 @@ pub struct GpuWorld {
     wall_ms: f64,
     /// The last step's viscosity solves: iterations summed, largest final residual.
     viscosity: (u32, f64),
+    /// By rheology source, the kinematic viscosities (`rheology.rs`); empty for one rheology.
+    viscosity_table: Vec<[f32; 2]>,
+    /// Each particle id's rheology source (empty for one rheology).
+    sources_by_id: Vec<u32>,
 }
 
 impl GpuWorld {
@@ -82,8 +87,20 @@ impl GpuWorld {
             return Err(SimError::TooManyParticles { count: n, cap }.into());
         }
         let grid = GridShape::new(&scene.container, params.smoothing_radius, n);
-        let (uniforms, walls) = uniforms_of(&scene, &params, &grid, n);
-        let buffers = Buffers::new(&gpu, n, &grid, &uniforms, &walls.shear_table);
+        let viscosity_table = rheology::viscosity_table(&scene, &params);
+        let sources_by_id = match viscosity_table.is_empty() {
+            true => Vec::new(),
+            false => rheology::sources_by_id(world.rheology_sources(), world.ids()),
+        };
+        let (uniforms, walls) = uniforms_of(&scene, &params, &grid, n, &viscosity_table);
+        let buffers = Buffers::new(
+            &gpu,
+            n,
+            &grid,
+            &uniforms,
+            &walls.shear_table,
+            (&sources_by_id, &viscosity_table),
+        );
         let mut gpu_world = Self {
             params,
             scene,
@@ -100,6 +117,8 @@ impl GpuWorld {
             timing: Timing::new(&gpu.device, &gpu.queue),
             wall_ms: 0.0,
             viscosity: (0, 0.0),
+            viscosity_table,
+            sources_by_id,
             gpu,
         };
         gpu_world.upload();
@@ -145,7 +164,7 @@ impl GpuWorld {
                     .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                         label: Some("pbf step"),
                     });
-            if self.params.viscosity == 0.0 {
+            if !self.viscous() {
                 // Switching the viscosity off forgets the warm start, as on the CPU.
                 encoder.clear_buffer(&self.buffers.viscous_change, 0, None);
             }
@@ -172,7 +191,7 @@ impl GpuWorld {
         }
         self.step += 1;
         let times = match &self.timing {
-            Some(timing) if n > 0 => timing.read(self.params.substeps, self.params.viscosity > 0.0),
+            Some(timing) if n > 0 => timing.read(self.params.substeps, self.viscous()),
             _ => StageTimes::default(),
         };
         self.wall_ms = started.elapsed().as_secs_f64() * 1e3;
@@ -189,7 +208,7 @@ impl GpuWorld {
             },
             times,
         );
-        if self.params.viscosity > 0.0 {
+        if self.viscous() {
             (
                 self.stats.viscosity_iterations,
                 self.stats.viscosity_residual,
@@ -284,7 +303,7 @@ impl GpuWorld {
             Stage::VelocityAndPost,
             ONLY,
         );
-        if self.params.viscosity > 0.0 {
+        if self.viscous() {
             // The implicit solve on the constraint's velocities, every iteration recorded
             // (after convergence the reductions return at once and the per-particle passes
             // dispatch no workgroup), then the motion with the solved velocity and one more
@@ -394,20 +413,39 @@ impl GpuWorld {
         supported(&self.scene, &params)?;
         let n = self.position.len();
         let grid = GridShape::new(&self.scene.container, params.smoothing_radius, n);
-        let (uniforms, walls) = uniforms_of(&self.scene, &params, &grid, n);
+        // The parameters' viscosity and rest density enter the table.
+        let table = rheology::viscosity_table(&self.scene, &params);
+        let (uniforms, walls) = uniforms_of(&self.scene, &params, &grid, n, &table);
         if grid == self.grid {
-            self.gpu
-                .queue
-                .write_buffer(&self.buffers.uniforms, 0, bytemuck::bytes_of(&uniforms));
+            let queue = &self.gpu.queue;
+            queue.write_buffer(&self.buffers.uniforms, 0, bytemuck::bytes_of(&uniforms));
+            if !table.is_empty() {
+                let bytes = bytemuck::cast_slice(&table);
+                queue.write_buffer(&self.buffers.viscosity_table, 0, bytes);
+            }
         } else {
             // The grid's buffers change size: new buffers, the particles from the mirrors
             // (which hold the state after the last step).
-            self.buffers = Buffers::new(&self.gpu, n, &grid, &uniforms, &walls.shear_table);
+            self.buffers = Buffers::new(
+                &self.gpu,
+                n,
+                &grid,
+                &uniforms,
+                &walls.shear_table,
+                (&self.sources_by_id, &table),
+            );
             self.grid = grid;
             self.upload();
         }
+        self.viscosity_table = table;
         self.params = params;
         Ok(())
+    }
+
+    /// Whether the viscosity solve runs: some particle's viscosity, the parameters' or a
+    /// block's material's, is above 0.
+    fn viscous(&self) -> bool {
+        rheology::any_viscous(&self.params, &self.viscosity_table)
     }
 
     /// Wall time of the last step from its submission to the end of its readback, ms: what
@@ -508,6 +546,7 @@ fn uniforms_of(
     params: &SimParams,
     grid: &GridShape,
     n: usize,
+    viscosity_table: &[[f32; 2]],
 ) -> (Uniforms, WallGeometry) {
     let walls = Walls::new(
         &scene.container,
@@ -515,7 +554,8 @@ fn uniforms_of(
         params.smoothing_radius,
     )
     .geometry();
-    (Uniforms::new(params, &walls, grid, n), walls)
+    let materials = viscosity_table.len() as u32;
+    (Uniforms::new(params, &walls, grid, n, materials), walls)
 }
 
 fn to_vec4(values: &[Vec3A]) -> Vec<[f32; 4]> {
@@ -543,13 +583,34 @@ pub fn supported(scene: &Scene, params: &SimParams) -> Result<(), SimError> {
             reason: "none on the GPU backend (no emitters yet): use the CPU backend".into(),
         });
     }
-    if let Some(k) = scene.blocks.iter().position(|b| b.material.is_some()) {
+    // Newtonian materials differ from the parameters only in viscosity, which the GPU's solve
+    // takes per particle; a viscoelastic one needs the conformation model. (An unknown name is
+    // the world's to refuse.)
+    let viscoelastic =
+        |name: &str| Material::from_name(name).is_ok_and(|m| m.rheology() != Rheology::Newtonian);
+    if let Some(k) = scene
+        .blocks
+        .iter()
+        .position(|b| b.material.as_deref().is_some_and(viscoelastic))
+    {
         return Err(SimError::InvalidScene {
             field: format!("blocks[{k}].material"),
-            reason: "absent on the GPU backend (no per-block materials yet): use the CPU \
-                     backend"
-                .into(),
+            reason: format!(
+                "a viscoelastic material, which the GPU backend has no conformation model \
+                 for yet: use a newtonian one ({}) or the CPU backend",
+                newtonian_materials()
+            ),
         });
     }
     Ok(())
+}
+
+/// The Newtonian materials' names, for the refusal of the others.
+fn newtonian_materials() -> String {
+    let names: Vec<&str> = Material::ALL
+        .iter()
+        .filter(|m| m.rheology() == Rheology::Newtonian)
+        .map(|m| m.name())
+        .collect();
+    names.join(", ")
 }

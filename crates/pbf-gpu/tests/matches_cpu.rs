@@ -9,7 +9,9 @@ use std::sync::Arc;
 
 use glam::Vec3A;
 use pbf_gpu::{Gpu, GpuError, GpuWorld};
-use pbf_sim::{Limits, Preset, SimParams, Simulation, StepStats, World, WorldStatus};
+use pbf_sim::{
+    Limits, Material, Preset, Scene, SimParams, Simulation, StepStats, World, WorldStatus,
+};
 
 fn gpu() -> Arc<Gpu> {
     let wanted = std::env::var("PBF_GPU_ADAPTER").ok();
@@ -52,6 +54,10 @@ struct Run {
 
 fn run(preset: Preset, particles: Option<usize>, steps: usize) -> Run {
     let (scene, params) = preset.build(particles).unwrap();
+    run_world(scene, params, steps)
+}
+
+fn run_world(scene: Scene, params: SimParams, steps: usize) -> Run {
     let limits = Limits::default();
     let mut reference = World::new(scene.clone(), params.clone(), &limits).unwrap();
     // The same particles given in the reverse order: its counting sort keeps another order
@@ -66,6 +72,10 @@ fn run(preset: Preset, particles: Option<usize>, steps: usize) -> Run {
         &limits,
     )
     .unwrap();
+    // Each particle keeps its block's material.
+    other
+        .set_rheology_sources(reference.rheology_sources().iter().rev().copied().collect())
+        .unwrap();
     let mut gpu_world = GpuWorld::new(gpu(), scene, params.clone(), &limits).unwrap();
     let spacing = f64::from(params.particle_spacing);
     let mut run = Run {
@@ -236,6 +246,27 @@ fn two_gpu_runs_of_the_same_world_are_the_same_bit_for_bit() {
     }
 }
 
+/// Three blobs of honey at 30 °C (the parameters'), honey at 40 °C and water dropped side by
+/// side: the solve takes each particle's viscosity from its block's material, each pair's
+/// mean, as on the CPU.
+#[test]
+fn blocks_of_newtonian_materials_on_the_gpu_follow_the_cpu_for_40_steps() {
+    let (mut scene, params) = Preset::ViscoelasticDrop.build(Some(1500)).unwrap();
+    let params = Material::Honey30C.apply(&params);
+    let materials = [None, Some(Material::Honey40C), Some(Material::Water)];
+    for (block, material) in scene.blocks.iter_mut().zip(materials) {
+        block.material = material.map(|m| m.name().to_string());
+    }
+    let run = run_world(scene, params, 40);
+    check("three newtonian blobs", &run);
+    let iterations: u32 = run
+        .stats
+        .iter()
+        .map(|[_, _, gpu]| gpu.viscosity_iterations)
+        .sum();
+    assert!(iterations > 0, "no solve took an iteration");
+}
+
 #[test]
 fn a_world_the_gpu_cannot_step_yet_is_refused_naming_the_field() {
     let gpu = gpu();
@@ -252,6 +283,16 @@ fn a_world_the_gpu_cannot_step_yet_is_refused_naming_the_field() {
         };
         assert_eq!(sim.field(), field, "{error}");
     }
+    // A viscoelastic block in a Newtonian world: the block's material is named.
+    let (scene, params) = Preset::ViscoelasticDrop.build(Some(1000)).unwrap();
+    let params = Material::Honey20C.apply(&params);
+    let Err(GpuError::Sim(sim)) =
+        GpuWorld::new(Arc::clone(&gpu), scene, params, &Limits::default())
+    else {
+        panic!("a viscoelastic block was accepted");
+    };
+    assert_eq!(sim.field(), "blocks[1].material", "{sim}");
+    assert!(sim.to_string().contains("honey_20c"), "{sim}");
     let (scene, _) = Preset::Report2018.build(None).unwrap();
     let bad = SimParams {
         iterations: 0,

@@ -52,8 +52,10 @@ struct Params {
     restitution: f32,
     // The particle volume m / rest_density, m³.
     volume: f32,
-    pad1: f32,
-    pad2: f32,
+    // Entries of `viscosity_table`: 0 where the scales below hold the parameters' viscosity
+    // for every particle, else they hold dt alone and each particle's comes from the table.
+    materials: u32,
+    pad: f32,
     // The viscosity solve (viscosity.rs): workgroups of the per-particle passes (the partial
     // sums' count), the pair coefficient's scale -10 dt nu V (lattice-corrected), the walls'
     // drag scale 10 dt nu_wall / h², the regulariser 0.01 h², the walls' no-slip offset (m),
@@ -122,6 +124,11 @@ struct Params {
 @group(0) @binding(26) var<storage, read_write> scalars: array<f32>;
 // The walls' drag integrals (along, across) at distances k / 128 h (wall_shear.rs).
 @group(0) @binding(27) var<storage, read_write> shear_table: array<vec2<f32>>;
+// Per particle id, where its rheology comes from: 0 the parameters, k + 1 block k's material
+// (World::rheology_sources); read only where P.materials > 0.
+@group(0) @binding(28) var<storage, read_write> source_of_id: array<u32>;
+// By source, the kinematic viscosities between particles and against the walls, m²/s.
+@group(0) @binding(29) var<storage, read_write> viscosity_table: array<vec2<f32>>;
 
 // The viscosity solve's per-particle passes' workgroup counts (x, y, z), which they are
 // dispatched with indirectly: only the reductions bind it (pipelines.rs says why).
@@ -739,9 +746,20 @@ fn wall_shear_drag(p: vec3<f32>) -> vec3<f32> {
     return drag;
 }
 
-// c_ij of the pair at offset r (r2 = |r|²), m/s per (m/s · m²): >= 0.
-fn pair_coefficient(r2: f32) -> f32 {
-    return P.pair_scale * spiky_factor(r2) / (r2 + P.laplacian_epsilon);
+// Particle i's kinematic viscosities (between particles, against the walls), m²/s, where
+// they are per particle (P.materials > 0).
+fn viscosities(i: u32) -> vec2<f32> {
+    return viscosity_table[source_of_id[ids[i]]];
+}
+
+// c_ij of the pair i, j at offset r (r2 = |r|²), m/s per (m/s · m²): >= 0. Per particle,
+// with the pair's mean viscosity, as the CPU's assembly.
+fn pair_coefficient(r2: f32, i: u32, j: u32) -> f32 {
+    let c = P.pair_scale * spiky_factor(r2) / (r2 + P.laplacian_epsilon);
+    if P.materials == 0u {
+        return c;
+    }
+    return c * (viscosities(j).x + viscosities(i).x) * 0.5;
 }
 
 fn preconditioned(i: u32, r: vec3<f32>) -> vec3<f32> {
@@ -775,7 +793,7 @@ fn product(i: u32, of_direction: bool) -> vec3<f32> {
         for (var j = run.x; j < run.y; j++) {
             if is_neighbour(built, i, j) {
                 let r = p - predicted[j].xyz;
-                let c = max(pair_coefficient(dot(r, r)), 0.0);
+                let c = max(pair_coefficient(dot(r, r), i, j), 0.0);
                 sum += r * (c * dot(r, v - operand(j, of_direction)));
             }
         }
@@ -803,7 +821,11 @@ fn viscosity_assemble(@builtin(global_invocation_id) g: vec3<u32>) {
         return;
     }
     let p = predicted[i].xyz;
-    let wall = wall_shear_drag(p) * P.wall_scale;
+    var wall_nu = 1.0;
+    if P.materials > 0u {
+        wall_nu = viscosities(i).y;
+    }
+    let wall = wall_shear_drag(p) * (P.wall_scale * wall_nu);
     wall_drag[i] = vec4<f32>(wall, 0.0);
     let cell = unlinear(cell_of[i]);
     let built = built_position(i);
@@ -818,7 +840,7 @@ fn viscosity_assemble(@builtin(global_invocation_id) g: vec3<u32>) {
         for (var j = run.x; j < run.y; j++) {
             if is_neighbour(built, i, j) {
                 let r = p - predicted[j].xyz;
-                let c = pair_coefficient(dot(r, r));
+                let c = pair_coefficient(dot(r, r), i, j);
                 xx += c * r.x * r.x;
                 yy += c * r.y * r.y;
                 zz += c * r.z * r.z;
