@@ -1,5 +1,6 @@
 //! An emitter while the world runs: when its next disc of particles is due, and how many it may
-//! still create.
+//! still create. Public so that another backend (the GPU's) emits exactly the CPU's discs and
+//! holds its pipes exactly where the CPU does.
 
 use glam::Vec3A;
 
@@ -16,7 +17,7 @@ pub(crate) struct Progress {
 
 /// The running state of one [`Emitter`].
 #[derive(Clone, Debug)]
-pub(crate) struct EmitterState {
+pub struct EmitterState {
     origin: Vec3A,
     direction: Vec3A,
     speed: f32,
@@ -54,7 +55,7 @@ impl EmitterState {
     }
 
     /// How far the emitter has got: what a step changes (saved and put back by a checkpoint).
-    pub fn progress(&self) -> Progress {
+    pub(crate) fn progress(&self) -> Progress {
         Progress {
             next_due: self.next_due,
             remaining: self.remaining,
@@ -62,9 +63,26 @@ impl EmitterState {
     }
 
     /// Puts the emitter back where [`EmitterState::progress`] saw it.
-    pub fn restore(&mut self, progress: Progress) {
+    pub(crate) fn restore(&mut self, progress: Progress) {
         self.next_due = progress.next_due;
         self.remaining = progress.remaining;
+    }
+
+    /// Particles it may still create.
+    pub fn remaining(&self) -> usize {
+        self.remaining
+    }
+
+    /// Where its pipe holds fluid in a sub-step of `dt` s, as [`EmitterState::holds`] tests
+    /// it; `None` without a pipe.
+    pub fn pipe(&self, dt: f32) -> Option<Pipe> {
+        self.has_pipe().then(|| Pipe {
+            opening: self.origin,
+            direction: self.direction,
+            reach: self.tube_length + self.speed * dt + self.spacing,
+            bore2: self.bore2,
+            velocity: self.velocity(),
+        })
     }
 
     /// The velocity of the fluid leaving the nozzle, m/s.
@@ -84,12 +102,7 @@ impl EmitterState {
         if !self.has_pipe() {
             return false;
         }
-        let offset = x - self.origin;
-        let along = offset.dot(self.direction);
-        let reach = self.tube_length + self.speed * dt + self.spacing;
-        along < 0.0
-            && along >= -reach
-            && (offset - self.direction * along).length_squared() <= self.bore2
+        self.pipe(dt).is_some_and(|pipe| pipe.holds(x))
     }
 
     /// Appends the discs due before `time + dt` to the particle arrays. Each disc starts where
@@ -123,5 +136,33 @@ impl EmitterState {
             self.remaining = self.remaining.saturating_sub(self.disc.len());
             self.next_due += self.interval;
         }
+    }
+}
+
+/// The part of a pipe that holds fluid in one sub-step: particles upstream of the opening by
+/// less than `reach`, within the bore, move at `velocity` whatever the forces on them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pipe {
+    /// The centre of the opening, m.
+    pub opening: Vec3A,
+    /// The way the fluid leaves, a unit vector.
+    pub direction: Vec3A,
+    /// How far upstream of the opening fluid is held, m: the pipe's length, plus the distance
+    /// a disc due late in the sub-step starts behind the entrance, plus a spacing.
+    pub reach: f32,
+    /// The squared radius of the bore, m²: the nozzle's radius plus half a spacing.
+    pub bore2: f32,
+    /// The velocity held fluid moves at, m/s.
+    pub velocity: Vec3A,
+}
+
+impl Pipe {
+    /// True when a particle at `x` (m) is held.
+    pub fn holds(&self, x: Vec3A) -> bool {
+        let offset = x - self.opening;
+        let along = offset.dot(self.direction);
+        along < 0.0
+            && along >= -self.reach
+            && (offset - self.direction * along).length_squared() <= self.bore2
     }
 }

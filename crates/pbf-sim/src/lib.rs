@@ -31,7 +31,7 @@ pub mod conformation;
 mod constraint;
 mod context;
 mod dispatch;
-mod emitter;
+pub mod emitter;
 pub mod error;
 pub mod grid;
 pub mod imposed;

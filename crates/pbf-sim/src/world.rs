@@ -766,6 +766,12 @@ impl World {
         &self.id
     }
 
+    /// The emitters' running states (when each next disc is due, what each may still create),
+    /// in the scene's order.
+    pub fn emitters(&self) -> &[EmitterState] {
+        &self.emitters
+    }
+
     /// Where each particle's rheology comes from, in the same order as [`World::positions`]:
     /// 0 the parameters, k + 1 the material of the scene's block k. Empty when no block names
     /// a material (every particle follows the parameters).
