@@ -6,6 +6,14 @@ import { decodeFrame } from './frame.js';
 /** Backoff between reconnection attempts, ms: doubles from the first to the last. */
 const BACKOFF_FIRST_MS = 250;
 const BACKOFF_LAST_MS = 8000;
+/**
+ * A connection without its hello this long after it was opened is dropped and tried again,
+ * and a check that the session still exists without an answer this long counts as "it may":
+ * a request that never completes (a connection the browser or the network holds) must not
+ * leave the viewer waiting for good. The server sends hello as soon as it upgrades.
+ */
+const HELLO_WITHIN_MS = 10000;
+const EXISTS_WITHIN_MS = 5000;
 
 /**
  * A stream that keeps itself connected.
@@ -29,6 +37,7 @@ export class SessionStream {
     this.closed = false;
     this.attempt = 0;
     this.timer = null;
+    this.helloTimer = null;
     /** Frames received on this stream (all connections), and decode failures. */
     this.framesReceived = 0;
     this.badFrames = 0;
@@ -46,7 +55,16 @@ export class SessionStream {
     socket.binaryType = 'arraybuffer';
     this.socket = socket;
     let helloSeen = false;
+    clearTimeout(this.helloTimer);
+    this.helloTimer = setTimeout(() => {
+      if (helloSeen || this.socket !== socket || this.closed) return;
+      this.socket = null;
+      socket.close();
+      this.retry(`no hello within ${HELLO_WITHIN_MS / 1000} s`);
+    }, HELLO_WITHIN_MS);
     socket.onmessage = (event) => {
+      // A connection this stream has let go of (a reconnect, a close) has nothing to say.
+      if (this.socket !== socket || this.closed) return;
       if (typeof event.data === 'string') {
         let message;
         try {
@@ -56,6 +74,7 @@ export class SessionStream {
         }
         if (message.type === 'hello') {
           helloSeen = true;
+          clearTimeout(this.helloTimer);
           this.attempt = 0;
           this.status('open');
           this.callbacks.onHello?.(message);
@@ -92,7 +111,8 @@ export class SessionStream {
     // which a restarted server may have again (the demo does).
     if (!/shutting down/.test(reason)) {
       try {
-        exists = await this.exists();
+        const unanswered = new Promise((resolve) => { setTimeout(() => resolve(true), EXISTS_WITHIN_MS); });
+        exists = await Promise.race([this.exists(), unanswered]);
       } catch {
         // The server is unreachable: keep trying, it may be restarting.
       }
@@ -125,6 +145,7 @@ export class SessionStream {
   close() {
     this.closed = true;
     clearTimeout(this.timer);
+    clearTimeout(this.helloTimer);
     this.socket?.close(1000, 'viewer closed');
     this.socket = null;
     this.status('closed');
