@@ -59,8 +59,8 @@ pub struct CreateSession {
     pub record: Option<StartRecording>,
     /// The solver that steps it: `cpu` (the default and the reference) or `gpu`, which needs
     /// a server started with `--gpu` that found an adapter, and a world the GPU step has
-    /// everything for (no conformation model, emitters or per-block materials
-    /// yet); otherwise 422 naming the field.
+    /// everything for (no conformation model yet, so no viscoelastic rheology or material);
+    /// otherwise 422 naming the field.
     #[serde(default)]
     pub backend: Backend,
 }

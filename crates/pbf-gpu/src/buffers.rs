@@ -47,24 +47,24 @@ pub(crate) struct Buffers {
     /// readback.
     pub staging: wgpu::Buffer,
     pub bind_group: wgpu::BindGroup,
-    /// Particles the buffers hold.
-    pub n: u64,
+    /// Particles the buffers can hold.
+    pub capacity: usize,
 }
 
 impl Buffers {
-    /// Buffers for `n` particles on `grid`, the uniforms `uniforms`, the walls' drag table
+    /// Buffers for up to `capacity` particles on `grid`, the uniforms `uniforms`, the walls' drag table
     /// `shear` (`WallGeometry::shear_table`), and the per-particle viscosities: each id's
     /// rheology source and the table by source (`rheology.rs`; both empty for one rheology).
     pub fn new(
         gpu: &Gpu,
-        n: usize,
+        capacity: usize,
         grid: &GridShape,
         uniforms: &Uniforms,
         shear: &[[f32; 2]],
         (sources_by_id, table): (&[u32], &[[f32; 2]]),
     ) -> Self {
         let device = &gpu.device;
-        let n = n as u64;
+        let n = capacity as u64;
         let storage = |label: &str, bytes: u64| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -209,7 +209,7 @@ impl Buffers {
             dispatch_group,
             staging,
             bind_group,
-            n,
+            capacity,
         }
     }
 }

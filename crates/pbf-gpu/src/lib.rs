@@ -16,8 +16,9 @@
 //!
 //! # What the GPU step does not have yet
 //! The conformation model (so viscoelastic materials, as the parameters' rheology or a
-//! block's) and emitters: a world that needs them is refused by [`supported`], naming the
-//! field.
+//! block's): a world that needs it is refused by [`supported`], naming the field. Emitters
+//! let their discs out on the host (`pbf_sim::emitter`), which writes them to the GPU between
+//! sub-steps.
 
 #![warn(missing_docs)]
 

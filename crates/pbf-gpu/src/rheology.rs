@@ -31,10 +31,9 @@ pub(crate) fn viscosity_table(scene: &Scene, params: &SimParams) -> Vec<[f32; 2]
 }
 
 /// Each particle's rheology source by its id (`World::rheology_sources` is by slot), so that
-/// the shader finds it through the particle's id whatever order the sort left: one entry per
-/// id up to the largest, 0 where none is given.
-pub(crate) fn sources_by_id(sources: &[u16], ids: &[u32]) -> Vec<u32> {
-    let len = ids.iter().max().map_or(0, |&id| id as usize + 1);
+/// the shader finds it through the particle's id whatever order the sort left: `ids` entries
+/// (every id the world will give, emitted ones included), 0 where none is given.
+pub(crate) fn sources_by_id(sources: &[u16], ids: &[u32], len: usize) -> Vec<u32> {
     let mut by_id = vec![0u32; len];
     for (&source, &id) in sources.iter().zip(ids) {
         by_id[id as usize] = u32::from(source);

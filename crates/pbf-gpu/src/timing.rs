@@ -98,13 +98,14 @@ impl Timing {
             .map_async(wgpu::MapMode::Read, |_| {});
     }
 
-    /// The stage times of the step just read back, ms, summed over its sub-steps; the
-    /// viscosity's only where the step solved it (its queries are not written otherwise).
-    pub fn read(&self, substeps: u32, viscous: bool) -> StageTimes {
+    /// The stage times of the step just read back, ms, summed over the sub-steps `substeps`
+    /// (those it recorded: none before an emitter's first particles); the viscosity's only
+    /// where the step solved it (its queries are not written otherwise).
+    pub fn read(&self, substeps: std::ops::Range<u32>, viscous: bool) -> StageTimes {
         let mut times = [0.0f64; STAGES as usize];
         if let Ok(view) = self.readback.slice(..).get_mapped_range() {
             let ticks: &[u64] = bytemuck::cast_slice(&view);
-            for substep in 0..substeps.min(MAX_SUBSTEPS) {
+            for substep in substeps.start..substeps.end.min(MAX_SUBSTEPS) {
                 for (stage, time) in times.iter_mut().enumerate() {
                     if stage == Stage::Viscosity as usize && !viscous {
                         continue;

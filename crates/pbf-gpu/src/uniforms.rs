@@ -1,6 +1,7 @@
 //! The step's uniform block (`Params` in `shaders/step.wgsl`): the sub-step's constants, the
 //! walls and the grid, laid out field for field as the shader declares them.
 
+use pbf_sim::emitter::Pipe;
 use pbf_sim::kernels::Kernels;
 use pbf_sim::scene::Container;
 use pbf_sim::walls::WallGeometry;
@@ -101,7 +102,7 @@ pub(crate) struct Uniforms {
     restitution: f32,
     volume: f32,
     materials: u32,
-    pad: f32,
+    pipe_count: u32,
     groups: u32,
     pair_scale: f32,
     wall_scale: f32,
@@ -111,7 +112,11 @@ pub(crate) struct Uniforms {
     speed_floor2: f32,
     max_iterations: u32,
     planes: [[f32; 4]; 6],
+    pipes: [[f32; 4]; 3 * MAX_PIPES],
 }
+
+/// The most emitters with a pipe one GPU world may have: their geometry is in the uniforms.
+pub const MAX_PIPES: usize = 4;
 
 impl Uniforms {
     /// The constants of a sub-step of `params` for `n` particles inside `walls`, on `grid`:
@@ -123,11 +128,18 @@ impl Uniforms {
         grid: &GridShape,
         n: usize,
         materials: u32,
+        held: &[Pipe],
     ) -> Self {
         let kernels = Kernels::new(params.smoothing_radius);
         let mass = params.particle_mass();
         let delta_q = params.s_corr_delta_q * params.smoothing_radius;
         let w_delta_q = kernels.poly6(delta_q * delta_q);
+        let mut pipes = [[0.0; 4]; 3 * MAX_PIPES];
+        for (slot, pipe) in pipes.chunks_mut(3).zip(held) {
+            slot[0] = pipe.opening.extend(pipe.reach).to_array();
+            slot[1] = pipe.direction.extend(pipe.bore2).to_array();
+            slot[2] = pipe.velocity.extend(0.0).to_array();
+        }
         let mut planes = [[0.0; 4]; 6];
         for (slot, plane) in planes.iter_mut().zip(&walls.planes) {
             *slot = [plane.axis as f32, plane.position, plane.inward, 0.0];
@@ -190,21 +202,39 @@ impl Uniforms {
             restitution: walls.restitution,
             volume,
             materials,
-            pad: 0.0,
+            pipe_count: held.len().min(MAX_PIPES) as u32,
             groups: (n as u32).div_ceil(WORKGROUP),
             pair_scale: -LAPLACIAN_FACTOR * nu * dt * volume * walls.laplacian_correction,
             wall_scale: LAPLACIAN_FACTOR * wall_nu * dt / (h * h),
             laplacian_epsilon: LAPLACIAN_EPSILON * h * h,
             shear_offset: walls.shear_offset,
             tolerance2: params.viscosity_tolerance * params.viscosity_tolerance,
-            // The CPU's floor: 1e-4 m/s per particle, so a fluid at rest does not chase
-            // round-off.
-            speed_floor2: n as f32 * 1e-8,
+            speed_floor2: n as f32 * SPEED_FLOOR2,
             max_iterations: params.viscosity_max_iterations,
             planes,
+            pipes,
+        }
+    }
+
+    /// Whether some emitter's pipe holds fluid.
+    pub fn holds(&self) -> bool {
+        self.pipe_count > 0
+    }
+
+    /// The same constants for `n` particles: an emitter added some.
+    pub fn for_count(&self, n: usize) -> Self {
+        Self {
+            n: n as u32,
+            groups: (n as u32).div_ceil(WORKGROUP),
+            speed_floor2: n as f32 * SPEED_FLOOR2,
+            ..*self
         }
     }
 }
+
+/// The viscosity solve's speed floor per particle, squared (m²/s²): the CPU's 1e-4 m/s, so
+/// that a fluid at rest does not chase round-off.
+const SPEED_FLOOR2: f32 = 1e-8;
 
 /// The corner with an open top's infinite height as a huge finite one: shaders may assume
 /// that no value is infinite.
@@ -219,8 +249,8 @@ mod tests {
 
     #[test]
     fn the_uniform_block_is_the_shaders_size() {
-        // Params in step.wgsl: 16 rows of 16 bytes, then 6 planes of 16.
-        assert_eq!(std::mem::size_of::<Uniforms>(), 352);
+        // Params in step.wgsl: 16 rows of 16 bytes, then 6 planes of 16 and 12 pipe rows.
+        assert_eq!(std::mem::size_of::<Uniforms>(), 352 + 12 * 16);
     }
 
     #[test]

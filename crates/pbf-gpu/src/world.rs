@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use glam::Vec3A;
 use pbf_sim::conformation::Conformation;
+use pbf_sim::emitter::{EmitterState, Pipe};
 use pbf_sim::walls::{WallGeometry, Walls};
 use pbf_sim::{
     Interrupted, Limits, Material, Rheology, Scene, SimError, SimParams, Simulation, StageTimes,
@@ -18,7 +19,7 @@ use super::measure::{measure, State};
 use super::pipelines::{Pipelines, WORKGROUP};
 use super::rheology;
 use super::timing::{Stage, Timing};
-use super::uniforms::{GridShape, Uniforms};
+use super::uniforms::{GridShape, Uniforms, MAX_PIPES};
 
 /// The most particles one dispatch reaches: 65,535 workgroups of 128.
 pub const MAX_GPU_PARTICLES: usize = 65_535 * WORKGROUP as usize;
@@ -58,6 +59,14 @@ pub struct GpuWorld {
     viscosity_table: Vec<[f32; 2]>,
     /// Each particle id's rheology source (empty for one rheology).
     sources_by_id: Vec<u32>,
+    /// The emitters' running states. They emit on the host, as on the CPU, and hand their
+    /// discs to the GPU between sub-steps.
+    emitters: Vec<EmitterState>,
+    /// The id of the next emitted particle.
+    next_id: u32,
+    /// The sub-step's constants for the particle count of the last upload
+    /// (`Uniforms::for_count` makes another count's).
+    uniforms: Uniforms,
 }
 
 impl GpuWorld {
@@ -80,22 +89,39 @@ impl GpuWorld {
         let (scene, params) = (world.scene().clone(), world.params().clone());
         supported(&scene, &params)?;
         let n = world.particle_count();
+        let emitters = world.emitters().to_vec();
+        // The buffers hold what the emitters will add too: they are sized once.
+        let capacity = emitters
+            .iter()
+            .map(EmitterState::remaining)
+            .fold(n, usize::saturating_add);
         // The largest buffer holds 48 bytes per particle.
         let by_memory = gpu.max_binding_bytes() / (3 * VEC4);
         let cap = MAX_GPU_PARTICLES.min(usize::try_from(by_memory).unwrap_or(usize::MAX));
-        if n > cap {
-            return Err(SimError::TooManyParticles { count: n, cap }.into());
+        if capacity > cap {
+            return Err(SimError::TooManyParticles {
+                count: capacity,
+                cap,
+            }
+            .into());
         }
-        let grid = GridShape::new(&scene.container, params.smoothing_radius, n);
+        let next_id = world.ids().iter().max().map_or(0, |&id| id + 1);
+        let grid = GridShape::new(&scene.container, params.smoothing_radius, capacity);
         let viscosity_table = rheology::viscosity_table(&scene, &params);
         let sources_by_id = match viscosity_table.is_empty() {
             true => Vec::new(),
-            false => rheology::sources_by_id(world.rheology_sources(), world.ids()),
+            // Emitted particles follow the parameters (source 0), as on the CPU.
+            false => rheology::sources_by_id(
+                world.rheology_sources(),
+                world.ids(),
+                next_id as usize + (capacity - n),
+            ),
         };
-        let (uniforms, walls) = uniforms_of(&scene, &params, &grid, n, &viscosity_table);
+        let pipes = pipes_of(&emitters, &params);
+        let (uniforms, walls) = uniforms_of(&scene, &params, &grid, n, &viscosity_table, &pipes);
         let buffers = Buffers::new(
             &gpu,
-            n,
+            capacity,
             &grid,
             &uniforms,
             &walls.shear_table,
@@ -119,6 +145,9 @@ impl GpuWorld {
             viscosity: (0, 0.0),
             viscosity_table,
             sources_by_id,
+            emitters,
+            next_id,
+            uniforms,
             gpu,
         };
         gpu_world.upload();
@@ -150,33 +179,62 @@ impl GpuWorld {
             return &self.stats;
         }
         let started = Instant::now();
-        let n = self.position.len();
-        if n > 0 {
-            // The viscosity statistics count from 0 each step.
-            self.gpu.queue.write_buffer(
-                &self.buffers.scalars,
-                STEP_SCALARS_OFFSET,
-                &[0u8; STEP_SCALARS_BYTES as usize],
-            );
-            let mut encoder =
-                self.gpu
-                    .device
-                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                        label: Some("pbf step"),
-                    });
-            if !self.viscous() {
-                // Switching the viscosity off forgets the warm start, as on the CPU.
-                encoder.clear_buffer(&self.buffers.viscous_change, 0, None);
+        let substeps = self.params.substeps;
+        let dt = self.params.substep_length();
+        let gpu = Arc::clone(&self.gpu);
+        let device = &gpu.device;
+        let new_encoder = || {
+            device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("pbf step"),
+            })
+        };
+        let mut encoder = new_encoder();
+        let mut n = self.position.len();
+        // The first sub-step with particles: an emitter's first disc may come later.
+        let mut first_recorded = None;
+        // The viscosity statistics count from 0 each step.
+        self.gpu.queue.write_buffer(
+            &self.buffers.scalars,
+            STEP_SCALARS_OFFSET,
+            &[0u8; STEP_SCALARS_BYTES as usize],
+        );
+        if !self.viscous() {
+            // Switching the viscosity off forgets the warm start, as on the CPU.
+            encoder.clear_buffer(&self.buffers.viscous_change, 0, None);
+        }
+        for substep in 0..substeps {
+            let discs = self.due_discs(dt);
+            if !discs.ids.is_empty() {
+                // The sub-steps recorded so far run first, with the count they were recorded
+                // for: the new particles and the new count are written before the next
+                // submission, after the ones before it.
+                if first_recorded.is_some() {
+                    let done = std::mem::replace(&mut encoder, new_encoder());
+                    self.gpu.queue.submit([done.finish()]);
+                }
+                self.write_particles(n, &discs);
+                n += discs.ids.len();
+                let uniforms = self.uniforms.for_count(n);
+                self.gpu.queue.write_buffer(
+                    &self.buffers.uniforms,
+                    0,
+                    bytemuck::bytes_of(&uniforms),
+                );
+                self.uniforms = uniforms;
             }
-            for substep in 0..self.params.substeps {
-                self.record_substep(&mut encoder, substep);
+            if n > 0 {
+                first_recorded.get_or_insert(substep);
+                self.record_substep(&mut encoder, substep, n as u64);
             }
-            self.record_readback(&mut encoder);
+            self.time += f64::from(dt);
+        }
+        if first_recorded.is_some() {
+            self.record_readback(&mut encoder, n as u64);
             if let Some(timing) = &self.timing {
-                timing.record_resolve(&mut encoder, self.params.substeps);
+                timing.record_resolve(&mut encoder, substeps);
             }
             self.gpu.queue.submit([encoder.finish()]);
-            if let Err(reason) = self.read_back() {
+            if let Err(reason) = self.read_back(n as u64) {
                 self.step += 1;
                 self.stats.status = pbf_sim::WorldStatus::Diverged {
                     reason: format!("the GPU failed: {reason}"),
@@ -185,13 +243,9 @@ impl GpuWorld {
                 return &self.stats;
             }
         }
-        let dt = f64::from(self.params.substep_length());
-        for _ in 0..self.params.substeps {
-            self.time += dt;
-        }
         self.step += 1;
-        let times = match &self.timing {
-            Some(timing) if n > 0 => timing.read(self.params.substeps, self.viscous()),
+        let times = match (&self.timing, first_recorded) {
+            (Some(timing), Some(first)) => timing.read(first..substeps, self.viscous()),
             _ => StageTimes::default(),
         };
         self.wall_ms = started.elapsed().as_secs_f64() * 1e3;
@@ -223,10 +277,39 @@ impl GpuWorld {
         &self.stats
     }
 
-    fn record_substep(&self, encoder: &mut wgpu::CommandEncoder, substep: u32) {
+    /// The discs the emitters let out in the sub-step from now to `dt` s later, as the CPU
+    /// emits them at a sub-step's start.
+    fn due_discs(&mut self, dt: f32) -> Discs {
+        let mut discs = Discs::default();
+        for emitter in &mut self.emitters {
+            emitter.emit(
+                self.time as f32,
+                dt,
+                &mut discs.position,
+                &mut discs.velocity,
+                &mut discs.ids,
+                &mut self.next_id,
+            );
+        }
+        discs
+    }
+
+    /// Writes `discs` to the GPU after its `n` particles.
+    fn write_particles(&self, n: usize, discs: &Discs) {
+        let (queue, b) = (&self.gpu.queue, &self.buffers);
+        let (at4, at1) = (n as u64 * VEC4, n as u64 * WORD);
+        let (position, velocity) = (to_vec4(&discs.position), to_vec4(&discs.velocity));
+        queue.write_buffer(&b.position, at4, bytemuck::cast_slice(&position));
+        queue.write_buffer(&b.velocity, at4, bytemuck::cast_slice(&velocity));
+        queue.write_buffer(&b.ids, at1, bytemuck::cast_slice(&discs.ids));
+        // New particles start without a warm start.
+        let zeros = vec![[0.0f32; 4]; discs.ids.len()];
+        queue.write_buffer(&b.viscous_change, at4, bytemuck::cast_slice(&zeros));
+    }
+
+    fn record_substep(&self, encoder: &mut wgpu::CommandEncoder, substep: u32, n: u64) {
         let p: &Pipelines = &self.gpu.pipelines;
         let b = &self.buffers;
-        let n = b.n;
         let particles = (n as u32).div_ceil(WORKGROUP);
         let blocks = self.grid.scan_blocks();
         let timing = self.timing.as_ref();
@@ -296,6 +379,10 @@ impl GpuWorld {
             );
             encoder.copy_buffer_to_buffer(&b.corrected, 0, &b.predicted, 0, vec4s);
         }
+        let holds = self.uniforms.holds();
+        if holds {
+            pass(encoder, &p.hold_positions, particles, solve, MIDDLE);
+        }
         pass(
             encoder,
             &p.update_velocities,
@@ -325,6 +412,9 @@ impl GpuWorld {
             pass(encoder, &p.lambdas, particles, solve, MIDDLE);
             pass(encoder, &p.corrections, particles, solve, LAST);
             encoder.copy_buffer_to_buffer(&b.corrected, 0, &b.predicted, 0, vec4s);
+            if holds {
+                pass(encoder, &p.hold_positions, particles, solve, MIDDLE);
+            }
         }
         let post = Stage::Post;
         pass(encoder, &p.density_vorticity, particles, post, FIRST);
@@ -333,9 +423,9 @@ impl GpuWorld {
         encoder.copy_buffer_to_buffer(&b.predicted, 0, &b.position, 0, vec4s);
     }
 
-    fn record_readback(&self, encoder: &mut wgpu::CommandEncoder) {
+    fn record_readback(&self, encoder: &mut wgpu::CommandEncoder, n: u64) {
         let b = &self.buffers;
-        let (vec4s, words) = (b.n * VEC4, b.n * WORD);
+        let (vec4s, words) = (n * VEC4, n * WORD);
         encoder.copy_buffer_to_buffer(&b.position, 0, &b.staging, 0, vec4s);
         encoder.copy_buffer_to_buffer(&b.velocity, 0, &b.staging, vec4s, vec4s);
         encoder.copy_buffer_to_buffer(&b.density, 0, &b.staging, 2 * vec4s, vec4s);
@@ -350,10 +440,10 @@ impl GpuWorld {
         );
     }
 
-    /// Maps the staging buffer and fills the mirrors from it.
-    fn read_back(&mut self) -> Result<(), String> {
+    /// Maps the staging buffer and fills the mirrors, `n` particles, from it.
+    fn read_back(&mut self, n: u64) -> Result<(), String> {
         let b = &self.buffers;
-        let (vec4s, words) = ((b.n * VEC4) as usize, (b.n * WORD) as usize);
+        let (vec4s, words) = ((n * VEC4) as usize, (n * WORD) as usize);
         let slice = b.staging.slice(..);
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |result| {
@@ -412,10 +502,13 @@ impl GpuWorld {
         }
         supported(&self.scene, &params)?;
         let n = self.position.len();
-        let grid = GridShape::new(&self.scene.container, params.smoothing_radius, n);
-        // The parameters' viscosity and rest density enter the table.
+        let capacity = self.buffers.capacity;
+        let grid = GridShape::new(&self.scene.container, params.smoothing_radius, capacity);
+        // The parameters' viscosity and rest density enter the table, the sub-step's length
+        // the pipes' reach.
         let table = rheology::viscosity_table(&self.scene, &params);
-        let (uniforms, walls) = uniforms_of(&self.scene, &params, &grid, n, &table);
+        let pipes = pipes_of(&self.emitters, &params);
+        let (uniforms, walls) = uniforms_of(&self.scene, &params, &grid, n, &table, &pipes);
         if grid == self.grid {
             let queue = &self.gpu.queue;
             queue.write_buffer(&self.buffers.uniforms, 0, bytemuck::bytes_of(&uniforms));
@@ -428,7 +521,7 @@ impl GpuWorld {
             // (which hold the state after the last step).
             self.buffers = Buffers::new(
                 &self.gpu,
-                n,
+                capacity,
                 &grid,
                 &uniforms,
                 &walls.shear_table,
@@ -438,6 +531,7 @@ impl GpuWorld {
             self.upload();
         }
         self.viscosity_table = table;
+        self.uniforms = uniforms;
         self.params = params;
         Ok(())
     }
@@ -529,6 +623,14 @@ impl Simulation for GpuWorld {
     }
 }
 
+/// Particles an emitter let out: positions (m), velocities (m/s), ids.
+#[derive(Default)]
+struct Discs {
+    position: Vec<Vec3A>,
+    velocity: Vec<Vec3A>,
+    ids: Vec<u32>,
+}
+
 /// How many workgroups a pass dispatches.
 #[derive(Clone, Copy)]
 enum Groups {
@@ -547,6 +649,7 @@ fn uniforms_of(
     grid: &GridShape,
     n: usize,
     viscosity_table: &[[f32; 2]],
+    pipes: &[Pipe],
 ) -> (Uniforms, WallGeometry) {
     let walls = Walls::new(
         &scene.container,
@@ -555,7 +658,16 @@ fn uniforms_of(
     )
     .geometry();
     let materials = viscosity_table.len() as u32;
-    (Uniforms::new(params, &walls, grid, n, materials), walls)
+    (
+        Uniforms::new(params, &walls, grid, n, materials, pipes),
+        walls,
+    )
+}
+
+/// The emitters' pipes as they hold fluid in a sub-step of `params`.
+fn pipes_of(emitters: &[EmitterState], params: &SimParams) -> Vec<Pipe> {
+    let dt = params.substep_length();
+    emitters.iter().filter_map(|e| e.pipe(dt)).collect()
 }
 
 fn to_vec4(values: &[Vec3A]) -> Vec<[f32; 4]> {
@@ -577,10 +689,18 @@ pub fn supported(scene: &Scene, params: &SimParams) -> Result<(), SimError> {
             "newtonian on the GPU backend, which has no conformation model yet",
         ));
     }
-    if !scene.emitters.is_empty() {
+    // The pipes' geometry is in the uniforms.
+    let piped: Vec<usize> = (scene.emitters.iter().enumerate())
+        .filter(|(_, e)| e.tube_length > 0.0)
+        .map(|(k, _)| k)
+        .collect();
+    if let Some(&k) = piped.get(MAX_PIPES) {
         return Err(SimError::InvalidScene {
-            field: "emitters".into(),
-            reason: "none on the GPU backend (no emitters yet): use the CPU backend".into(),
+            field: format!("emitters[{k}].tube_length"),
+            reason: format!(
+                "0 past the first {MAX_PIPES} emitters with a pipe on the GPU backend: use the \
+                 CPU backend for more"
+            ),
         });
     }
     // Newtonian materials differ from the parameters only in viscosity, which the GPU's solve

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use glam::Vec3A;
 use pbf_gpu::{Gpu, GpuError, GpuWorld};
 use pbf_sim::{
-    Limits, Material, Preset, Scene, SimParams, Simulation, StepStats, World, WorldStatus,
+    Limits, Material, Preset, Scene, SimParams, Simd, Simulation, StepStats, World, WorldStatus,
 };
 
 fn gpu() -> Arc<Gpu> {
@@ -44,38 +44,63 @@ fn rms_distance(a: &[Vec3A], b: &[Vec3A]) -> f64 {
 }
 
 struct Run {
-    /// Per step: the rms distance (in spacings) of the GPU from the CPU, and of the CPU with
-    /// its particles reversed from it.
+    /// Per step: the rms distance (in spacings) of the GPU from the CPU, and of the second CPU
+    /// run (`Spread`) from it.
     gpu_distance: Vec<f64>,
     cpu_distance: Vec<f64>,
-    /// Per step: the statistics of the CPU, the reversed CPU and the GPU.
+    /// Per step: the statistics of the CPU, the second CPU run and the GPU.
     stats: Vec<[StepStats; 3]>,
+}
+
+/// The second CPU run, which measures the CPU's own spread.
+#[derive(Clone, Copy, PartialEq)]
+enum Spread {
+    /// The same particles given in the reverse order: its counting sort keeps another order
+    /// within each cell, so it sums the same terms in another order, as the GPU does.
+    Reversed,
+    /// The same world with its pair loops on another SIMD path (SSE2 where the reference's is
+    /// wider, else the scalar one), which sums in another order and fuses otherwise: for a
+    /// world that starts empty and fills from an emitter, where reversing changes nothing.
+    OtherPath,
 }
 
 fn run(preset: Preset, particles: Option<usize>, steps: usize) -> Run {
     let (scene, params) = preset.build(particles).unwrap();
-    run_world(scene, params, steps)
+    run_world(scene, params, steps, Spread::Reversed)
 }
 
-fn run_world(scene: Scene, params: SimParams, steps: usize) -> Run {
+fn run_world(scene: Scene, params: SimParams, steps: usize, spread: Spread) -> Run {
     let limits = Limits::default();
     let mut reference = World::new(scene.clone(), params.clone(), &limits).unwrap();
-    // The same particles given in the reverse order: its counting sort keeps another order
-    // within each cell, so it sums the same terms in another order, as the GPU does.
     let n = reference.particle_count();
-    let reversed = |v: &[Vec3A]| v.iter().rev().copied().collect::<Vec<_>>();
-    let mut other = World::with_particles(
-        scene.clone(),
-        params.clone(),
-        reversed(reference.positions()),
-        reversed(reference.velocities()),
-        &limits,
-    )
-    .unwrap();
-    // Each particle keeps its block's material.
-    other
-        .set_rheology_sources(reference.rheology_sources().iter().rev().copied().collect())
-        .unwrap();
+    let mut other = match spread {
+        Spread::Reversed => {
+            let reversed = |v: &[Vec3A]| v.iter().rev().copied().collect::<Vec<_>>();
+            let mut other = World::with_particles(
+                scene.clone(),
+                params.clone(),
+                reversed(reference.positions()),
+                reversed(reference.velocities()),
+                &limits,
+            )
+            .unwrap();
+            // Each particle keeps its block's material.
+            let sources = reference.rheology_sources().iter().rev().copied().collect();
+            other.set_rheology_sources(sources).unwrap();
+            other
+        }
+        Spread::OtherPath => {
+            let mut other = World::new(scene.clone(), params.clone(), &limits).unwrap();
+            let sse2: Simd = "sse2".parse().unwrap();
+            let path = if reference.simd() == sse2 {
+                "scalar".parse().unwrap()
+            } else {
+                sse2
+            };
+            other.set_simd(path);
+            other
+        }
+    };
     let mut gpu_world = GpuWorld::new(gpu(), scene, params.clone(), &limits).unwrap();
     let spacing = f64::from(params.particle_spacing);
     let mut run = Run {
@@ -90,8 +115,13 @@ fn run_world(scene: Scene, params: SimParams, steps: usize) -> Run {
             gpu_world.step().clone(),
         ];
         let base = by_id(reference.positions(), reference.ids());
-        let original_ids: Vec<u32> = other.ids().iter().map(|&id| n as u32 - 1 - id).collect();
-        let cpu = by_id(other.positions(), &original_ids);
+        let cpu = match spread {
+            Spread::Reversed => {
+                let original: Vec<u32> = other.ids().iter().map(|&id| n as u32 - 1 - id).collect();
+                by_id(other.positions(), &original)
+            }
+            Spread::OtherPath => by_id(other.positions(), other.ids()),
+        };
         let gpu = by_id(gpu_world.positions(), gpu_world.ids());
         run.gpu_distance.push(rms_distance(&base, &gpu) / spacing);
         run.cpu_distance.push(rms_distance(&base, &cpu) / spacing);
@@ -100,7 +130,7 @@ fn run_world(scene: Scene, params: SimParams, steps: usize) -> Run {
     if std::env::var_os("PBF_GPU_SERIES").is_some() {
         for (k, (g, c)) in run.gpu_distance.iter().zip(&run.cpu_distance).enumerate() {
             eprintln!(
-                "step {:3}: GPU {g:.3e}, reordered CPU {c:.3e} spacings",
+                "step {:3}: GPU {g:.3e}, second CPU run {c:.3e} spacings",
                 k + 1
             );
         }
@@ -124,11 +154,23 @@ fn check(name: &str, run: &Run) {
         assert!(
             *g <= allowed,
             "{name}, step {}: the GPU is {g:.4} spacings (rms) from the CPU reference, the \
-             reversed CPU {c:.4}; allowed {allowed:.4}",
+             second CPU run {c:.4}; allowed {allowed:.4}",
             step + 1
         );
     }
-    for (step, [r, _, g]) in run.stats.iter().enumerate() {
+    // (Before an emitter's first disc there is nothing to compare.)
+    let filled = run
+        .stats
+        .iter()
+        .enumerate()
+        .filter(|(_, [r, _, _])| r.particles > 0);
+    for (step, [r, _, g]) in filled {
+        assert_eq!(
+            g.particles,
+            r.particles,
+            "{name}, step {}: emitted",
+            step + 1
+        );
         let error = (g.mean_density_error - r.mean_density_error).abs();
         assert!(
             error <= 0.005,
@@ -162,7 +204,7 @@ fn check(name: &str, run: &Run) {
         .fold(0.0f64, f64::max);
     eprintln!(
         "{name}: largest rms distance from the CPU over {} steps: GPU {:.4} spacings, the \
-         reversed CPU {:.4}; largest ratio GPU / reversed CPU {ratio:.2}",
+         second CPU run {:.4}; largest ratio GPU / second CPU run {ratio:.2}",
         run.stats.len(),
         largest.0,
         largest.1
@@ -257,7 +299,7 @@ fn blocks_of_newtonian_materials_on_the_gpu_follow_the_cpu_for_40_steps() {
     for (block, material) in scene.blocks.iter_mut().zip(materials) {
         block.material = material.map(|m| m.name().to_string());
     }
-    let run = run_world(scene, params, 40);
+    let run = run_world(scene, params, 40, Spread::Reversed);
     check("three newtonian blobs", &run);
     let iterations: u32 = run
         .stats
@@ -267,22 +309,58 @@ fn blocks_of_newtonian_materials_on_the_gpu_follow_the_cpu_for_40_steps() {
     assert!(iterations > 0, "no solve took an iteration");
 }
 
+/// Honey poured from a nozzle 18 cm up: the emitter lets its discs out on the host, as on the
+/// CPU, and hands them to the GPU between sub-steps; the stream falls, lands and heaps.
+#[test]
+fn a_honey_pour_on_the_gpu_follows_the_cpu_as_it_lands_for_24_steps() {
+    let (scene, params) = Preset::HoneyPour.build(Some(1000)).unwrap();
+    let run = run_world(scene, params, 24, Spread::OtherPath);
+    check("honey_pour 1k", &run);
+    // It pours for 7 steps; the stream lands at about the 9th.
+    let poured = run
+        .stats
+        .iter()
+        .position(|[cpu, _, _]| cpu.particles == 1000);
+    assert!(
+        poured.is_some_and(|step| step < 10),
+        "the pour did not end: {poured:?}"
+    );
+}
+
+/// The coil's nozzle holds the fluid in its pipe at the nozzle's speed: the thread hangs from
+/// it. The held particles are Dirichlet rows of the viscosity solve, on the GPU as on the CPU.
+#[test]
+fn a_thread_held_in_the_coils_pipe_on_the_gpu_follows_the_cpu_for_20_steps() {
+    let (scene, mut params) = Preset::HoneyCoil.build(Some(800)).unwrap();
+    // Every recorded CG iteration costs the GPU's reductions even once converged: on lavapipe
+    // 500 of them a sub-step would take most of this test's time. The thread's first steps
+    // converge in fewer, on both.
+    params.viscosity_max_iterations = 150;
+    let run = run_world(scene, params, 20, Spread::OtherPath);
+    check("honey_coil 800", &run);
+    let [cpu, _, gpu] = run.stats.last().unwrap();
+    assert!(cpu.viscosity_iterations > 0 && gpu.viscosity_iterations > 0);
+}
+
 #[test]
 fn a_world_the_gpu_cannot_step_yet_is_refused_naming_the_field() {
     let gpu = gpu();
-    for (preset, field) in [
-        (Preset::HoneyPour, "emitters"),
-        (Preset::ViscoelasticDrop, "rheology"),
-    ] {
-        let (scene, params) = preset.build(Some(1000)).unwrap();
-        let Err(error) = GpuWorld::new(Arc::clone(&gpu), scene, params, &Limits::default()) else {
-            panic!("{} was accepted", preset.name());
-        };
-        let GpuError::Sim(sim) = &error else {
-            panic!("{error}");
-        };
-        assert_eq!(sim.field(), field, "{error}");
-    }
+    let (scene, params) = Preset::ViscoelasticDrop.build(Some(1000)).unwrap();
+    let Err(GpuError::Sim(sim)) =
+        GpuWorld::new(Arc::clone(&gpu), scene, params, &Limits::default())
+    else {
+        panic!("viscoelastic_drop was accepted");
+    };
+    assert_eq!(sim.field(), "rheology", "{sim}");
+    // More pipes than the uniforms hold.
+    let (mut scene, params) = Preset::HoneyCoil.build(Some(1000)).unwrap();
+    scene.emitters = vec![scene.emitters[0].clone(); 5];
+    let Err(GpuError::Sim(sim)) =
+        GpuWorld::new(Arc::clone(&gpu), scene, params, &Limits::default())
+    else {
+        panic!("five pipes were accepted");
+    };
+    assert_eq!(sim.field(), "emitters[4].tube_length", "{sim}");
     // A viscoelastic block in a Newtonian world: the block's material is named.
     let (scene, params) = Preset::ViscoelasticDrop.build(Some(1000)).unwrap();
     let params = Material::Honey20C.apply(&params);

@@ -55,7 +55,8 @@ struct Params {
     // Entries of `viscosity_table`: 0 where the scales below hold the parameters' viscosity
     // for every particle, else they hold dt alone and each particle's comes from the table.
     materials: u32,
-    pad: f32,
+    // Emitters with a pipe, in `pipes`.
+    pipe_count: u32,
     // The viscosity solve (viscosity.rs): workgroups of the per-particle passes (the partial
     // sums' count), the pair coefficient's scale -10 dt nu V (lattice-corrected), the walls'
     // drag scale 10 dt nu_wall / h², the regulariser 0.01 h², the walls' no-slip offset (m),
@@ -70,6 +71,9 @@ struct Params {
     max_iterations: u32,
     // The walls: axis (as a float), plane position (m), inward sign, unused.
     planes: array<vec4<f32>, 6>,
+    // Per pipe (emitter.rs, Pipe), three rows: the opening (m) and the reach (m), the
+    // direction and the bore's squared radius (m²), the velocity it holds fluid at (m/s).
+    pipes: array<vec4<f32>, 12>,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -346,6 +350,40 @@ fn is_neighbour(built: vec3<f32>, i: u32, j: u32) -> bool {
     return j != i && dot(d, d) < P.h2;
 }
 
+// --- Fluid held in a nozzle's pipe (pipe.rs) ------------------------------------------------
+
+// The velocity (xyz, m/s; w 1) the first pipe that holds particle i, at its position at the
+// sub-step's start, holds it at; w 0 where none does (EmitterState::holds). `position` keeps
+// the sub-step's start until its last copy, so every pass may ask.
+fn held(i: u32) -> vec4<f32> {
+    let x = position[i].xyz;
+    for (var k = 0u; k < P.pipe_count; k++) {
+        let opening = P.pipes[3u * k];
+        let axis = P.pipes[3u * k + 1u];
+        let offset = x - opening.xyz;
+        let along = dot(offset, axis.xyz);
+        let across = offset - axis.xyz * along;
+        if along < 0.0 && along >= -opening.w && dot(across, across) <= axis.w {
+            return vec4<f32>(P.pipes[3u * k + 2u].xyz, 1.0);
+        }
+    }
+    return vec4<f32>(0.0);
+}
+
+// Every held particle where its velocity takes it over the sub-step (Held::hold_positions),
+// after the constraint's iterations and after the viscosity's extra pass.
+@compute @workgroup_size(WORKGROUP)
+fn hold_positions(@builtin(global_invocation_id) g: vec3<u32>) {
+    let i = g.x;
+    if i >= P.n {
+        return;
+    }
+    let hold = held(i);
+    if hold.w > 0.0 {
+        predicted[i] = vec4<f32>(position[i].xyz + hold.xyz * P.dt, 0.0);
+    }
+}
+
 // --- Prediction and the counting sort ---------------------------------------------------------
 
 @compute @workgroup_size(WORKGROUP)
@@ -357,6 +395,14 @@ fn predict(@builtin(global_invocation_id) g: vec3<u32>) {
     let v = velocity[i].xyz + P.gravity.xyz * P.dt;
     velocity[i] = vec4<f32>(v, 0.0);
     predicted[i] = vec4<f32>(clamp_inside(position[i].xyz + v * P.dt, ids[i]), 0.0);
+    // Fluid in a pipe moves at the nozzle's velocity, whatever gravity did to it. (The CPU
+    // holds it after its sort, before its neighbour lists; both find neighbours where it is
+    // held.)
+    let hold = held(i);
+    if hold.w > 0.0 {
+        velocity[i] = vec4<f32>(hold.xyz, 0.0);
+        predicted[i] = vec4<f32>(position[i].xyz + hold.xyz * P.dt, 0.0);
+    }
 }
 
 @compute @workgroup_size(WORKGROUP)
@@ -567,6 +613,10 @@ fn update_velocities(@builtin(global_invocation_id) g: vec3<u32>) {
     let solved = predicted[i].xyz;
     let from_positions = (solved - x) * (1.0 / P.dt);
     velocity[i] = vec4<f32>(contact(solved, velocity[i].xyz, from_positions), 0.0);
+    let hold = held(i);
+    if hold.w > 0.0 {
+        velocity[i] = vec4<f32>(hold.xyz, 0.0);
+    }
 }
 
 @compute @workgroup_size(WORKGROUP)
@@ -636,6 +686,10 @@ fn confine_and_smooth(@builtin(global_invocation_id) g: vec3<u32>) {
     }
     if P.xsph > 0.0 {
         next += average * (P.xsph * P.volume);
+    }
+    let hold = held(i);
+    if hold.w > 0.0 {
+        next = hold.xyz;
     }
     new_velocity[i] = vec4<f32>(next, 0.0);
 }
@@ -862,6 +916,15 @@ fn viscosity_assemble(@builtin(global_invocation_id) g: vec3<u32>) {
     let v = velocity[i].xyz;
     cg_rhs[i] = vec4<f32>(v, 0.0);
     velocity[i] = vec4<f32>(v + viscous_change[i].xyz, 0.0);
+    // A held particle is a known value (a Dirichlet row): its guess is its held velocity
+    // and its zero block keeps every search direction off it.
+    let hold = held(i);
+    if hold.w > 0.0 {
+        velocity[i] = vec4<f32>(hold.xyz, 0.0);
+        preconditioner[3u * i] = vec4<f32>(0.0);
+        preconditioner[3u * i + 1u] = vec4<f32>(0.0);
+        preconditioner[3u * i + 2u] = vec4<f32>(0.0);
+    }
 }
 
 // r = b - A x, z = P^-1 r, p = z; partial sums of r . z, r . r and b . b.
@@ -875,7 +938,11 @@ fn viscosity_residual(
     var value = vec3<f32>(0.0);
     if i < P.n {
         let b = cg_rhs[i].xyz;
-        let r = b - product(i, false);
+        // A held row is not part of the system: no residual.
+        var r = vec3<f32>(0.0);
+        if held(i).w == 0.0 {
+            r = b - product(i, false);
+        }
         let z = preconditioned(i, r);
         cg_residual[i] = vec4<f32>(r, 0.0);
         cg_preconditioned[i] = vec4<f32>(z, 0.0);
@@ -917,7 +984,11 @@ fn viscosity_product(
     let i = g.x;
     var value = vec3<f32>(0.0);
     if i < P.n {
-        let ap = product(i, true);
+        // A held row has no product (its direction is 0, so p . A p loses nothing).
+        var ap = vec3<f32>(0.0);
+        if held(i).w == 0.0 {
+            ap = product(i, true);
+        }
         cg_product[i] = vec4<f32>(ap, 0.0);
         value = vec3<f32>(dot(cg_direction[i].xyz, ap), 0.0, 0.0);
     }
