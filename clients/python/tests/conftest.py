@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import re
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Iterator
@@ -31,32 +32,40 @@ def binary(variable: str, default: str) -> Path:
 
 
 @pytest.fixture(scope="session")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    """The server's base URL."""
+def server(tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureRequest) -> Iterator[str]:
+    """The server's base URL. Its output goes to a file (a pipe nobody reads would fill and
+    block it); when a test failed, its last lines and whether it was still alive are printed,
+    so that a failure of the server's is told from one of the client's."""
     data = tmp_path_factory.mktemp("recordings")
+    log_path = tmp_path_factory.mktemp("server") / "server.log"
     exe = binary("PBF_SERVER_BIN", "target/release/pbf-server")
-    child = subprocess.Popen(
-        [str(exe), "--bind", "127.0.0.1:0", "--no-demo", "--token", TOKEN, "--data-dir", str(data), "--max-sessions", "6"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env={**os.environ, "RUST_LOG": "warn"},
-    )
+    with open(log_path, "w") as log:
+        child = subprocess.Popen(
+            [str(exe), "--bind", "127.0.0.1:0", "--no-demo", "--token", TOKEN, "--data-dir", str(data), "--max-sessions", "6"],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env={**os.environ, "RUST_LOG": "warn"},
+        )
     url = None
     deadline = time.monotonic() + 30
-    assert child.stdout is not None
     while time.monotonic() < deadline:
-        line = child.stdout.readline()
-        match = re.search(r"open (http://127\.0\.0\.1:\d+)/", line)
+        match = re.search(r"open (http://127\.0\.0\.1:\d+)/", log_path.read_text(errors="replace"))
         if match:
             url = match.group(1)
             break
         if child.poll() is not None:
             break
-    assert url, "the server did not print its URL"
+        time.sleep(0.05)
+    assert url, f"the server did not print its URL:\n{log_path.read_text(errors='replace')}"
     yield url
+    exited = child.poll()
     child.terminate()
     child.wait(timeout=20)
+    if request.session.testsfailed:
+        state = "still running" if exited is None else f"had exited with {exited}"
+        tail = "".join(log_path.read_text(errors="replace").splitlines(keepends=True)[-40:])
+        sys.__stderr__.write(f"\n---- the server {state} at the end; its last output ----\n{tail}\n")
 
 
 @pytest.fixture()
