@@ -571,3 +571,66 @@ async fn a_recording_that_cannot_start_leaves_no_file_to_block_its_retry() {
     }
     healthy(&server).await;
 }
+
+/// Reads one HTTP/1.1 response (head and a Content-Length body) from `stream`, or None when
+/// the server closed the connection first.
+fn read_response(stream: &mut TcpStream) -> Option<String> {
+    let mut bytes = Vec::new();
+    let mut chunk = [0u8; 4096];
+    loop {
+        if let Some(end) = bytes.windows(4).position(|w| w == b"\r\n\r\n") {
+            let head = String::from_utf8_lossy(&bytes[..end]).to_ascii_lowercase();
+            let length: usize = head
+                .lines()
+                .find_map(|l| l.strip_prefix("content-length:"))
+                .and_then(|v| v.trim().parse().ok())
+                .unwrap_or(0);
+            if bytes.len() >= end + 4 + length {
+                return Some(String::from_utf8_lossy(&bytes[..end + 4 + length]).into_owned());
+            }
+        }
+        match stream.read(&mut chunk) {
+            Ok(0) | Err(_) => return None,
+            Ok(k) => bytes.extend_from_slice(&chunk[..k]),
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_body_a_command_does_not_need_still_keeps_the_connection_alive() {
+    // `POST .../pause {}` as a client may send it: the head, then the body a moment later.
+    // Left unread, the body made the server close the connection after its answer, and the
+    // client's next request on it got none (the Python sweep's "server disconnected").
+    let server = Binary::start(&[]);
+    let (_, session) = post(&server, "/sessions", json!({"scene": "report2018"})).await;
+    let id = session["id"].as_str().unwrap().to_string();
+    let address = server.address.clone();
+    tokio::task::spawn_blocking(move || {
+        let mut stream = TcpStream::connect(&address).unwrap();
+        stream
+            .set_read_timeout(Some(Duration::from_secs(10)))
+            .unwrap();
+        for command in ["pause", "resume", "pause"] {
+            let head = format!(
+                "POST /api/v1/sessions/{id}/{command} HTTP/1.1\r\nhost: {address}\r\n\
+                 content-type: application/json\r\ncontent-length: 2\r\n\r\n"
+            );
+            assert!(
+                stream.write_all(head.as_bytes()).is_ok(),
+                "{command}: the server closed the connection after its last answer"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+            // The server may already have answered; a closed connection fails here or below.
+            let _ = stream.write_all(b"{}");
+            let answer = read_response(&mut stream);
+            assert!(
+                answer
+                    .as_deref()
+                    .is_some_and(|a| a.starts_with("HTTP/1.1 200")),
+                "{command}: {answer:?}"
+            );
+        }
+    })
+    .await
+    .unwrap();
+}

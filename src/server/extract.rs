@@ -34,11 +34,7 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
             .await
             .map_err(|e| {
                 if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                    ApiError::new(
-                        StatusCode::PAYLOAD_TOO_LARGE,
-                        ErrorCode::BodyTooLarge,
-                        "the request body is larger than the limit (--max-body-bytes)",
-                    )
+                    too_large()
                 } else {
                     ApiError::bad_json(e.body_text())
                 }
@@ -55,6 +51,33 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
         }
         parse(&bytes).map(JsonBody)
     }
+}
+
+/// The body of a request that takes none (`POST .../pause {}`), read to its end and dropped.
+/// hyper closes a keep-alive connection whose request body was left unread when the rest of
+/// it has not arrived yet as the answer goes out, and the client's next request on that
+/// connection then fails without an answer ("server disconnected"): the Python client's
+/// sweep met that in CI, about once in ten runs.
+pub struct UnreadBody;
+
+impl<S: Send + Sync> FromRequest<S> for UnreadBody {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
+        match axum::body::Bytes::from_request(req, state).await {
+            Ok(_) => Ok(UnreadBody),
+            Err(e) if e.status() == StatusCode::PAYLOAD_TOO_LARGE => Err(too_large()),
+            Err(e) => Err(ApiError::bad_json(e.body_text())),
+        }
+    }
+}
+
+fn too_large() -> ApiError {
+    ApiError::new(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        ErrorCode::BodyTooLarge,
+        "the request body is larger than the limit (--max-body-bytes)",
+    )
 }
 
 /// `8262.0` as `8262`: JSON Schema calls a number with no fraction an integer, and clients

@@ -12,7 +12,7 @@ use utoipa::ToSchema;
 
 use super::backend::Backend;
 use super::error::{ApiError, ErrorBody, ErrorCode};
-use super::extract::JsonBody;
+use super::extract::{JsonBody, UnreadBody};
 use super::params_change::set_params;
 use super::recording_plan::{self, RecordingPlan, StartRecording};
 use super::session::{Command, Pace, RunOptions, Snapshot};
@@ -414,6 +414,7 @@ pub async fn set_options(
 pub async fn pause(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    _body: UnreadBody,
 ) -> Result<Json<Snapshot>, ApiError> {
     let session = state.manager.get(&id)?;
     Ok(Json(session.ask(Command::Pause).await?))
@@ -436,6 +437,7 @@ pub async fn pause(
 pub async fn resume(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    _body: UnreadBody,
 ) -> Result<Json<Snapshot>, ApiError> {
     let session = state.manager.get(&id)?;
     Ok(Json(session.ask(Command::Resume).await?))
