@@ -356,6 +356,10 @@ fn is_neighbour(built: vec3<f32>, i: u32, j: u32) -> bool {
 // sub-step's start, holds it at; w 0 where none does (EmitterState::holds). `position` keeps
 // the sub-step's start until its last copy, so every pass may ask.
 fn held(i: u32) -> vec4<f32> {
+    // Most worlds have no pipe: no load then (the CG's passes ask every row, every iteration).
+    if P.pipe_count == 0u {
+        return vec4<f32>(0.0);
+    }
     let x = position[i].xyz;
     for (var k = 0u; k < P.pipe_count; k++) {
         let opening = P.pipes[3u * k];

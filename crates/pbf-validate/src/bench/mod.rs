@@ -10,7 +10,7 @@ use serde::Serialize;
 
 mod scene;
 
-pub use scene::{scene_cost, scene_cost_on, SceneReport};
+pub use scene::{scene_cost_on, SceneReport};
 
 use std::time::Instant;
 

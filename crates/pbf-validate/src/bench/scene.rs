@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use super::{cpu_world, median, timed_step, Builder, StageSeries};
+use super::{median, timed_step, Builder, StageSeries};
 use pbf_sim::{Limits, Scene, SimError, SimParams, Simd, WorldStatus};
 
 /// What one scene's run measured. Times are wall clock around each step (for the GPU,
@@ -55,22 +55,9 @@ pub struct SceneReport {
     pub diverged: Option<String>,
 }
 
-/// Runs `scene` with `params` for `warmup` untimed steps, then `steps` timed ones.
+/// Runs `scene` with `params`, on the world `build` makes (`cpu_world` for the CPU), for
+/// `warmup` untimed steps, then `steps` timed ones, reported as stepped by `backend`.
 /// `progress` is told the step, for people watching.
-pub fn scene_cost(
-    scene: Scene,
-    params: SimParams,
-    limits: &Limits,
-    warmup: u64,
-    steps: u64,
-    progress: &mut dyn FnMut(&str),
-) -> Result<SceneReport, SimError> {
-    scene_cost_on(
-        "cpu", &cpu_world, scene, params, limits, warmup, steps, progress,
-    )
-}
-
-/// [`scene_cost`] on the world `build` makes, reported as stepped by `backend`.
 #[allow(clippy::too_many_arguments)]
 pub fn scene_cost_on(
     backend: &str,
