@@ -84,9 +84,10 @@ pub fn stretch(c: &Conformation) -> f32 {
 }
 
 /// One particle's constitutive parameters for a sub-step, from the session's parameters or
-/// from its block's material.
+/// from its block's material. (Public so that another backend's step derives its constants
+/// from the same rules.)
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct ParticleRheology {
+pub struct ParticleRheology {
     /// The solvent's dynamic viscosity, Pa·s (the whole viscosity of a Newtonian fluid).
     pub viscosity: f32,
     /// Elastic modulus G, Pa; 0 for a Newtonian fluid (no polymer stress).
@@ -158,7 +159,7 @@ impl ParticleRheology {
 /// The lattice sum of `V (x_j - x_i) (x) grad_i W_ij`, which is this times I: the moment that
 /// makes the SPH velocity gradient exact for a linear field on the rest lattice (0.956 at h = 2
 /// spacings; 1 in the continuum).
-pub(crate) fn lattice_moment(spacing: f32, h: f32) -> f32 {
+pub fn lattice_moment(spacing: f32, h: f32) -> f32 {
     let kernels = Kernels::new(h);
     let reach = (h / spacing).ceil() as i32;
     let volume = spacing * spacing * spacing;
