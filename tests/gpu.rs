@@ -1,7 +1,8 @@
 //! The GPU backend through the API: refused with a 422 naming `backend` where the server has
 //! no GPU (started without `--gpu`, or with an adapter name that matches none: how CI, which
 //! has lavapipe, simulates a machine without one), and a GPU session's parameters changed live
-//! as on the CPU. Its stream, recording and replay are in tests/record.rs.
+//! as on the CPU, its rheology included. Its stream, recording and replay are in
+//! tests/record.rs.
 
 use pbf_server::ServerConfig;
 use reqwest::StatusCode;
@@ -80,15 +81,30 @@ async fn a_gpu_session_takes_parameters_live_and_refuses_what_it_cannot_step() {
         ..ServerConfig::default()
     })
     .await;
-    // A world the GPU step has no model for is refused, naming the field.
+    // More pipes than the GPU's uniforms hold are refused, naming the field.
+    let emitter = json!({"position": [0.5, 0.8, 0.5], "direction": [0, -1, 0], "radius": 0.02,
+                         "speed": 0.5, "max_particles": 100, "tube_length": 0.05});
     let (status, body) = server
         .post(
             "/sessions",
-            json!({"scene": "viscoelastic_drop", "particles": 1000, "backend": "gpu"}),
+            json!({"scene": {"container": {"min": [0, 0, 0], "max": [1, 1, 1]},
+                             "emitters": vec![emitter; 5]},
+                   "params": {"particle_spacing": 0.02, "smoothing_radius": 0.04},
+                   "backend": "gpu"}),
         )
         .await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
-    assert_eq!(error_of(&body).1, "rheology", "{body}");
+    assert_eq!(error_of(&body).1, "emitters[4].tube_length", "{body}");
+    // The viscoelastic blobs step on the GPU, their polymer stretched as they land.
+    let (status, body) = server
+        .post(
+            "/sessions",
+            json!({"scene": "viscoelastic_drop", "particles": 600, "backend": "gpu",
+                   "pace": "max", "max_steps": 15}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+    let gel = body["id"].as_str().unwrap().to_string();
 
     let (status, body) = server
         .post(
@@ -114,8 +130,13 @@ async fn a_gpu_session_takes_parameters_live_and_refuses_what_it_cannot_step() {
             json!({"rheology": "conformation"}),
         )
         .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
-    assert_eq!(error_of(&body).1, "rheology", "{body}");
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert_eq!(body["params"]["rheology"], "conformation");
+    let newtonian = json!({"rheology": "newtonian"});
+    let (status, body) = server
+        .patch(&format!("/sessions/{id}/params"), newtonian)
+        .await;
+    assert_eq!(status, StatusCode::OK, "{body}");
     // Honey's viscosity is solved on the GPU too.
     let (status, body) = server
         .patch(
@@ -141,6 +162,20 @@ async fn a_gpu_session_takes_parameters_live_and_refuses_what_it_cannot_step() {
     assert!(
         finished["stats"]["viscosity_iterations"].as_u64().unwrap() > 0,
         "{finished}"
+    );
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let landed = loop {
+        let (_, s) = server.get(&format!("/sessions/{gel}")).await;
+        if s["state"] == "finished" || std::time::Instant::now() > deadline {
+            break s;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    };
+    assert_eq!(landed["state"], "finished", "{landed}");
+    assert_eq!(landed["stats"]["outside"], 0, "{landed}");
+    assert!(
+        landed["stats"]["mean_stretch"].as_f64().unwrap() > 1e-3,
+        "{landed}"
     );
     server.stop().await;
 }

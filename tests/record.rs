@@ -908,7 +908,8 @@ async fn a_viscoelastic_recording_carries_its_tensors_and_a_replay_streams_their
 }
 
 /// A session on the GPU backend streams, records and replays as a CPU session does: the same
-/// frames on the wire, in the file (both readers) and in its replay (lavapipe in CI).
+/// frames on the wire, in the file (both readers) and in its replay (lavapipe in CI). It is a
+/// gel, so its conformation tensors are recorded too, read back from the GPU.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_gpu_session_streams_records_and_replays_like_a_cpu_session() {
     let dir = Scratch::new("record-gpu");
@@ -924,6 +925,8 @@ async fn a_gpu_session_streams_records_and_replays_like_a_cpu_session() {
         .post(
             "/sessions",
             json!({"scene": "report2018", "pace": "max", "max_steps": steps, "backend": "gpu",
+                   "params": {"rheology": "conformation", "elastic_modulus": 2000,
+                              "relaxation_time": 0.5},
                    "record": {"name": "g"}}),
         )
         .await;
@@ -958,8 +961,26 @@ async fn a_gpu_session_streams_records_and_replays_like_a_cpu_session() {
         }
     }
     assert!(compared >= 1, "no streamed frame to compare");
+    // Every frame's tensors, at its points; the stretch is tr(c) - 3, and the fall and the
+    // landing strain the gel.
+    let tensors = recorded_tensors(&path);
+    assert_eq!(
+        tensors.keys().collect::<Vec<_>>(),
+        frames.keys().collect::<Vec<_>>()
+    );
+    for (step, (points, stretch, c)) in &tensors {
+        assert_eq!(points, &frames[step].1, "step {step}");
+        assert_eq!(stretch.len(), 512, "step {step}");
+        for (s, c) in stretch.iter().zip(c) {
+            assert_eq!(*s, c[0] + c[1] + c[2] - 3.0, "step {step}");
+        }
+    }
+    assert!(tensors[&0].1.iter().all(|&s| s == 0.0), "at rest at first");
+    let most = tensors[&steps].1.iter().copied().fold(0.0, f32::max);
+    assert!(most > 1e-3, "the landing left a stretch of at most {most}");
     if let Some(read) = python_read(&path) {
         assert_eq!(read["frames"].as_array().unwrap().len() as u64, steps + 1);
+        assert_eq!(read["counts"]["/conformation"], steps + 1);
     }
 
     let (status, replay) = server

@@ -48,7 +48,7 @@ pub(crate) struct RunArgs {
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
     record_every: u32,
     /// The solver: `cpu` (the reference), or `gpu` (wgpu compute shaders on the best Vulkan
-    /// adapter; no conformation model, emitters or materials per block yet).
+    /// adapter; at most 4 emitters with a pipe).
     #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"])]
     backend: String,
     /// With --backend gpu: the adapter, by a part of its name (default the best).

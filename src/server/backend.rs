@@ -19,7 +19,7 @@ pub enum Backend {
     #[default]
     Cpu,
     /// The GPU solver (wgpu compute shaders): a server started with `--gpu` that found an
-    /// adapter. No conformation model (so no viscoelastic rheology or material) yet.
+    /// adapter. It steps every rheology and material the CPU does.
     Gpu,
 }
 

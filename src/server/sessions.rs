@@ -58,9 +58,8 @@ pub struct CreateSession {
     #[serde(default)]
     pub record: Option<StartRecording>,
     /// The solver that steps it: `cpu` (the default and the reference) or `gpu`, which needs
-    /// a server started with `--gpu` that found an adapter, and a world the GPU step has
-    /// everything for (no conformation model yet, so no viscoelastic rheology or material);
-    /// otherwise 422 naming the field.
+    /// a server started with `--gpu` that found an adapter, and a world of at most 4
+    /// emitters with a pipe; otherwise 422 naming the field.
     #[serde(default)]
     pub backend: Backend,
 }

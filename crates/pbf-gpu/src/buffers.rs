@@ -33,9 +33,14 @@ pub(crate) struct Buffers {
     pub neighbour_count: wgpu::Buffer,
     pub viscous_change: wgpu::Buffer,
     pub scalars: wgpu::Buffer,
-    /// By rheology source, the kinematic viscosities (`rheology::viscosity_table`), rewritten
-    /// when the parameters change.
-    pub viscosity_table: wgpu::Buffer,
+    /// By rheology source, the sub-step's constants (`rheology::table`), rewritten when the
+    /// parameters change.
+    pub rheology_table: wgpu::Buffer,
+    /// Each particle's conformation tensor, two vec4 per particle (xx, yy, zz; xy, xz, yz),
+    /// sorted with the particles; only the conformation model's passes touch it.
+    pub conformation: wgpu::Buffer,
+    /// The stored stresses (Pa), laid out as `conformation`; the sort's target for it too.
+    pub stress: wgpu::Buffer,
     /// The workgroup counts (x, y, z) of the viscosity solve's per-particle passes: all the
     /// particles' workgroups while the solve runs, 0 once it has converged, so that the
     /// iterations recorded past convergence dispatch nothing.
@@ -43,7 +48,8 @@ pub(crate) struct Buffers {
     /// Binds `solve_dispatch` for the reductions that write it (group 1).
     pub dispatch_group: wgpu::BindGroup,
     /// Positions, velocities, densities (vec4 each), ids and neighbour counts (u32 each),
-    /// then the viscosity solve's step statistics (2 f32), one after the other, for the
+    /// the viscosity solve's step statistics (2 f32), then the conformations (2 vec4 per
+    /// particle, read only where the conformation model runs), one after the other, for the
     /// readback.
     pub staging: wgpu::Buffer,
     pub bind_group: wgpu::BindGroup,
@@ -61,7 +67,7 @@ impl Buffers {
         grid: &GridShape,
         uniforms: &Uniforms,
         shear: &[[f32; 2]],
-        (sources_by_id, table): (&[u32], &[[f32; 2]]),
+        (sources_by_id, table): (&[u32], &[super::rheology::Entry]),
     ) -> Self {
         let device = &gpu.device;
         let n = capacity as u64;
@@ -114,13 +120,15 @@ impl Buffers {
         let scalars = storage("scalars", SCALARS * WORD);
         let shear_table = storage("shear_table", shear.len() as u64 * 8);
         let source_of_id = storage("source_of_id", sources_by_id.len() as u64 * WORD);
-        let viscosity_table = storage("viscosity_table", table.len() as u64 * 8);
+        let rheology_table = storage("rheology_table", table.len() as u64 * 2 * VEC4);
         if !table.is_empty() {
             gpu.queue
                 .write_buffer(&source_of_id, 0, bytemuck::cast_slice(sources_by_id));
             gpu.queue
-                .write_buffer(&viscosity_table, 0, bytemuck::cast_slice(table));
+                .write_buffer(&rheology_table, 0, bytemuck::cast_slice(table));
         }
+        let conformation = storage("conformation", 2 * n * VEC4);
+        let stress = storage("stress", 2 * n * VEC4);
         let solve_dispatch = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("solve_dispatch"),
             size: 3 * WORD,
@@ -139,7 +147,7 @@ impl Buffers {
             .write_buffer(&shear_table, 0, bytemuck::cast_slice(shear));
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("staging"),
-            size: n * (3 * VEC4 + 2 * WORD) + STEP_SCALARS_BYTES,
+            size: n * (3 * VEC4 + 2 * WORD) + STEP_SCALARS_BYTES + 2 * n * VEC4,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -173,7 +181,9 @@ impl Buffers {
             &scalars,
             &shear_table,
             &source_of_id,
-            &viscosity_table,
+            &rheology_table,
+            &conformation,
+            &stress,
         ];
         let entries: Vec<wgpu::BindGroupEntry> = bound
             .iter()
@@ -204,7 +214,9 @@ impl Buffers {
             neighbour_count,
             viscous_change,
             scalars,
-            viscosity_table,
+            rheology_table,
+            conformation,
+            stress,
             solve_dispatch,
             dispatch_group,
             staging,

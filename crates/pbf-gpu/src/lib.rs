@@ -11,14 +11,13 @@
 //! - `pipelines`: the compute pipelines, one per pass; `shaders/step.wgsl`: the passes.
 //! - `uniforms`: the sub-step's constants and the grid's shape, as the shader reads them.
 //! - `buffers`: a world's storage; [`world`]: [`GpuWorld`], the step and its readback.
-//! - `rheology`: the per-particle viscosities of blocks of Newtonian materials.
+//! - `rheology`: each particle's rheology (its solve viscosities, its polymer's constants).
 //! - `measure`: the statistics of what was read back; `timing`: stage times from timestamps.
 //!
-//! # What the GPU step does not have yet
-//! The conformation model (so viscoelastic materials, as the parameters' rheology or a
-//! block's): a world that needs it is refused by [`supported`], naming the field. Emitters
-//! let their discs out on the host (`pbf_sim::emitter`), which writes them to the GPU between
-//! sub-steps.
+//! # What runs on the host
+//! Emitters let their discs out on the host (`pbf_sim::emitter`), which writes them to the
+//! GPU between sub-steps. More emitters with a pipe than the uniforms hold are refused by
+//! [`supported`], naming the field.
 
 #![warn(missing_docs)]
 

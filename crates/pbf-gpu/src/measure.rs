@@ -2,6 +2,7 @@
 //! own (`World::measure` in pbf-sim): the same sums, the same divergence rules.
 
 use glam::Vec3A;
+use pbf_sim::conformation::{stretch, Conformation};
 use pbf_sim::scene::Container;
 use pbf_sim::{SimParams, StageTimes, StepStats, WorldStatus};
 
@@ -13,6 +14,8 @@ pub(crate) struct State<'a> {
     pub velocities: &'a [Vec3A],
     /// One per particle, or empty when there are none yet.
     pub densities: &'a [f32],
+    /// One per particle, or empty where no particle follows the conformation model.
+    pub conformations: &'a [Conformation],
     /// Neighbour entries summed over the particles.
     pub neighbours: u64,
     pub step: u64,
@@ -45,6 +48,11 @@ pub(crate) fn measure(state: &State, stage_ms: StageTimes) -> StepStats {
         }
     }
     let count = n.max(1) as f64;
+    let stretched: f64 = state
+        .conformations
+        .iter()
+        .map(|c| f64::from(stretch(c)))
+        .sum();
     let status = if non_finite > 0 {
         WorldStatus::Diverged {
             reason: format!(
@@ -73,7 +81,7 @@ pub(crate) fn measure(state: &State, stage_ms: StageTimes) -> StepStats {
         mean_neighbours: state.neighbours as f64 / count,
         viscosity_iterations: 0,
         viscosity_residual: 0.0,
-        mean_stretch: 0.0,
+        mean_stretch: stretched / count,
         stage_ms,
         status,
     }

@@ -44,6 +44,10 @@ pub(crate) struct Pipelines {
     pub viscosity_direction: wgpu::ComputePipeline,
     pub viscosity_finish: wgpu::ComputePipeline,
     pub reduce_finish: wgpu::ComputePipeline,
+    pub scatter_conformation: wgpu::ComputePipeline,
+    pub stresses: wgpu::ComputePipeline,
+    pub apply_stress: wgpu::ComputePipeline,
+    pub advance_conformation: wgpu::ComputePipeline,
 }
 
 impl Pipelines {
@@ -128,6 +132,10 @@ impl Pipelines {
             viscosity_direction: pipeline("viscosity_direction"),
             viscosity_finish: pipeline("viscosity_finish"),
             reduce_finish: pipeline("reduce_finish"),
+            scatter_conformation: pipeline("scatter_conformation"),
+            stresses: pipeline("stresses"),
+            apply_stress: pipeline("apply_stress"),
+            advance_conformation: pipeline("advance_conformation"),
             layout,
             dispatch_layout,
         }

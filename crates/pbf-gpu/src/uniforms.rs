@@ -1,6 +1,7 @@
 //! The step's uniform block (`Params` in `shaders/step.wgsl`): the sub-step's constants, the
 //! walls and the grid, laid out field for field as the shader declares them.
 
+use pbf_sim::conformation::{lattice_moment, stored_modulus_limit, MAX_STRETCH};
 use pbf_sim::emitter::Pipe;
 use pbf_sim::kernels::Kernels;
 use pbf_sim::scene::Container;
@@ -8,6 +9,7 @@ use pbf_sim::walls::WallGeometry;
 use pbf_sim::{SimParams, LAPLACIAN_EPSILON, LAPLACIAN_FACTOR, MAX_CORRECTION_PER_SPACING};
 
 use super::pipelines::{SCAN, WORKGROUP};
+use super::rheology;
 
 /// The most grid cells a world's grid may have: the prefix sum dispatches one workgroup per
 /// 256 cells, and a dispatch has at most 65,535 workgroups per dimension.
@@ -64,7 +66,7 @@ impl GridShape {
     }
 }
 
-/// `Params` of the shader, 352 bytes.
+/// `Params` of the shader, 592 bytes.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct Uniforms {
@@ -111,6 +113,11 @@ pub(crate) struct Uniforms {
     tolerance2: f32,
     speed_floor2: f32,
     max_iterations: u32,
+    stored_stress_limit: f32,
+    lattice_moment: f32,
+    max_stretch: f32,
+    unused: u32,
+    own_rheology: [[f32; 4]; 2],
     planes: [[f32; 4]; 6],
     pipes: [[f32; 4]; 3 * MAX_PIPES],
 }
@@ -121,7 +128,7 @@ pub const MAX_PIPES: usize = 4;
 impl Uniforms {
     /// The constants of a sub-step of `params` for `n` particles inside `walls`, on `grid`:
     /// what `pbf_sim`'s `Context` derives for the CPU passes. `materials` is the length of
-    /// the viscosity table (`rheology.rs`), 0 where the parameters' viscosity is everyone's.
+    /// the rheology table (`rheology.rs`), 0 where the parameters' rheology is everyone's.
     pub fn new(
         params: &SimParams,
         walls: &WallGeometry,
@@ -150,12 +157,13 @@ impl Uniforms {
         // multiplies in each pair's mean nu and each particle's nu against the walls.
         let dt = params.substep_length();
         let h = params.smoothing_radius;
-        // Newtonian only (`supported`): the solve's viscosity and the walls' are `viscosity`.
+        // One rheology: the solve's viscosity is the polymer's within the sub-step plus the
+        // solvent's (`viscosity` alone for a Newtonian fluid), the walls' its relaxing part.
+        let own_rheology = rheology::own_entry(params);
         let (nu, wall_nu) = if materials > 0 {
             (1.0, 1.0)
         } else {
-            let nu = params.viscosity / params.rest_density;
-            (nu, nu)
+            (own_rheology[0][0], own_rheology[0][1])
         };
         let volume = mass / params.rest_density;
         Self {
@@ -211,6 +219,11 @@ impl Uniforms {
             tolerance2: params.viscosity_tolerance * params.viscosity_tolerance,
             speed_floor2: n as f32 * SPEED_FLOOR2,
             max_iterations: params.viscosity_max_iterations,
+            stored_stress_limit: stored_modulus_limit(params.rest_density, h, dt),
+            lattice_moment: lattice_moment(params.particle_spacing, h),
+            max_stretch: MAX_STRETCH,
+            unused: 0,
+            own_rheology,
             planes,
             pipes,
         }
@@ -249,8 +262,10 @@ mod tests {
 
     #[test]
     fn the_uniform_block_is_the_shaders_size() {
-        // Params in step.wgsl: 16 rows of 16 bytes, then 6 planes of 16 and 12 pipe rows.
-        assert_eq!(std::mem::size_of::<Uniforms>(), 352 + 12 * 16);
+        // Params in step.wgsl: 17 rows of 16 bytes, the parameters' rheology (2 rows), then
+        // 6 planes of 16 and 12 pipe rows.
+        assert_eq!(std::mem::size_of::<Uniforms>(), 592);
+        assert_eq!(592, (17 + 2 + 6 + 12) * 16);
     }
 
     #[test]

@@ -4,12 +4,11 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use glam::Vec3A;
-use pbf_sim::conformation::Conformation;
+use pbf_sim::conformation::{Conformation, IDENTITY};
 use pbf_sim::emitter::{EmitterState, Pipe};
 use pbf_sim::walls::{WallGeometry, Walls};
 use pbf_sim::{
-    Interrupted, Limits, Material, Rheology, Scene, SimError, SimParams, Simulation, StageTimes,
-    StepStats, World,
+    Interrupted, Limits, Scene, SimError, SimParams, Simulation, StageTimes, StepStats, World,
 };
 
 use super::buffers::{Buffers, STEP_SCALARS_BYTES, STEP_SCALARS_OFFSET, VEC4, WORD};
@@ -27,9 +26,9 @@ pub const MAX_GPU_PARTICLES: usize = 65_535 * WORKGROUP as usize;
 /// A simulation on the GPU: the same scene, parameters and step as [`World`], the passes in
 /// compute shaders (`shaders/step.wgsl`).
 ///
-/// Nothing leaves the GPU inside a step; after it, positions, velocities, densities, ids and
-/// neighbour counts are read back once, and the statistics are computed from them as the
-/// CPU computes its own. The arrays are in the GPU's cell-sorted order, which is not the
+/// Nothing leaves the GPU inside a step; after it, positions, velocities, densities, ids,
+/// neighbour counts and (where the conformation model runs) conformations are read back once,
+/// and the statistics are computed from them as the CPU computes its own. The arrays are in the GPU's cell-sorted order, which is not the
 /// CPU's: [`Simulation::ids`] gives each slot's stable id.
 ///
 /// Particles within a cell keep their order from the sub-step before (a stable counting
@@ -55,8 +54,11 @@ pub struct GpuWorld {
     wall_ms: f64,
     /// The last step's viscosity solves: iterations summed, largest final residual.
     viscosity: (u32, f64),
-    /// By rheology source, the kinematic viscosities (`rheology.rs`); empty for one rheology.
-    viscosity_table: Vec<[f32; 2]>,
+    /// By rheology source, the sub-step's constants (`rheology.rs`); empty for one rheology.
+    rheology_table: Vec<rheology::Entry>,
+    /// Each particle's conformation tensor, in the order of `position`: empty while no
+    /// particle follows the conformation model, as on the CPU.
+    conformation: Vec<Conformation>,
     /// Each particle id's rheology source (empty for one rheology).
     sources_by_id: Vec<u32>,
     /// The emitters' running states. They emit on the host, as on the CPU, and hand their
@@ -71,14 +73,14 @@ pub struct GpuWorld {
 
 impl GpuWorld {
     /// Builds the world as [`World::new`] does (the same validation, the same particles), and
-    /// uploads it. What the GPU step does not do yet is refused as [`supported`] says.
+    /// uploads it. What the GPU step does not do is refused as [`supported`] says.
     pub fn new(
         gpu: Arc<Gpu>,
         scene: Scene,
         params: SimParams,
         limits: &Limits,
     ) -> Result<Self, GpuError> {
-        supported(&scene, &params)?;
+        supported(&scene)?;
         let world = World::new(scene, params, limits)?;
         Self::from_world(gpu, &world)
     }
@@ -87,7 +89,7 @@ impl GpuWorld {
     /// parameters, step count and time.
     pub fn from_world(gpu: Arc<Gpu>, world: &World) -> Result<Self, GpuError> {
         let (scene, params) = (world.scene().clone(), world.params().clone());
-        supported(&scene, &params)?;
+        supported(&scene)?;
         let n = world.particle_count();
         let emitters = world.emitters().to_vec();
         // The buffers hold what the emitters will add too: they are sized once.
@@ -95,8 +97,8 @@ impl GpuWorld {
             .iter()
             .map(EmitterState::remaining)
             .fold(n, usize::saturating_add);
-        // The largest buffer holds 48 bytes per particle.
-        let by_memory = gpu.max_binding_bytes() / (3 * VEC4);
+        // The largest buffer (the sort's target) holds 64 bytes per particle.
+        let by_memory = gpu.max_binding_bytes() / (4 * VEC4);
         let cap = MAX_GPU_PARTICLES.min(usize::try_from(by_memory).unwrap_or(usize::MAX));
         if capacity > cap {
             return Err(SimError::TooManyParticles {
@@ -107,8 +109,8 @@ impl GpuWorld {
         }
         let next_id = world.ids().iter().max().map_or(0, |&id| id + 1);
         let grid = GridShape::new(&scene.container, params.smoothing_radius, capacity);
-        let viscosity_table = rheology::viscosity_table(&scene, &params);
-        let sources_by_id = match viscosity_table.is_empty() {
+        let rheology_table = rheology::table(&scene, &params);
+        let sources_by_id = match rheology_table.is_empty() {
             true => Vec::new(),
             // Emitted particles follow the parameters (source 0), as on the CPU.
             false => rheology::sources_by_id(
@@ -118,14 +120,14 @@ impl GpuWorld {
             ),
         };
         let pipes = pipes_of(&emitters, &params);
-        let (uniforms, walls) = uniforms_of(&scene, &params, &grid, n, &viscosity_table, &pipes);
+        let (uniforms, walls) = uniforms_of(&scene, &params, &grid, n, &rheology_table, &pipes);
         let buffers = Buffers::new(
             &gpu,
             capacity,
             &grid,
             &uniforms,
             &walls.shear_table,
-            (&sources_by_id, &viscosity_table),
+            (&sources_by_id, &rheology_table),
         );
         let mut gpu_world = Self {
             params,
@@ -143,18 +145,30 @@ impl GpuWorld {
             timing: Timing::new(&gpu.device, &gpu.queue),
             wall_ms: 0.0,
             viscosity: (0, 0.0),
-            viscosity_table,
+            rheology_table,
+            conformation: world.conformations().to_vec(),
             sources_by_id,
             emitters,
             next_id,
             uniforms,
             gpu,
         };
+        gpu_world.fit_conformations();
         gpu_world.upload();
         Ok(gpu_world)
     }
 
-    /// Writes the mirrors (positions, velocities, ids) to the GPU.
+    /// Gives every particle a conformation (new ones at I) where some particle follows the
+    /// conformation model, and none where no particle does, as the CPU's world does; whether
+    /// one does.
+    fn fit_conformations(&mut self) -> bool {
+        let viscoelastic = self.viscoelastic();
+        let n = if viscoelastic { self.position.len() } else { 0 };
+        self.conformation.resize(n, IDENTITY);
+        viscoelastic
+    }
+
+    /// Writes the mirrors (positions, velocities, ids, conformations) to the GPU.
     fn upload(&mut self) {
         let queue = &self.gpu.queue;
         let b = &self.buffers;
@@ -169,6 +183,10 @@ impl GpuWorld {
             bytemuck::cast_slice(&to_vec4(&self.velocity)),
         );
         queue.write_buffer(&b.ids, 0, bytemuck::cast_slice(&self.id));
+        if !self.conformation.is_empty() {
+            let rows = conformation_rows(&self.conformation);
+            queue.write_buffer(&b.conformation, 0, bytemuck::cast_slice(&rows));
+        }
     }
 
     /// Advances the world by one step (`params.substeps` sub-steps) and returns its
@@ -202,6 +220,7 @@ impl GpuWorld {
             // Switching the viscosity off forgets the warm start, as on the CPU.
             encoder.clear_buffer(&self.buffers.viscous_change, 0, None);
         }
+        let viscoelastic = self.fit_conformations();
         for substep in 0..substeps {
             let discs = self.due_discs(dt);
             if !discs.ids.is_empty() {
@@ -212,7 +231,7 @@ impl GpuWorld {
                     let done = std::mem::replace(&mut encoder, new_encoder());
                     self.gpu.queue.submit([done.finish()]);
                 }
-                self.write_particles(n, &discs);
+                self.write_particles(n, &discs, viscoelastic);
                 n += discs.ids.len();
                 let uniforms = self.uniforms.for_count(n);
                 self.gpu.queue.write_buffer(
@@ -229,12 +248,12 @@ impl GpuWorld {
             self.time += f64::from(dt);
         }
         if first_recorded.is_some() {
-            self.record_readback(&mut encoder, n as u64);
+            self.record_readback(&mut encoder, n as u64, viscoelastic);
             if let Some(timing) = &self.timing {
                 timing.record_resolve(&mut encoder, substeps);
             }
             self.gpu.queue.submit([encoder.finish()]);
-            if let Err(reason) = self.read_back(n as u64) {
+            if let Err(reason) = self.read_back(n as u64, viscoelastic) {
                 self.step += 1;
                 self.stats.status = pbf_sim::WorldStatus::Diverged {
                     reason: format!("the GPU failed: {reason}"),
@@ -256,6 +275,7 @@ impl GpuWorld {
                 positions: &self.position,
                 velocities: &self.velocity,
                 densities: &self.density,
+                conformations: &self.conformation,
                 neighbours: self.neighbours,
                 step: self.step,
                 time: self.time,
@@ -294,8 +314,9 @@ impl GpuWorld {
         discs
     }
 
-    /// Writes `discs` to the GPU after its `n` particles.
-    fn write_particles(&self, n: usize, discs: &Discs) {
+    /// Writes `discs` to the GPU after its `n` particles (unstretched, where the
+    /// conformation model runs).
+    fn write_particles(&self, n: usize, discs: &Discs, viscoelastic: bool) {
         let (queue, b) = (&self.gpu.queue, &self.buffers);
         let (at4, at1) = (n as u64 * VEC4, n as u64 * WORD);
         let (position, velocity) = (to_vec4(&discs.position), to_vec4(&discs.velocity));
@@ -305,6 +326,10 @@ impl GpuWorld {
         // New particles start without a warm start.
         let zeros = vec![[0.0f32; 4]; discs.ids.len()];
         queue.write_buffer(&b.viscous_change, at4, bytemuck::cast_slice(&zeros));
+        if viscoelastic {
+            let rows = conformation_rows(&vec![IDENTITY; discs.ids.len()]);
+            queue.write_buffer(&b.conformation, 2 * at4, bytemuck::cast_slice(&rows));
+        }
     }
 
     fn record_substep(&self, encoder: &mut wgpu::CommandEncoder, substep: u32, n: u64) {
@@ -356,6 +381,10 @@ impl GpuWorld {
         pass(encoder, &p.add_offsets, blocks, search, MIDDLE);
         pass(encoder, &p.place_slots, particles, search, MIDDLE);
         pass(encoder, &p.stable_ranks, particles, search, MIDDLE);
+        let viscoelastic = self.viscoelastic();
+        if viscoelastic {
+            pass(encoder, &p.scatter_conformation, particles, search, MIDDLE);
+        }
         pass(encoder, &p.scatter, particles, search, LAST);
         let vec4s = n * VEC4;
         let words = n * WORD;
@@ -365,6 +394,9 @@ impl GpuWorld {
         encoder.copy_buffer_to_buffer(&b.sorted4, 3 * vec4s, &b.viscous_change, 0, vec4s);
         encoder.copy_buffer_to_buffer(&b.sorted1, 0, &b.ids, 0, words);
         encoder.copy_buffer_to_buffer(&b.sorted1, words, &b.cell_of, 0, words);
+        if viscoelastic {
+            encoder.copy_buffer_to_buffer(&b.stress, 0, &b.conformation, 0, 2 * vec4s);
+        }
         // The density constraint's Jacobi iterations.
         let iterations = self.params.iterations;
         let solve = Stage::ConstraintSolve;
@@ -397,7 +429,20 @@ impl GpuWorld {
             // constraint pass (world.rs).
             let solve = Stage::Viscosity;
             let (reduction, solving) = (Groups::Reduction, Groups::WhileSolving);
-            pass(encoder, &p.viscosity_assemble, particles, solve, FIRST);
+            if viscoelastic {
+                // The stored elastic stress pushes first; the solve then adds the stress the
+                // sub-step's own motion builds, as a viscosity (pbf-sim's conformation.rs).
+                pass(encoder, &p.stresses, particles, solve, FIRST);
+                pass(encoder, &p.apply_stress, particles, solve, MIDDLE);
+            }
+            let assemble_at = if viscoelastic { MIDDLE } else { FIRST };
+            pass(
+                encoder,
+                &p.viscosity_assemble,
+                particles,
+                solve,
+                assemble_at,
+            );
             pass(encoder, &p.viscosity_residual, particles, solve, MIDDLE);
             dispatch(encoder, &p.reduce_start, reduction, solve, MIDDLE);
             for _ in 0..self.params.viscosity_max_iterations {
@@ -410,10 +455,23 @@ impl GpuWorld {
             pass(encoder, &p.viscosity_finish, particles, solve, MIDDLE);
             pass(encoder, &p.reduce_finish, 1, solve, MIDDLE);
             pass(encoder, &p.lambdas, particles, solve, MIDDLE);
-            pass(encoder, &p.corrections, particles, solve, LAST);
+            // The stage's last pass carries its closing timestamp.
+            let last_at = |is_last: bool| if is_last { LAST } else { MIDDLE };
+            pass(
+                encoder,
+                &p.corrections,
+                particles,
+                solve,
+                last_at(!holds && !viscoelastic),
+            );
             encoder.copy_buffer_to_buffer(&b.corrected, 0, &b.predicted, 0, vec4s);
             if holds {
-                pass(encoder, &p.hold_positions, particles, solve, MIDDLE);
+                let at = last_at(!viscoelastic);
+                pass(encoder, &p.hold_positions, particles, solve, at);
+            }
+            if viscoelastic {
+                // The stretch by the sub-step's whole motion, the extra pass's included.
+                pass(encoder, &p.advance_conformation, particles, solve, LAST);
             }
         }
         let post = Stage::Post;
@@ -423,7 +481,7 @@ impl GpuWorld {
         encoder.copy_buffer_to_buffer(&b.predicted, 0, &b.position, 0, vec4s);
     }
 
-    fn record_readback(&self, encoder: &mut wgpu::CommandEncoder, n: u64) {
+    fn record_readback(&self, encoder: &mut wgpu::CommandEncoder, n: u64, viscoelastic: bool) {
         let b = &self.buffers;
         let (vec4s, words) = (n * VEC4, n * WORD);
         encoder.copy_buffer_to_buffer(&b.position, 0, &b.staging, 0, vec4s);
@@ -438,10 +496,15 @@ impl GpuWorld {
             3 * vec4s + 2 * words,
             STEP_SCALARS_BYTES,
         );
+        if viscoelastic {
+            let at = 3 * vec4s + 2 * words + STEP_SCALARS_BYTES;
+            encoder.copy_buffer_to_buffer(&b.conformation, 0, &b.staging, at, 2 * vec4s);
+        }
     }
 
-    /// Maps the staging buffer and fills the mirrors, `n` particles, from it.
-    fn read_back(&mut self, n: u64) -> Result<(), String> {
+    /// Maps the staging buffer and fills the mirrors, `n` particles, from it (the
+    /// conformations too where the conformation model runs).
+    fn read_back(&mut self, n: u64, viscoelastic: bool) -> Result<(), String> {
         let b = &self.buffers;
         let (vec4s, words) = ((n * VEC4) as usize, (n * WORD) as usize);
         let slice = b.staging.slice(..);
@@ -479,8 +542,18 @@ impl GpuWorld {
             let counts: &[u32] =
                 bytemuck::cast_slice(&bytes[3 * vec4s + words..3 * vec4s + 2 * words]);
             self.neighbours = counts.iter().map(|&c| u64::from(c)).sum();
-            let solve: &[f32] = bytemuck::cast_slice(&bytes[3 * vec4s + 2 * words..]);
+            let at = 3 * vec4s + 2 * words;
+            let solve: &[f32] = bytemuck::cast_slice(&bytes[at..at + STEP_SCALARS_BYTES as usize]);
             self.viscosity = (solve[0] as u32, f64::from(solve[1]));
+            self.conformation.clear();
+            if viscoelastic {
+                let at = at + STEP_SCALARS_BYTES as usize;
+                let rows: &[[f32; 4]] = bytemuck::cast_slice(&bytes[at..at + 2 * vec4s]);
+                self.conformation.extend(
+                    rows.chunks_exact(2)
+                        .map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]]),
+                );
+            }
         }
         b.staging.unmap();
         Ok(())
@@ -500,21 +573,21 @@ impl GpuWorld {
                 ),
             });
         }
-        supported(&self.scene, &params)?;
         let n = self.position.len();
         let capacity = self.buffers.capacity;
         let grid = GridShape::new(&self.scene.container, params.smoothing_radius, capacity);
-        // The parameters' viscosity and rest density enter the table, the sub-step's length
-        // the pipes' reach.
-        let table = rheology::viscosity_table(&self.scene, &params);
+        // The parameters' rheology and rest density enter the table, the sub-step's length
+        // it and the pipes' reach.
+        let table = rheology::table(&self.scene, &params);
         let pipes = pipes_of(&self.emitters, &params);
         let (uniforms, walls) = uniforms_of(&self.scene, &params, &grid, n, &table, &pipes);
-        if grid == self.grid {
+        let regridded = grid != self.grid;
+        if !regridded {
             let queue = &self.gpu.queue;
             queue.write_buffer(&self.buffers.uniforms, 0, bytemuck::bytes_of(&uniforms));
             if !table.is_empty() {
                 let bytes = bytemuck::cast_slice(&table);
-                queue.write_buffer(&self.buffers.viscosity_table, 0, bytes);
+                queue.write_buffer(&self.buffers.rheology_table, 0, bytes);
             }
         } else {
             // The grid's buffers change size: new buffers, the particles from the mirrors
@@ -528,18 +601,37 @@ impl GpuWorld {
                 (&self.sources_by_id, &table),
             );
             self.grid = grid;
-            self.upload();
         }
-        self.viscosity_table = table;
+        let was_viscoelastic = !self.conformation.is_empty();
+        self.rheology_table = table;
         self.uniforms = uniforms;
         self.params = params;
+        // Switching the conformation model on starts every particle unstretched; switching
+        // it off forgets the stretch (as on the CPU).
+        let viscoelastic = self.fit_conformations();
+        if !regridded && viscoelastic && !was_viscoelastic {
+            let rows = conformation_rows(&self.conformation);
+            let queue = &self.gpu.queue;
+            queue.write_buffer(&self.buffers.conformation, 0, bytemuck::cast_slice(&rows));
+        }
+        if regridded {
+            self.upload();
+        }
         Ok(())
     }
 
-    /// Whether the viscosity solve runs: some particle's viscosity, the parameters' or a
-    /// block's material's, is above 0.
+    /// Whether the viscosity solve runs: some particle's implicit viscosity, the
+    /// parameters' or a block's material's, is above 0 (a polymer's always is).
     fn viscous(&self) -> bool {
-        rheology::any_viscous(&self.params, &self.viscosity_table)
+        let own = rheology::own_entry(&self.params);
+        rheology::any_viscous(&own, &self.rheology_table) || self.viscoelastic()
+    }
+
+    /// Whether some particle follows the conformation model: the parameters' rheology or a
+    /// block's material is viscoelastic.
+    fn viscoelastic(&self) -> bool {
+        let own = rheology::own_entry(&self.params);
+        rheology::any_viscoelastic(&own, &self.rheology_table)
     }
 
     /// Wall time of the last step from its submission to the end of its readback, ms: what
@@ -605,9 +697,8 @@ impl Simulation for GpuWorld {
         &self.id
     }
 
-    /// None: the GPU step has no conformation model yet.
     fn conformations(&self) -> &[Conformation] {
-        &[]
+        &self.conformation
     }
 
     fn stats(&self) -> &StepStats {
@@ -648,7 +739,7 @@ fn uniforms_of(
     params: &SimParams,
     grid: &GridShape,
     n: usize,
-    viscosity_table: &[[f32; 2]],
+    rheology_table: &[rheology::Entry],
     pipes: &[Pipe],
 ) -> (Uniforms, WallGeometry) {
     let walls = Walls::new(
@@ -657,7 +748,7 @@ fn uniforms_of(
         params.smoothing_radius,
     )
     .geometry();
-    let materials = viscosity_table.len() as u32;
+    let materials = rheology_table.len() as u32;
     (
         Uniforms::new(params, &walls, grid, n, materials, pipes),
         walls,
@@ -674,21 +765,18 @@ fn to_vec4(values: &[Vec3A]) -> Vec<[f32; 4]> {
     values.iter().map(|v| v.extend(0.0).to_array()).collect()
 }
 
-/// Refuses what the GPU step does not do yet, naming the field, as the CPU solver refuses
-/// a value out of range (the server answers 422 with it).
-pub fn supported(scene: &Scene, params: &SimParams) -> Result<(), SimError> {
-    let cpu_only = |field: &str, value: String, allowed: &str| SimError::InvalidParam {
-        field: field.to_string(),
-        value,
-        allowed: format!("{allowed}; the CPU backend has it"),
-    };
-    if params.rheology != Rheology::Newtonian {
-        return Err(cpu_only(
-            "rheology",
-            params.rheology.name().to_string(),
-            "newtonian on the GPU backend, which has no conformation model yet",
-        ));
-    }
+/// Conformations as the shader keeps them: two vec4 each, the diagonal then the rest.
+fn conformation_rows(values: &[Conformation]) -> Vec<[f32; 4]> {
+    let rows = values
+        .iter()
+        .flat_map(|&[xx, yy, zz, xy, xz, yz]| [[xx, yy, zz, 0.0], [xy, xz, yz, 0.0]]);
+    rows.collect()
+}
+
+/// Refuses what the GPU step does not do, naming the field, as the CPU solver refuses a value
+/// out of range (the server answers 422 with it): more emitters with a pipe than the uniforms
+/// hold. (Every rheology and material steps on both backends.)
+pub fn supported(scene: &Scene) -> Result<(), SimError> {
     // The pipes' geometry is in the uniforms.
     let piped: Vec<usize> = (scene.emitters.iter().enumerate())
         .filter(|(_, e)| e.tube_length > 0.0)
@@ -703,34 +791,5 @@ pub fn supported(scene: &Scene, params: &SimParams) -> Result<(), SimError> {
             ),
         });
     }
-    // Newtonian materials differ from the parameters only in viscosity, which the GPU's solve
-    // takes per particle; a viscoelastic one needs the conformation model. (An unknown name is
-    // the world's to refuse.)
-    let viscoelastic =
-        |name: &str| Material::from_name(name).is_ok_and(|m| m.rheology() != Rheology::Newtonian);
-    if let Some(k) = scene
-        .blocks
-        .iter()
-        .position(|b| b.material.as_deref().is_some_and(viscoelastic))
-    {
-        return Err(SimError::InvalidScene {
-            field: format!("blocks[{k}].material"),
-            reason: format!(
-                "a viscoelastic material, which the GPU backend has no conformation model \
-                 for yet: use a newtonian one ({}) or the CPU backend",
-                newtonian_materials()
-            ),
-        });
-    }
     Ok(())
-}
-
-/// The Newtonian materials' names, for the refusal of the others.
-fn newtonian_materials() -> String {
-    let names: Vec<&str> = Material::ALL
-        .iter()
-        .filter(|m| m.rheology() == Rheology::Newtonian)
-        .map(|m| m.name())
-        .collect();
-    names.join(", ")
 }

@@ -9,6 +9,7 @@ use std::sync::Arc;
 
 use glam::Vec3A;
 use pbf_gpu::{Gpu, GpuError, GpuWorld};
+use pbf_sim::conformation::Conformation;
 use pbf_sim::{
     Limits, Material, Preset, Scene, SimParams, Simd, Simulation, StepStats, World, WorldStatus,
 };
@@ -33,6 +34,38 @@ fn by_id(positions: &[Vec3A], ids: &[u32]) -> Vec<Vec3A> {
     out
 }
 
+/// Conformations ordered by particle id.
+fn conformations_by_id(conformations: &[Conformation], ids: &[u32]) -> Vec<Conformation> {
+    let mut out = vec![[0.0; 6]; conformations.len()];
+    for (&c, &id) in conformations.iter().zip(ids) {
+        out[id as usize] = c;
+    }
+    out
+}
+
+/// Root-mean-square Frobenius distance between two sets of the same particles'
+/// conformations (dimensionless: strain).
+fn rms_strain(a: &[Conformation], b: &[Conformation]) -> f64 {
+    let sum: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| {
+            (0..6)
+                .map(|k| {
+                    let d = f64::from(x[k] - y[k]);
+                    // The off-diagonal components count twice in the tensor.
+                    if k < 3 {
+                        d * d
+                    } else {
+                        2.0 * d * d
+                    }
+                })
+                .sum::<f64>()
+        })
+        .sum();
+    (sum / a.len().max(1) as f64).sqrt()
+}
+
 /// Root-mean-square distance between two states of the same particles, m.
 fn rms_distance(a: &[Vec3A], b: &[Vec3A]) -> f64 {
     let sum: f64 = a
@@ -48,6 +81,10 @@ struct Run {
     /// run (`Spread`) from it.
     gpu_distance: Vec<f64>,
     cpu_distance: Vec<f64>,
+    /// Per step, where the conformation model runs: the rms strain of the GPU's
+    /// conformations from the CPU's, and of the second CPU run's.
+    gpu_strain: Vec<f64>,
+    cpu_strain: Vec<f64>,
     /// Per step: the statistics of the CPU, the second CPU run and the GPU.
     stats: Vec<[StepStats; 3]>,
 }
@@ -106,6 +143,8 @@ fn run_world(scene: Scene, params: SimParams, steps: usize, spread: Spread) -> R
     let mut run = Run {
         gpu_distance: Vec::new(),
         cpu_distance: Vec::new(),
+        gpu_strain: Vec::new(),
+        cpu_strain: Vec::new(),
         stats: Vec::new(),
     };
     for _ in 0..steps {
@@ -115,22 +154,40 @@ fn run_world(scene: Scene, params: SimParams, steps: usize, spread: Spread) -> R
             gpu_world.step().clone(),
         ];
         let base = by_id(reference.positions(), reference.ids());
-        let cpu = match spread {
-            Spread::Reversed => {
-                let original: Vec<u32> = other.ids().iter().map(|&id| n as u32 - 1 - id).collect();
-                by_id(other.positions(), &original)
-            }
-            Spread::OtherPath => by_id(other.positions(), other.ids()),
+        let other_ids: Vec<u32> = match spread {
+            Spread::Reversed => other.ids().iter().map(|&id| n as u32 - 1 - id).collect(),
+            Spread::OtherPath => other.ids().to_vec(),
         };
+        let cpu = by_id(other.positions(), &other_ids);
         let gpu = by_id(gpu_world.positions(), gpu_world.ids());
         run.gpu_distance.push(rms_distance(&base, &gpu) / spacing);
         run.cpu_distance.push(rms_distance(&base, &cpu) / spacing);
+        if !reference.conformations().is_empty() {
+            assert_eq!(
+                gpu_world.conformations().len(),
+                gpu_world.positions().len(),
+                "a conformation per particle"
+            );
+            let base = conformations_by_id(reference.conformations(), reference.ids());
+            let cpu = conformations_by_id(other.conformations(), &other_ids);
+            let gpu = conformations_by_id(gpu_world.conformations(), gpu_world.ids());
+            run.gpu_strain.push(rms_strain(&base, &gpu));
+            run.cpu_strain.push(rms_strain(&base, &cpu));
+        } else {
+            assert!(gpu_world.conformations().is_empty(), "conformations");
+        }
         run.stats.push(stats);
     }
     if std::env::var_os("PBF_GPU_SERIES").is_some() {
         for (k, (g, c)) in run.gpu_distance.iter().zip(&run.cpu_distance).enumerate() {
             eprintln!(
                 "step {:3}: GPU {g:.3e}, second CPU run {c:.3e} spacings",
+                k + 1
+            );
+        }
+        for (k, (g, c)) in run.gpu_strain.iter().zip(&run.cpu_strain).enumerate() {
+            eprintln!(
+                "step {:3}: GPU {g:.3e}, second CPU run {c:.3e} strain",
                 k + 1
             );
         }
@@ -196,6 +253,40 @@ fn check(name: &str, run: &Run) {
             r.mean_neighbours
         );
     }
+    for (step, (g, c)) in run.gpu_strain.iter().zip(&run.cpu_strain).enumerate() {
+        // The same rule for the conformations, with a floor of 1e-4 strain (a ten-thousandth
+        // of the largest stretch a landing gel reaches here).
+        let allowed = (10.0 * c).max(1e-4);
+        assert!(
+            *g <= allowed,
+            "{name}, step {}: the GPU's conformations are {g:.3e} (rms strain) from the CPU \
+             reference's, the second CPU run's {c:.3e}; allowed {allowed:.3e}",
+            step + 1
+        );
+    }
+    for (step, [r, _, g]) in run.stats.iter().enumerate() {
+        let allowed = (0.05 * r.mean_stretch.abs()).max(1e-4);
+        assert!(
+            (g.mean_stretch - r.mean_stretch).abs() <= allowed,
+            "{name}, step {}: mean stretch {:.5} on the GPU, {:.5} on the CPU",
+            step + 1,
+            g.mean_stretch,
+            r.mean_stretch
+        );
+    }
+    if !run.gpu_strain.is_empty() {
+        let ratio = (run.gpu_strain.iter().zip(&run.cpu_strain))
+            .filter(|(_, c)| **c > 1e-5)
+            .map(|(g, c)| g / c)
+            .fold(0.0f64, f64::max);
+        let largest = |v: &[f64]| v.iter().copied().fold(0.0f64, f64::max);
+        eprintln!(
+            "{name}: largest rms strain from the CPU's conformations: GPU {:.3e}, the second \
+             CPU run {:.3e}; largest ratio {ratio:.2}",
+            largest(&run.gpu_strain),
+            largest(&run.cpu_strain)
+        );
+    }
     let pairs = || run.gpu_distance.iter().zip(&run.cpu_distance);
     let largest = pairs().fold((0.0f64, 0.0f64), |a, (g, c)| (a.0.max(*g), a.1.max(*c)));
     let ratio = pairs()
@@ -255,11 +346,17 @@ fn honey_on_the_gpu_follows_the_cpu_viscosity_solve_and_all_for_60_steps() {
 /// the sort within a cell is stable whatever order the atomics ran in, and every sum (over
 /// neighbours, over workgroups) has a fixed order. A splashing dam break would amplify any
 /// difference of order to a visible one within these steps; honey covers the viscosity
-/// solve, whose iterations past convergence are dispatched empty.
+/// solve, whose iterations past convergence are dispatched empty, and the viscoelastic blobs
+/// the conformation model (their tensors compared too).
 #[test]
 fn two_gpu_runs_of_the_same_world_are_the_same_bit_for_bit() {
     let gpu = gpu();
-    for (preset, steps) in [(Preset::DamBreak, 40), (Preset::HoneyDrop, 30)] {
+    let runs = [
+        (Preset::DamBreak, 40),
+        (Preset::HoneyDrop, 30),
+        (Preset::ViscoelasticDrop, 15),
+    ];
+    for (preset, steps) in runs {
         let (scene, params) = preset.build(Some(2000)).unwrap();
         let limits = Limits::default();
         let mut first =
@@ -281,6 +378,13 @@ fn two_gpu_runs_of_the_same_world_are_the_same_bit_for_bit() {
                 bits(first.positions()) == bits(second.positions())
                     && bits(first.velocities()) == bits(second.velocities()),
                 "{name}, step {step}: the two runs differ"
+            );
+            let tensor_bits = |c: &[Conformation]| -> Vec<[u32; 6]> {
+                c.iter().map(|t| t.map(f32::to_bits)).collect()
+            };
+            assert!(
+                tensor_bits(first.conformations()) == tensor_bits(second.conformations()),
+                "{name}, step {step}: the conformations differ"
             );
             assert_eq!(a.viscosity_iterations, b.viscosity_iterations, "{name}");
             assert_eq!(a.mean_density_error, b.mean_density_error, "{name}");
@@ -342,16 +446,64 @@ fn a_thread_held_in_the_coils_pipe_on_the_gpu_follows_the_cpu_for_20_steps() {
     assert!(cpu.viscosity_iterations > 0 && gpu.viscosity_iterations > 0);
 }
 
+/// The three blobs of viscoelastic_drop, dropped and landing: a bouncy gel (the parameters'
+/// rheology), honey with a little polymer, and a modelling dough with a yield stress. The
+/// stored stress, the polymer's part of the solve's viscosity, and each conformation's stretch,
+/// relaxation and limits, on the GPU as on the CPU.
 #[test]
-fn a_world_the_gpu_cannot_step_yet_is_refused_naming_the_field() {
-    let gpu = gpu();
-    let (scene, params) = Preset::ViscoelasticDrop.build(Some(1000)).unwrap();
-    let Err(GpuError::Sim(sim)) =
-        GpuWorld::new(Arc::clone(&gpu), scene, params, &Limits::default())
-    else {
-        panic!("viscoelastic_drop was accepted");
+fn viscoelastic_blobs_on_the_gpu_follow_the_cpu_conformations_and_all_for_30_steps() {
+    let (scene, params) = Preset::ViscoelasticDrop.build(Some(1500)).unwrap();
+    let run = run_world(scene, params, 30, Spread::Reversed);
+    check("viscoelastic_drop 1.5k", &run);
+    // The blobs have landed and the polymer is stretched: the comparison is of something.
+    let [cpu, _, gpu] = run.stats.last().unwrap();
+    eprintln!(
+        "viscoelastic_drop 1.5k: mean stretch {:.4} on the CPU, {:.4} on the GPU",
+        cpu.mean_stretch, gpu.mean_stretch
+    );
+    assert!(cpu.mean_stretch > 1e-3, "{}", cpu.mean_stretch);
+}
+
+/// A gel whose rheology is the parameters' alone (no block names a material), so the
+/// uniforms carry it; switched off and on again live, as on the CPU: off forgets the stretch,
+/// on starts every particle unstretched.
+#[test]
+fn a_gel_of_the_parameters_on_the_gpu_follows_the_cpu_and_switches_live() {
+    let (mut scene, params) = Preset::ViscoelasticDrop.build(Some(1000)).unwrap();
+    for block in &mut scene.blocks {
+        block.material = None;
+    }
+    let run = run_world(scene.clone(), params.clone(), 16, Spread::Reversed);
+    check("a gel of the parameters", &run);
+    let limits = Limits::default();
+    let mut world = GpuWorld::new(gpu(), scene, params.clone(), &limits).unwrap();
+    for _ in 0..12 {
+        world.step();
+    }
+    assert!(world.stats().mean_stretch > 1e-3, "{:?}", world.stats());
+    let newtonian = SimParams {
+        rheology: pbf_sim::Rheology::Newtonian,
+        ..params.clone()
     };
-    assert_eq!(sim.field(), "rheology", "{sim}");
+    world.set_params(newtonian).unwrap();
+    assert!(world.conformations().is_empty());
+    world.step();
+    assert!(world.conformations().is_empty());
+    assert_eq!(world.stats().mean_stretch, 0.0);
+    world.set_params(params).unwrap();
+    let n = world.positions().len();
+    assert_eq!(
+        world.conformations(),
+        vec![[1.0, 1.0, 1.0, 0.0, 0.0, 0.0]; n]
+    );
+    world.step();
+    assert_eq!(world.stats().status, WorldStatus::Running);
+    assert!(world.stats().mean_stretch > 0.0, "{:?}", world.stats());
+}
+
+#[test]
+fn a_world_the_gpu_cannot_step_is_refused_naming_the_field() {
+    let gpu = gpu();
     // More pipes than the uniforms hold.
     let (mut scene, params) = Preset::HoneyCoil.build(Some(1000)).unwrap();
     scene.emitters = vec![scene.emitters[0].clone(); 5];
@@ -361,16 +513,6 @@ fn a_world_the_gpu_cannot_step_yet_is_refused_naming_the_field() {
         panic!("five pipes were accepted");
     };
     assert_eq!(sim.field(), "emitters[4].tube_length", "{sim}");
-    // A viscoelastic block in a Newtonian world: the block's material is named.
-    let (scene, params) = Preset::ViscoelasticDrop.build(Some(1000)).unwrap();
-    let params = Material::Honey20C.apply(&params);
-    let Err(GpuError::Sim(sim)) =
-        GpuWorld::new(Arc::clone(&gpu), scene, params, &Limits::default())
-    else {
-        panic!("a viscoelastic block was accepted");
-    };
-    assert_eq!(sim.field(), "blocks[1].material", "{sim}");
-    assert!(sim.to_string().contains("honey_20c"), "{sim}");
     let (scene, _) = Preset::Report2018.build(None).unwrap();
     let bad = SimParams {
         iterations: 0,

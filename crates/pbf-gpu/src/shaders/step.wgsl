@@ -52,8 +52,9 @@ struct Params {
     restitution: f32,
     // The particle volume m / rest_density, m³.
     volume: f32,
-    // Entries of `viscosity_table`: 0 where the scales below hold the parameters' viscosity
-    // for every particle, else they hold dt alone and each particle's comes from the table.
+    // Entries of `rheology_table`: 0 where the scales below hold the parameters' viscosity
+    // and `own_rheology` is every particle's rheology, else the scales hold dt alone and
+    // each particle's rheology comes from the table.
     materials: u32,
     // Emitters with a pipe, in `pipes`.
     pipe_count: u32,
@@ -69,6 +70,15 @@ struct Params {
     tolerance2: f32,
     speed_floor2: f32,
     max_iterations: u32,
+    // The conformation model (conformation.rs): the largest stored stress and modulus (Pa),
+    // the rest lattice's moment (dimensionless; lattice_moment) and the largest tr(c) - 3
+    // (MAX_STRETCH).
+    stored_stress_limit: f32,
+    lattice_moment: f32,
+    max_stretch: f32,
+    unused: u32,
+    // The parameters' rheology, as the table's entries (rheology.rs, Entry).
+    own_rheology: array<vec4<f32>, 2>,
     // The walls: axis (as a float), plane position (m), inward sign, unused.
     planes: array<vec4<f32>, 6>,
     // Per pipe (emitter.rs, Pipe), three rows: the opening (m) and the reach (m), the
@@ -131,8 +141,16 @@ struct Params {
 // Per particle id, where its rheology comes from: 0 the parameters, k + 1 block k's material
 // (World::rheology_sources); read only where P.materials > 0.
 @group(0) @binding(28) var<storage, read_write> source_of_id: array<u32>;
-// By source, the kinematic viscosities between particles and against the walls, m²/s.
-@group(0) @binding(29) var<storage, read_write> viscosity_table: array<vec2<f32>>;
+// By source, two vec4: the kinematic viscosities of the solve between particles and against
+// the walls (m²/s), the stored stress's modulus kappa (Pa), dt / lambda; the yield stress
+// over the modulus (0: none), 1 where the rheology follows the conformation model, unused.
+@group(0) @binding(29) var<storage, read_write> rheology_table: array<vec4<f32>>;
+// Each particle's conformation tensor (dimensionless), two vec4 per particle: xx, yy, zz;
+// xy, xz, yz. Sorted with the particles; only the conformation model's passes touch it.
+@group(0) @binding(30) var<storage, read_write> conformation: array<vec4<f32>>;
+// The stored stresses kappa (c - I), Pa, laid out as `conformation`; outside the conformation
+// model's passes, the sort's target for the conformations.
+@group(0) @binding(31) var<storage, read_write> stress: array<vec4<f32>>;
 
 // The viscosity solve's per-particle passes' workgroup counts (x, y, z), which they are
 // dispatched with indirectly: only the reductions bind it (pipelines.rs says why).
@@ -804,10 +822,19 @@ fn wall_shear_drag(p: vec3<f32>) -> vec3<f32> {
     return drag;
 }
 
+// Particle i's rheology (the table's two rows): its block's where blocks name materials,
+// else the parameters'.
+fn rheology_row(i: u32, row: u32) -> vec4<f32> {
+    if P.materials == 0u {
+        return P.own_rheology[row];
+    }
+    return rheology_table[2u * source_of_id[ids[i]] + row];
+}
+
 // Particle i's kinematic viscosities (between particles, against the walls), m²/s, where
 // they are per particle (P.materials > 0).
 fn viscosities(i: u32) -> vec2<f32> {
-    return viscosity_table[source_of_id[ids[i]]];
+    return rheology_row(i, 0u).xy;
 }
 
 // c_ij of the pair i, j at offset r (r2 = |r|²), m/s per (m/s · m²): >= 0. Per particle,
@@ -1094,4 +1121,166 @@ fn reduce_finish() {
     scalars[SCALAR_STEP_ITERATIONS] += scalars[SCALAR_ITERATIONS];
     let residual = sqrt(scalars[SCALAR_RR] / scalars[SCALAR_SCALE]);
     scalars[SCALAR_STEP_RESIDUAL] = max(scalars[SCALAR_STEP_RESIDUAL], residual);
+}
+
+// --- The conformation model (conformation.rs) -------------------------------------------------
+//
+// Where some particle follows it, the host also records: scatter_conformation in the sort
+// (then copies `stress` back to `conformation`); stresses and apply_stress after the velocity
+// update, before the viscosity solve, whose viscosity then holds the polymer's response
+// within the sub-step (kappa dt, in the rheology's entry); and advance_conformation after the
+// solve's extra constraint pass, so that the stretch is the sub-step's whole motion's.
+
+// The symmetric tensor of diagonal (xx, yy, zz) and off-diagonal (xy, xz, yz) components.
+fn symmetric(diagonal: vec3<f32>, off: vec3<f32>) -> mat3x3<f32> {
+    return mat3x3<f32>(
+        vec3<f32>(diagonal.x, off.x, off.y),
+        vec3<f32>(off.x, diagonal.y, off.z),
+        vec3<f32>(off.y, off.z, diagonal.z),
+    );
+}
+
+// The conformations to their sorted places, in `stress` (free until the stresses pass).
+@compute @workgroup_size(WORKGROUP)
+fn scatter_conformation(@builtin(global_invocation_id) g: vec3<u32>) {
+    let i = g.x;
+    if i >= P.n {
+        return;
+    }
+    let to = cell_first[cell_of[i]] + rank[i];
+    stress[2u * to] = conformation[2u * i];
+    stress[2u * to + 1u] = conformation[2u * i + 1u];
+}
+
+// The stored stresses kappa_i (c_i - I), with kappa and the stress's Frobenius norm capped at
+// the stored modulus limit (conformation.rs, stresses).
+@compute @workgroup_size(WORKGROUP)
+fn stresses(@builtin(global_invocation_id) g: vec3<u32>) {
+    let i = g.x;
+    if i >= P.n {
+        return;
+    }
+    let strain_diagonal = conformation[2u * i].xyz - vec3<f32>(1.0);
+    let strain_off = conformation[2u * i + 1u].xyz;
+    let norm = sqrt(dot(strain_diagonal, strain_diagonal) + 2.0 * dot(strain_off, strain_off));
+    // A stretched polymer stiffens the fluid as a modulus does: its stress is bounded alike.
+    var scale = rheology_row(i, 0u).z;
+    if scale * norm > P.stored_stress_limit {
+        scale = P.stored_stress_limit / norm;
+    }
+    stress[2u * i] = vec4<f32>(strain_diagonal * scale, 0.0);
+    stress[2u * i + 1u] = vec4<f32>(strain_off * scale, 0.0);
+}
+
+// v_i += dt m / rho_0² sum_j (tau_i + tau_j) grad_i W_ij at the constrained positions: the
+// stored stress's symmetric SPH divergence (StressForces). It reads no velocity but its own,
+// so it adds in place; held fluid keeps its nozzle's velocity.
+@compute @workgroup_size(WORKGROUP)
+fn apply_stress(@builtin(global_invocation_id) g: vec3<u32>) {
+    let i = g.x;
+    if i >= P.n {
+        return;
+    }
+    let p = predicted[i].xyz;
+    let tau_i = symmetric(stress[2u * i].xyz, stress[2u * i + 1u].xyz);
+    let cell = unlinear(cell_of[i]);
+    let built = built_position(i);
+    var sum = vec3<f32>(0.0);
+    for (var k = 0; k < 9; k++) {
+        let run = row_run(cell, k);
+        for (var j = run.x; j < run.y; j++) {
+            if is_neighbour(built, i, j) {
+                let r = p - predicted[j].xyz;
+                let grad = r * spiky_factor(dot(r, r));
+                let tau_j = symmetric(stress[2u * j].xyz, stress[2u * j + 1u].xyz);
+                sum += (tau_i + tau_j) * grad;
+            }
+        }
+    }
+    let scale = P.dt * P.mass / (P.rest_density * P.rest_density);
+    var v = velocity[i].xyz + sum * scale;
+    let hold = held(i);
+    if hold.w > 0.0 {
+        v = hold.xyz;
+    }
+    velocity[i] = vec4<f32>(v, 0.0);
+}
+
+// Each conformation after the sub-step (Advance): stretched by F = I + dt L, L the velocity
+// gradient of the sub-step's motion (start to final positions) over the neighbourhood's own
+// moment with its divergence taken out, relaxed toward I by backward Euler, then held to the
+// largest stretch and, with a yield stress, to the yield limit. In place: a particle reads
+// only its own conformation. A Newtonian particle stays at I.
+@compute @workgroup_size(WORKGROUP)
+fn advance_conformation(@builtin(global_invocation_id) g: vec3<u32>) {
+    let i = g.x;
+    if i >= P.n {
+        return;
+    }
+    let limits = rheology_row(i, 1u);
+    if limits.y == 0.0 {
+        conformation[2u * i] = vec4<f32>(1.0, 1.0, 1.0, 0.0);
+        conformation[2u * i + 1u] = vec4<f32>(0.0);
+        return;
+    }
+    let p = predicted[i].xyz;
+    let v = (p - position[i].xyz) / P.dt;
+    let cell = unlinear(cell_of[i]);
+    let built = built_position(i);
+    var gradient = mat3x3<f32>(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
+    var moment = 0.0;
+    for (var k = 0; k < 9; k++) {
+        let run = row_run(cell, k);
+        for (var j = run.x; j < run.y; j++) {
+            if is_neighbour(built, i, j) {
+                let r = p - predicted[j].xyz;
+                let grad = r * spiky_factor(dot(r, r));
+                let dv = (predicted[j].xyz - position[j].xyz) / P.dt - v;
+                gradient += mat3x3<f32>(dv * grad.x, dv * grad.y, dv * grad.z);
+                moment -= dot(r, grad);
+            }
+        }
+    }
+    // The measured moment, floored at half the lattice's (conformation.rs says why).
+    let measured = max(moment * P.volume / 3.0, 0.5 * P.lattice_moment);
+    let identity = mat3x3<f32>(
+        vec3<f32>(1.0, 0.0, 0.0),
+        vec3<f32>(0.0, 1.0, 0.0),
+        vec3<f32>(0.0, 0.0, 1.0),
+    );
+    var l = gradient * (P.volume / measured);
+    // Incompressible: the divergence is the constraint's correction, not a stretch.
+    let divergence = (l[0].x + l[1].y + l[2].z) / 3.0;
+    l -= identity * divergence;
+    let deformation = identity + l * P.dt;
+    let c = symmetric(conformation[2u * i].xyz, conformation[2u * i + 1u].xyz);
+    let stretched = deformation * c * transpose(deformation);
+    let relax = rheology_row(i, 0u).w;
+    let relaxed = (stretched + identity * relax) * (1.0 / (1.0 + relax));
+    var diagonal = vec3<f32>(relaxed[0].x, relaxed[1].y, relaxed[2].z);
+    var off = vec3<f32>(
+        0.5 * (relaxed[0].y + relaxed[1].x),
+        0.5 * (relaxed[0].z + relaxed[2].x),
+        0.5 * (relaxed[1].z + relaxed[2].y),
+    );
+    // Finite extensibility (limit_stretch): back toward I along c - I.
+    let excess = diagonal.x + diagonal.y + diagonal.z - 3.0;
+    if excess > P.max_stretch {
+        let keep = P.max_stretch / excess;
+        diagonal = vec3<f32>(1.0) + (diagonal - vec3<f32>(1.0)) * keep;
+        off *= keep;
+    }
+    // The yield limit (yield_limit): the deviator scaled back to the yield stress over G.
+    if limits.x > 0.0 {
+        let mean = (diagonal.x + diagonal.y + diagonal.z) / 3.0;
+        let deviator = diagonal - vec3<f32>(mean);
+        let equivalent = sqrt(1.5 * (dot(deviator, deviator) + 2.0 * dot(off, off)));
+        if equivalent > limits.x {
+            let keep = limits.x / equivalent;
+            diagonal = vec3<f32>(mean) + deviator * keep;
+            off *= keep;
+        }
+    }
+    conformation[2u * i] = vec4<f32>(diagonal, 0.0);
+    conformation[2u * i + 1u] = vec4<f32>(off, 0.0);
 }
