@@ -10,10 +10,10 @@ pub(crate) const VEC4: u64 = 16;
 pub(crate) const WORD: u64 = 4;
 /// Entries of the viscosity solve's scalars (`SCALAR_*` in the shader).
 const SCALARS: u64 = 16;
-/// Where the step's viscosity statistics sit among them (`SCALAR_STEP_ITERATIONS`, then
-/// `SCALAR_STEP_RESIDUAL`), and their bytes.
+/// Where the step's viscosity statistics sit among them (`SCALAR_STEP_ITERATIONS`,
+/// `SCALAR_STEP_RESIDUAL`, `SCALAR_STEP_MOST`, `SCALAR_STEP_CUT`), and their bytes.
 pub(crate) const STEP_SCALARS_OFFSET: u64 = 8 * WORD;
-pub(crate) const STEP_SCALARS_BYTES: u64 = 2 * WORD;
+pub(crate) const STEP_SCALARS_BYTES: u64 = 4 * WORD;
 
 /// The storage of one world: the particle arrays, the grid's, and a staging buffer for the
 /// once-per-step readback.
@@ -32,6 +32,8 @@ pub(crate) struct Buffers {
     pub new_velocity: wgpu::Buffer,
     pub neighbour_count: wgpu::Buffer,
     pub viscous_change: wgpu::Buffer,
+    /// `viscous_change` at a step's start, to step it again (`SolveRecording::Adaptive`).
+    pub viscous_backup: wgpu::Buffer,
     pub scalars: wgpu::Buffer,
     /// By rheology source, the sub-step's constants (`rheology::table`), rewritten when the
     /// parameters change.
@@ -114,6 +116,7 @@ impl Buffers {
         let cg_direction = storage("cg_direction", n * VEC4);
         let cg_product = storage("cg_product", n * VEC4);
         let viscous_change = storage("viscous_change", n * VEC4);
+        let viscous_backup = storage("viscous_backup", n * VEC4);
         let preconditioner = storage("preconditioner", 3 * n * VEC4);
         let wall_drag = storage("wall_drag", n * VEC4);
         let partials = storage("partials", 3 * groups * WORD);
@@ -213,6 +216,7 @@ impl Buffers {
             new_velocity,
             neighbour_count,
             viscous_change,
+            viscous_backup,
             scalars,
             rheology_table,
             conformation,

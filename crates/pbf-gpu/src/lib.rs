@@ -33,4 +33,4 @@ pub mod world;
 
 pub use device::Gpu;
 pub use error::GpuError;
-pub use world::{supported, GpuWorld, MAX_GPU_PARTICLES};
+pub use world::{supported, GpuWorld, SolveRecording, MAX_GPU_PARTICLES};

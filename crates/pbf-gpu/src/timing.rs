@@ -98,6 +98,11 @@ impl Timing {
             .map_async(wgpu::MapMode::Read, |_| {});
     }
 
+    /// Lets the mapped readback go unread (a step that is stepped again).
+    pub fn discard(&self) {
+        self.readback.unmap();
+    }
+
     /// The stage times of the step just read back, ms, summed over the sub-steps `substeps`
     /// (those it recorded: none before an emitter's first particles); the viscosity's only
     /// where the step solved it (its queries are not written otherwise).

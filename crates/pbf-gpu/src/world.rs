@@ -69,6 +69,55 @@ pub struct GpuWorld {
     /// The sub-step's constants for the particle count of the last upload
     /// (`Uniforms::for_count` makes another count's).
     uniforms: Uniforms,
+    /// How the viscosity solve's iterations are recorded, and the budget the adaptive
+    /// recording gives the next step, iterations per sub-step.
+    recording: SolveRecording,
+    solve_budget: u32,
+    /// The most iterations a sub-step's solve took in the last step run.
+    most_iterations: u32,
+    /// Steps stepped again, their solve having outrun the budget.
+    redone: u64,
+}
+
+/// How many of the viscosity solve's iterations a step records per sub-step. Every recorded
+/// iteration past convergence still costs its passes' dispatch (the per-particle ones
+/// dispatch no workgroup, the two one-workgroup reductions return at once), and with
+/// `viscosity_max_iterations` 500 those dominate a honey step on a GPU as on lavapipe.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SolveRecording {
+    /// Twice the most iterations a sub-step needed in the last step, and 8 more (at least 8,
+    /// 32 for the first step; falling by an eighth a step at most). A step whose solve was
+    /// still running when its recorded iterations ran out is stepped again from its start
+    /// with all of them recorded: the result is always that of [`SolveRecording::All`], bit
+    /// for bit, and the world counts the steps redone ([`GpuWorld::steps_redone`]).
+    #[default]
+    Adaptive,
+    /// Every iteration up to `viscosity_max_iterations`: no step is ever stepped again.
+    All,
+}
+
+/// The budget of the first step, iterations per sub-step.
+const FIRST_BUDGET: u32 = 32;
+/// The budget's floor, and what it adds to twice the need.
+const MIN_BUDGET: u32 = 8;
+const BUDGET_MARGIN: u32 = 8;
+
+/// What a step changes on the host, kept to step it again.
+struct StepStart {
+    emitters: Vec<EmitterState>,
+    next_id: u32,
+    time: f64,
+    uniforms: Uniforms,
+}
+
+/// How a step's run ended.
+enum Ran {
+    /// Read back; the first sub-step that had particles, if one had.
+    Recorded(Option<u32>),
+    /// Some sub-step's solve outran its recorded iterations: nothing was read back.
+    Cut,
+    /// The GPU failed, as the driver says.
+    Failed(String),
 }
 
 impl GpuWorld {
@@ -151,6 +200,10 @@ impl GpuWorld {
             emitters,
             next_id,
             uniforms,
+            recording: SolveRecording::default(),
+            solve_budget: FIRST_BUDGET,
+            most_iterations: 0,
+            redone: 0,
             gpu,
         };
         gpu_world.fit_conformations();
@@ -192,68 +245,55 @@ impl GpuWorld {
     /// Advances the world by one step (`params.substeps` sub-steps) and returns its
     /// statistics. A diverged world does not move; its statistics say why, as on the CPU. A
     /// failing GPU (a lost device) diverges the world with the driver's message.
+    ///
+    /// The viscosity solve's iterations are recorded up to a budget that follows what the
+    /// last steps needed ([`SolveRecording`]); a step whose solve was still running when its
+    /// budget ran out is stepped again from its start with every iteration recorded, so the
+    /// result is the one recording them all gives, bit for bit.
     pub fn step(&mut self) -> &StepStats {
         if matches!(self.stats.status, pbf_sim::WorldStatus::Diverged { .. }) {
             return &self.stats;
         }
         let started = Instant::now();
-        let substeps = self.params.substeps;
-        let dt = self.params.substep_length();
-        let gpu = Arc::clone(&self.gpu);
-        let device = &gpu.device;
-        let new_encoder = || {
-            device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("pbf step"),
-            })
+        let max_iterations = self.params.viscosity_max_iterations;
+        let budget = match self.recording {
+            SolveRecording::All => max_iterations,
+            SolveRecording::Adaptive => self.solve_budget.min(max_iterations),
         };
-        let mut encoder = new_encoder();
-        let mut n = self.position.len();
-        // The first sub-step with particles: an emitter's first disc may come later.
-        let mut first_recorded = None;
-        // The viscosity statistics count from 0 each step.
-        self.gpu.queue.write_buffer(
-            &self.buffers.scalars,
-            STEP_SCALARS_OFFSET,
-            &[0u8; STEP_SCALARS_BYTES as usize],
-        );
-        if !self.viscous() {
-            // Switching the viscosity off forgets the warm start, as on the CPU.
-            encoder.clear_buffer(&self.buffers.viscous_change, 0, None);
+        let start = StepStart {
+            emitters: self.emitters.clone(),
+            next_id: self.next_id,
+            time: self.time,
+            uniforms: self.uniforms,
+        };
+        let mut ran = self.run(budget, false);
+        if matches!(ran, Ran::Cut) {
+            // Back to the step's start: the mirrors still hold it (a cut step fills none),
+            // the warm start is in its backup.
+            self.emitters = start.emitters;
+            self.next_id = start.next_id;
+            self.time = start.time;
+            self.uniforms = start.uniforms;
+            let queue = &self.gpu.queue;
+            queue.write_buffer(
+                &self.buffers.uniforms,
+                0,
+                bytemuck::bytes_of(&self.uniforms),
+            );
+            self.upload();
+            self.redone += 1;
+            ran = self.run(max_iterations, true);
         }
-        let viscoelastic = self.fit_conformations();
-        for substep in 0..substeps {
-            let discs = self.due_discs(dt);
-            if !discs.ids.is_empty() {
-                // The sub-steps recorded so far run first, with the count they were recorded
-                // for: the new particles and the new count are written before the next
-                // submission, after the ones before it.
-                if first_recorded.is_some() {
-                    let done = std::mem::replace(&mut encoder, new_encoder());
-                    self.gpu.queue.submit([done.finish()]);
-                }
-                self.write_particles(n, &discs, viscoelastic);
-                n += discs.ids.len();
-                let uniforms = self.uniforms.for_count(n);
-                self.gpu.queue.write_buffer(
-                    &self.buffers.uniforms,
-                    0,
-                    bytemuck::bytes_of(&uniforms),
-                );
-                self.uniforms = uniforms;
-            }
-            if n > 0 {
-                first_recorded.get_or_insert(substep);
-                self.record_substep(&mut encoder, substep, n as u64);
-            }
-            self.time += f64::from(dt);
-        }
-        if first_recorded.is_some() {
-            self.record_readback(&mut encoder, n as u64, viscoelastic);
-            if let Some(timing) = &self.timing {
-                timing.record_resolve(&mut encoder, substeps);
-            }
-            self.gpu.queue.submit([encoder.finish()]);
-            if let Err(reason) = self.read_back(n as u64, viscoelastic) {
+        let first_recorded = match ran {
+            Ran::Recorded(first) => Ok(first),
+            // With every iteration recorded nothing is cut (the shader ends the solve at
+            // `viscosity_max_iterations`): this would be a broken shader, not the world's.
+            Ran::Cut => Err("a step with every iteration recorded was cut".to_string()),
+            Ran::Failed(reason) => Err(reason),
+        };
+        let first_recorded = match first_recorded {
+            Ok(first) => first,
+            Err(reason) => {
                 self.step += 1;
                 self.stats.status = pbf_sim::WorldStatus::Diverged {
                     reason: format!("the GPU failed: {reason}"),
@@ -261,8 +301,15 @@ impl GpuWorld {
                 };
                 return &self.stats;
             }
-        }
+        };
+        // The budget rises at once to twice the need and some, and falls slowly after it.
+        let need = 2 * self.most_iterations + BUDGET_MARGIN;
+        let fallen = budget - budget / 8;
+        self.solve_budget = need
+            .max(fallen)
+            .clamp(MIN_BUDGET, max_iterations.max(MIN_BUDGET));
         self.step += 1;
+        let substeps = self.params.substeps;
         let times = match (&self.timing, first_recorded) {
             (Some(timing), Some(first)) => timing.read(first..substeps, self.viscous()),
             _ => StageTimes::default(),
@@ -295,6 +342,95 @@ impl GpuWorld {
             };
         }
         &self.stats
+    }
+
+    /// Records, submits and reads back one step, with `budget` of the viscosity solve's
+    /// iterations recorded per sub-step; `restore` first puts the warm start back from its
+    /// backup (a step stepped again).
+    fn run(&mut self, budget: u32, restore: bool) -> Ran {
+        let substeps = self.params.substeps;
+        let dt = self.params.substep_length();
+        let gpu = Arc::clone(&self.gpu);
+        let device = &gpu.device;
+        let new_encoder = || {
+            device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("pbf step"),
+            })
+        };
+        let mut encoder = new_encoder();
+        let mut n = self.position.len();
+        // The first sub-step with particles: an emitter's first disc may come later.
+        let mut first_recorded = None;
+        // The viscosity statistics count from 0 each step.
+        self.gpu.queue.write_buffer(
+            &self.buffers.scalars,
+            STEP_SCALARS_OFFSET,
+            &[0u8; STEP_SCALARS_BYTES as usize],
+        );
+        let b = &self.buffers;
+        let warm_start = n as u64 * VEC4;
+        if !self.viscous() {
+            // Switching the viscosity off forgets the warm start, as on the CPU.
+            encoder.clear_buffer(&b.viscous_change, 0, None);
+        } else if restore && n > 0 {
+            encoder.copy_buffer_to_buffer(&b.viscous_backup, 0, &b.viscous_change, 0, warm_start);
+        } else if budget < self.params.viscosity_max_iterations && n > 0 {
+            // The step may be cut and stepped again: its warm start is kept.
+            encoder.copy_buffer_to_buffer(&b.viscous_change, 0, &b.viscous_backup, 0, warm_start);
+        }
+        let viscoelastic = self.fit_conformations();
+        for substep in 0..substeps {
+            let discs = self.due_discs(dt);
+            if !discs.ids.is_empty() {
+                // The sub-steps recorded so far run first, with the count they were recorded
+                // for: the new particles and the new count are written before the next
+                // submission, after the ones before it.
+                if first_recorded.is_some() {
+                    let done = std::mem::replace(&mut encoder, new_encoder());
+                    self.gpu.queue.submit([done.finish()]);
+                }
+                self.write_particles(n, &discs, viscoelastic);
+                n += discs.ids.len();
+                let uniforms = self.uniforms.for_count(n);
+                self.gpu.queue.write_buffer(
+                    &self.buffers.uniforms,
+                    0,
+                    bytemuck::bytes_of(&uniforms),
+                );
+                self.uniforms = uniforms;
+            }
+            if n > 0 {
+                first_recorded.get_or_insert(substep);
+                self.record_substep(&mut encoder, substep, n as u64, budget);
+            }
+            self.time += f64::from(dt);
+        }
+        if first_recorded.is_none() {
+            self.gpu.queue.submit([encoder.finish()]);
+            self.most_iterations = 0;
+            return Ran::Recorded(None);
+        }
+        self.record_readback(&mut encoder, n as u64, viscoelastic);
+        if let Some(timing) = &self.timing {
+            timing.record_resolve(&mut encoder, substeps);
+        }
+        self.gpu.queue.submit([encoder.finish()]);
+        match self.read_back(n as u64, viscoelastic) {
+            Ok(true) => Ran::Recorded(first_recorded),
+            Ok(false) => Ran::Cut,
+            Err(reason) => Ran::Failed(reason),
+        }
+    }
+
+    /// The number of steps stepped again because their viscosity solve outran the recorded
+    /// iterations ([`SolveRecording::Adaptive`]): each cost about one more step.
+    pub fn steps_redone(&self) -> u64 {
+        self.redone
+    }
+
+    /// How the viscosity solve's iterations are recorded from the next step on.
+    pub fn set_solve_recording(&mut self, recording: SolveRecording) {
+        self.recording = recording;
     }
 
     /// The discs the emitters let out in the sub-step from now to `dt` s later, as the CPU
@@ -332,7 +468,13 @@ impl GpuWorld {
         }
     }
 
-    fn record_substep(&self, encoder: &mut wgpu::CommandEncoder, substep: u32, n: u64) {
+    fn record_substep(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        substep: u32,
+        n: u64,
+        budget: u32,
+    ) {
         let p: &Pipelines = &self.gpu.pipelines;
         let b = &self.buffers;
         let particles = (n as u32).div_ceil(WORKGROUP);
@@ -445,7 +587,7 @@ impl GpuWorld {
             );
             pass(encoder, &p.viscosity_residual, particles, solve, MIDDLE);
             dispatch(encoder, &p.reduce_start, reduction, solve, MIDDLE);
-            for _ in 0..self.params.viscosity_max_iterations {
+            for _ in 0..budget {
                 dispatch(encoder, &p.viscosity_product, solving, solve, MIDDLE);
                 dispatch(encoder, &p.reduce_alpha, reduction, solve, MIDDLE);
                 dispatch(encoder, &p.viscosity_update, solving, solve, MIDDLE);
@@ -503,11 +645,15 @@ impl GpuWorld {
     }
 
     /// Maps the staging buffer and fills the mirrors, `n` particles, from it (the
-    /// conformations too where the conformation model runs).
-    fn read_back(&mut self, n: u64, viscoelastic: bool) -> Result<(), String> {
-        let b = &self.buffers;
+    /// conformations too where the conformation model runs): true. False, and the mirrors
+    /// left as they were, where some sub-step's viscosity solve outran its recorded
+    /// iterations.
+    fn read_back(&mut self, n: u64, viscoelastic: bool) -> Result<bool, String> {
+        // A handle of its own (wgpu's buffers are shared handles), so that the mirrors may be
+        // filled while it is mapped.
+        let staging = self.buffers.staging.clone();
         let (vec4s, words) = ((n * VEC4) as usize, (n * WORD) as usize);
-        let slice = b.staging.slice(..);
+        let slice = staging.slice(..);
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |result| {
             let _ = sender.send(result);
@@ -523,9 +669,36 @@ impl GpuWorld {
             .recv()
             .map_err(|e| e.to_string())?
             .map_err(|e| e.to_string())?;
-        {
+        let complete = {
             let view = slice.get_mapped_range().map_err(|e| e.to_string())?;
             let bytes: &[u8] = &view;
+            // The solve's step statistics first: a cut step fills nothing.
+            let at = 3 * vec4s + 2 * words;
+            let solve: &[f32] = bytemuck::cast_slice(&bytes[at..at + STEP_SCALARS_BYTES as usize]);
+            let [iterations, residual, most, cut] = [solve[0], solve[1], solve[2], solve[3]];
+            self.most_iterations = most as u32;
+            if cut > 0.0 {
+                false
+            } else {
+                self.viscosity = (iterations as u32, f64::from(residual));
+                self.fill_mirrors(bytes, n as usize, viscoelastic);
+                true
+            }
+        };
+        staging.unmap();
+        if !complete {
+            if let Some(timing) = &self.timing {
+                // Its stage times are the redone step's.
+                timing.discard();
+            }
+        }
+        Ok(complete)
+    }
+
+    /// The mirrors from the staging buffer's `bytes`, `n` particles.
+    fn fill_mirrors(&mut self, bytes: &[u8], n: usize, viscoelastic: bool) {
+        let (vec4s, words) = (n * VEC4 as usize, n * WORD as usize);
+        {
             let xyz = |range: &[u8], out: &mut Vec<Vec3A>| {
                 let rows: &[[f32; 4]] = bytemuck::cast_slice(range);
                 out.clear();
@@ -542,12 +715,9 @@ impl GpuWorld {
             let counts: &[u32] =
                 bytemuck::cast_slice(&bytes[3 * vec4s + words..3 * vec4s + 2 * words]);
             self.neighbours = counts.iter().map(|&c| u64::from(c)).sum();
-            let at = 3 * vec4s + 2 * words;
-            let solve: &[f32] = bytemuck::cast_slice(&bytes[at..at + STEP_SCALARS_BYTES as usize]);
-            self.viscosity = (solve[0] as u32, f64::from(solve[1]));
             self.conformation.clear();
             if viscoelastic {
-                let at = at + STEP_SCALARS_BYTES as usize;
+                let at = 3 * vec4s + 2 * words + STEP_SCALARS_BYTES as usize;
                 let rows: &[[f32; 4]] = bytemuck::cast_slice(&bytes[at..at + 2 * vec4s]);
                 self.conformation.extend(
                     rows.chunks_exact(2)
@@ -555,8 +725,6 @@ impl GpuWorld {
                 );
             }
         }
-        b.staging.unmap();
-        Ok(())
     }
 
     /// Replaces the parameters, validated as [`World::set_params`] does (the spacing cannot

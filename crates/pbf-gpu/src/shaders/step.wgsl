@@ -737,6 +737,10 @@ const SCALAR_ITERATIONS: u32 = 7u;
 // Summed over the step's sub-steps, and the largest final relative residual: the statistics.
 const SCALAR_STEP_ITERATIONS: u32 = 8u;
 const SCALAR_STEP_RESIDUAL: u32 = 9u;
+// The most iterations one sub-step's solve took, and 1 where some solve was still running
+// when the iterations the host recorded ran out (it then steps the step again).
+const SCALAR_STEP_MOST: u32 = 10u;
+const SCALAR_STEP_CUT: u32 = 11u;
 
 var<workgroup> sums: array<vec3<f32>, WORKGROUP>;
 var<workgroup> flag: f32;
@@ -1119,6 +1123,11 @@ fn viscosity_finish(@builtin(global_invocation_id) g: vec3<u32>) {
 @compute @workgroup_size(1)
 fn reduce_finish() {
     scalars[SCALAR_STEP_ITERATIONS] += scalars[SCALAR_ITERATIONS];
+    scalars[SCALAR_STEP_MOST] = max(scalars[SCALAR_STEP_MOST], scalars[SCALAR_ITERATIONS]);
+    // Converged or at the most iterations allowed, the solve has ended itself.
+    if scalars[SCALAR_DONE] < 0.5 {
+        scalars[SCALAR_STEP_CUT] = 1.0;
+    }
     let residual = sqrt(scalars[SCALAR_RR] / scalars[SCALAR_SCALE]);
     scalars[SCALAR_STEP_RESIDUAL] = max(scalars[SCALAR_STEP_RESIDUAL], residual);
 }
