@@ -600,7 +600,8 @@ fn read_response(stream: &mut TcpStream) -> Option<String> {
 async fn a_body_a_command_does_not_need_still_keeps_the_connection_alive() {
     // `POST .../pause {}` as a client may send it: the head, then the body a moment later.
     // Left unread, the body made the server close the connection after its answer, and the
-    // client's next request on it got none (the Python sweep's "server disconnected").
+    // client's next request on it got none (the Python sweep's "server disconnected"). The
+    // same for every route that takes no body, the DELETEs included, whatever it answers.
     let server = Binary::start(&[]);
     let (_, session) = post(&server, "/sessions", json!({"scene": "report2018"})).await;
     let id = session["id"].as_str().unwrap().to_string();
@@ -610,9 +611,21 @@ async fn a_body_a_command_does_not_need_still_keeps_the_connection_alive() {
         stream
             .set_read_timeout(Some(Duration::from_secs(10)))
             .unwrap();
-        for command in ["pause", "resume", "pause"] {
+        let requests = [
+            ("POST", format!("sessions/{id}/pause"), "200"),
+            ("POST", format!("sessions/{id}/resume"), "200"),
+            ("POST", format!("sessions/{id}/pause"), "200"),
+            // Not recording: refused, and the connection still kept.
+            ("DELETE", format!("sessions/{id}/recording"), "409"),
+            ("DELETE", "recordings/none.mcap".to_string(), "404"),
+            ("DELETE", format!("sessions/{id}"), "204"),
+            // Its answer shows the DELETE kept the connection.
+            ("POST", format!("sessions/{id}/pause"), "404"),
+        ];
+        for (method, path, status) in requests {
+            let command = format!("{method} {path}");
             let head = format!(
-                "POST /api/v1/sessions/{id}/{command} HTTP/1.1\r\nhost: {address}\r\n\
+                "{method} /api/v1/{path} HTTP/1.1\r\nhost: {address}\r\n\
                  content-type: application/json\r\ncontent-length: 2\r\n\r\n"
             );
             assert!(
@@ -626,7 +639,7 @@ async fn a_body_a_command_does_not_need_still_keeps_the_connection_alive() {
             assert!(
                 answer
                     .as_deref()
-                    .is_some_and(|a| a.starts_with("HTTP/1.1 200")),
+                    .is_some_and(|a| a.starts_with(&format!("HTTP/1.1 {status}"))),
                 "{command}: {answer:?}"
             );
         }

@@ -14,7 +14,7 @@ use tokio::io::AsyncReadExt;
 use utoipa::ToSchema;
 
 use super::error::{ApiError, ErrorBody};
-use super::extract::JsonBody;
+use super::extract::{JsonBody, UnreadBody};
 use super::recording_plan::{recording_path, start_on, RecordingPlan, StartRecording};
 use super::session::{Command, Snapshot};
 use super::session_views::RecordingView;
@@ -126,6 +126,7 @@ pub async fn start(
 pub async fn stop(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    _body: UnreadBody,
 ) -> Result<Json<Snapshot>, ApiError> {
     let session = state.manager.get(&id)?;
     Ok(Json(session.ask(Command::StopRecording).await?))
@@ -269,6 +270,7 @@ pub async fn download(
 pub async fn delete(
     State(state): State<AppState>,
     Path(name): Path<String>,
+    _body: UnreadBody,
 ) -> Result<StatusCode, ApiError> {
     let (file_name, path) = recording_path(&state.config, &name)?;
     if let Some((_, _, session)) = in_progress(&state)

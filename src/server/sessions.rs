@@ -314,6 +314,7 @@ pub async fn get(
 pub async fn delete(
     State(state): State<AppState>,
     Path(id): Path<String>,
+    _body: UnreadBody,
 ) -> Result<StatusCode, ApiError> {
     state.manager.remove(&id)?.stop().await;
     Ok(StatusCode::NO_CONTENT)
