@@ -519,6 +519,14 @@ test('the stream reconnects by itself when the server comes back', { timeout: 15
 
 test('record, download, replay, then scrub, speed and loop from the timeline', { timeout: 240000 }, async () => {
   const { page, problems } = await openViewer();
+  // Drawn as spheres: this test is about the timeline, and SwiftShader's liquid surface took
+  // 350 to 380 ms a frame here beside the running demo (spheres 133 ms), on a loaded CI
+  // machine more. A page that slow handles about one frame message per draw, so the frames
+  // the socket buffers held when the replay reached its end kept the seek's frame from it for
+  // over 45 s (two fresh-clone CI runs failed so: lastFrameStep reached the target only as
+  // the wait timed out, after 133 frames).
+  await page.selectOption('#draw-mode', 'spheres');
+  await waitInPage(page, () => window.pbfViewer.drawMode === 'spheres' && window.pbfViewer.connection === 'open');
   await framesAfter(page, 2);
   const live = await page.evaluate(() => window.pbfViewer.sessionId);
   await page.click('#record');
