@@ -4,6 +4,8 @@
 //! as on the CPU, its rheology included. Its stream, recording and replay are in
 //! tests/record.rs.
 
+use std::time::{Duration, Instant};
+
 use pbf_server::ServerConfig;
 use reqwest::StatusCode;
 use serde_json::{json, Value};
@@ -11,6 +13,18 @@ use serde_json::{json, Value};
 mod common;
 
 use common::server::TestServer;
+
+/// The session's snapshot once it has finished, or as it is after `within`.
+async fn when_finished(server: &TestServer, id: &str, within: Duration) -> Value {
+    let deadline = Instant::now() + within;
+    loop {
+        let (_, s) = server.get(&format!("/sessions/{id}")).await;
+        if s["state"] == "finished" || Instant::now() > deadline {
+            return s;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
 
 fn error_of(body: &Value) -> (&str, &str, &str) {
     let error = &body["error"];
@@ -146,14 +160,7 @@ async fn a_gpu_session_takes_parameters_live_and_refuses_what_it_cannot_step() {
         .await;
     assert_eq!(status, StatusCode::OK, "{body}");
     // It steps to its limit with the new parameters, nothing lost.
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
-    let finished = loop {
-        let (_, s) = server.get(&format!("/sessions/{id}")).await;
-        if s["state"] == "finished" || std::time::Instant::now() > deadline {
-            break s;
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-    };
+    let finished = when_finished(&server, &id, Duration::from_secs(60)).await;
     assert_eq!(finished["state"], "finished", "{finished}");
     assert_eq!(finished["step"], 20);
     assert_eq!(finished["params"]["iterations"], 2);
@@ -163,14 +170,7 @@ async fn a_gpu_session_takes_parameters_live_and_refuses_what_it_cannot_step() {
         finished["stats"]["viscosity_iterations"].as_u64().unwrap() > 0,
         "{finished}"
     );
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-    let landed = loop {
-        let (_, s) = server.get(&format!("/sessions/{gel}")).await;
-        if s["state"] == "finished" || std::time::Instant::now() > deadline {
-            break s;
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-    };
+    let landed = when_finished(&server, &gel, Duration::from_secs(120)).await;
     assert_eq!(landed["state"], "finished", "{landed}");
     assert_eq!(landed["stats"]["outside"], 0, "{landed}");
     assert!(

@@ -28,8 +28,9 @@ pub const MAX_GPU_PARTICLES: usize = 65_535 * WORKGROUP as usize;
 ///
 /// Nothing leaves the GPU inside a step; after it, positions, velocities, densities, ids,
 /// neighbour counts and (where the conformation model runs) conformations are read back once,
-/// and the statistics are computed from them as the CPU computes its own. The arrays are in the GPU's cell-sorted order, which is not the
-/// CPU's: [`Simulation::ids`] gives each slot's stable id.
+/// and the statistics are computed from them as the CPU computes its own. The arrays are in
+/// the GPU's cell-sorted order, which is not the CPU's: [`Simulation::ids`] gives each slot's
+/// stable id.
 ///
 /// Particles within a cell keep their order from the sub-step before (a stable counting
 /// sort, as on the CPU), whatever order the GPU's atomics ran in, so two runs of the same world
@@ -80,9 +81,11 @@ pub struct GpuWorld {
 }
 
 /// How many of the viscosity solve's iterations a step records per sub-step. Every recorded
-/// iteration past convergence still costs its passes' dispatch (the per-particle ones
-/// dispatch no workgroup, the two one-workgroup reductions return at once), and with
-/// `viscosity_max_iterations` 500 those dominate a honey step on a GPU as on lavapipe.
+/// iteration past convergence still costs its five dispatches (the per-particle ones dispatch
+/// no workgroup, the two one-workgroup reductions return at once). Where
+/// `viscosity_max_iterations` is far above the need (the coil allows 500 and needs about 45)
+/// they were most of the solve's time on lavapipe, and on a GPU, where a dispatch costs
+/// microseconds, thousands of them a sub-step would be most of the step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum SolveRecording {
     /// Twice the most iterations a sub-step needed in the last step, and 8 more (at least 8,
