@@ -30,15 +30,7 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
                     .to_ascii_lowercase()
             })
             .is_some_and(|t| t == "application/json" || t.ends_with("+json"));
-        let bytes = axum::body::Bytes::from_request(req, state)
-            .await
-            .map_err(|e| {
-                if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                    too_large()
-                } else {
-                    ApiError::bad_json(e.body_text())
-                }
-            })?;
+        let bytes = read_body(req, state).await?;
         if bytes.is_empty() {
             return parse(b"{}").map(JsonBody);
         }
@@ -64,20 +56,25 @@ impl<S: Send + Sync> FromRequest<S> for UnreadBody {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
-        match axum::body::Bytes::from_request(req, state).await {
-            Ok(_) => Ok(UnreadBody),
-            Err(e) if e.status() == StatusCode::PAYLOAD_TOO_LARGE => Err(too_large()),
-            Err(e) => Err(ApiError::bad_json(e.body_text())),
-        }
+        read_body(req, state).await.map(|_| UnreadBody)
     }
 }
 
-fn too_large() -> ApiError {
-    ApiError::new(
-        StatusCode::PAYLOAD_TOO_LARGE,
-        ErrorCode::BodyTooLarge,
-        "the request body is larger than the limit (--max-body-bytes)",
-    )
+/// The whole body, within the limit (`--max-body-bytes`: 413 past it).
+async fn read_body<S: Send + Sync>(req: Request, state: &S) -> Result<axum::body::Bytes, ApiError> {
+    axum::body::Bytes::from_request(req, state)
+        .await
+        .map_err(|e| {
+            if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                ApiError::new(
+                    StatusCode::PAYLOAD_TOO_LARGE,
+                    ErrorCode::BodyTooLarge,
+                    "the request body is larger than the limit (--max-body-bytes)",
+                )
+            } else {
+                ApiError::bad_json(e.body_text())
+            }
+        })
 }
 
 /// `8262.0` as `8262`: JSON Schema calls a number with no fraction an integer, and clients

@@ -15,6 +15,37 @@ const SCALARS: u64 = 16;
 pub(crate) const STEP_SCALARS_OFFSET: u64 = 8 * WORD;
 pub(crate) const STEP_SCALARS_BYTES: u64 = 4 * WORD;
 
+/// Where each array of a readback of `n` particles starts in the staging buffer, bytes, one
+/// after the other: positions, velocities, densities (vec4 each), ids and neighbour counts
+/// (u32 each), the viscosity solve's step statistics, then the conformations (2 vec4 each).
+pub(crate) struct StagingLayout {
+    pub velocity: u64,
+    pub density: u64,
+    pub ids: u64,
+    pub neighbour_count: u64,
+    pub scalars: u64,
+    pub conformation: u64,
+    /// The end of the conformations: the bytes a readback of `n` uses at most.
+    pub end: u64,
+}
+
+impl StagingLayout {
+    pub fn of(n: u64) -> Self {
+        let (vec4s, words) = (n * VEC4, n * WORD);
+        let scalars = 3 * vec4s + 2 * words;
+        let conformation = scalars + STEP_SCALARS_BYTES;
+        Self {
+            velocity: vec4s,
+            density: 2 * vec4s,
+            ids: 3 * vec4s,
+            neighbour_count: 3 * vec4s + words,
+            scalars,
+            conformation,
+            end: conformation + 2 * vec4s,
+        }
+    }
+}
+
 /// The storage of one world: the particle arrays, the grid's, and a staging buffer for the
 /// once-per-step readback.
 pub(crate) struct Buffers {
@@ -49,10 +80,8 @@ pub(crate) struct Buffers {
     pub solve_dispatch: wgpu::Buffer,
     /// Binds `solve_dispatch` for the reductions that write it (group 1).
     pub dispatch_group: wgpu::BindGroup,
-    /// Positions, velocities, densities (vec4 each), ids and neighbour counts (u32 each),
-    /// the viscosity solve's step statistics (2 f32), then the conformations (2 vec4 per
-    /// particle, read only where the conformation model runs), one after the other, for the
-    /// readback.
+    /// The once-per-step readback, laid out as [`StagingLayout`] says (the conformations are
+    /// read only where the conformation model runs).
     pub staging: wgpu::Buffer,
     pub bind_group: wgpu::BindGroup,
     /// Particles the buffers can hold.
@@ -150,7 +179,7 @@ impl Buffers {
             .write_buffer(&shear_table, 0, bytemuck::cast_slice(shear));
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("staging"),
-            size: n * (3 * VEC4 + 2 * WORD) + STEP_SCALARS_BYTES + 2 * n * VEC4,
+            size: StagingLayout::of(n).end,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });

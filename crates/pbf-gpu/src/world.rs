@@ -11,7 +11,7 @@ use pbf_sim::{
     Interrupted, Limits, Scene, SimError, SimParams, Simulation, StageTimes, StepStats, World,
 };
 
-use super::buffers::{Buffers, STEP_SCALARS_BYTES, STEP_SCALARS_OFFSET, VEC4, WORD};
+use super::buffers::{Buffers, StagingLayout, STEP_SCALARS_BYTES, STEP_SCALARS_OFFSET, VEC4, WORD};
 use super::device::Gpu;
 use super::error::GpuError;
 use super::measure::{measure, State};
@@ -568,7 +568,7 @@ impl GpuWorld {
             ONLY,
         );
         if self.viscous() {
-            // The implicit solve on the constraint's velocities, every iteration recorded
+            // The implicit solve on the constraint's velocities, `budget` iterations recorded
             // (after convergence the reductions return at once and the per-particle passes
             // dispatch no workgroup), then the motion with the solved velocity and one more
             // constraint pass (world.rs).
@@ -629,21 +629,18 @@ impl GpuWorld {
     fn record_readback(&self, encoder: &mut wgpu::CommandEncoder, n: u64, viscoelastic: bool) {
         let b = &self.buffers;
         let (vec4s, words) = (n * VEC4, n * WORD);
-        encoder.copy_buffer_to_buffer(&b.position, 0, &b.staging, 0, vec4s);
-        encoder.copy_buffer_to_buffer(&b.velocity, 0, &b.staging, vec4s, vec4s);
-        encoder.copy_buffer_to_buffer(&b.density, 0, &b.staging, 2 * vec4s, vec4s);
-        encoder.copy_buffer_to_buffer(&b.ids, 0, &b.staging, 3 * vec4s, words);
-        encoder.copy_buffer_to_buffer(&b.neighbour_count, 0, &b.staging, 3 * vec4s + words, words);
-        encoder.copy_buffer_to_buffer(
-            &b.scalars,
-            STEP_SCALARS_OFFSET,
-            &b.staging,
-            3 * vec4s + 2 * words,
-            STEP_SCALARS_BYTES,
-        );
+        let at = StagingLayout::of(n);
+        let staging = &b.staging;
+        encoder.copy_buffer_to_buffer(&b.position, 0, staging, 0, vec4s);
+        encoder.copy_buffer_to_buffer(&b.velocity, 0, staging, at.velocity, vec4s);
+        encoder.copy_buffer_to_buffer(&b.density, 0, staging, at.density, vec4s);
+        encoder.copy_buffer_to_buffer(&b.ids, 0, staging, at.ids, words);
+        encoder.copy_buffer_to_buffer(&b.neighbour_count, 0, staging, at.neighbour_count, words);
+        let scalars = (STEP_SCALARS_OFFSET, at.scalars, STEP_SCALARS_BYTES);
+        encoder.copy_buffer_to_buffer(&b.scalars, scalars.0, staging, scalars.1, scalars.2);
         if viscoelastic {
-            let at = 3 * vec4s + 2 * words + STEP_SCALARS_BYTES;
-            encoder.copy_buffer_to_buffer(&b.conformation, 0, &b.staging, at, 2 * vec4s);
+            let tensors = 2 * vec4s;
+            encoder.copy_buffer_to_buffer(&b.conformation, 0, staging, at.conformation, tensors);
         }
     }
 
@@ -655,7 +652,6 @@ impl GpuWorld {
         // A handle of its own (wgpu's buffers are shared handles), so that the mirrors may be
         // filled while it is mapped.
         let staging = self.buffers.staging.clone();
-        let (vec4s, words) = ((n * VEC4) as usize, (n * WORD) as usize);
         let slice = staging.slice(..);
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |result| {
@@ -676,15 +672,16 @@ impl GpuWorld {
             let view = slice.get_mapped_range().map_err(|e| e.to_string())?;
             let bytes: &[u8] = &view;
             // The solve's step statistics first: a cut step fills nothing.
-            let at = 3 * vec4s + 2 * words;
-            let solve: &[f32] = bytemuck::cast_slice(&bytes[at..at + STEP_SCALARS_BYTES as usize]);
+            let layout = StagingLayout::of(n);
+            let (at, end) = (layout.scalars as usize, layout.conformation as usize);
+            let solve: &[f32] = bytemuck::cast_slice(&bytes[at..end]);
             let [iterations, residual, most, cut] = [solve[0], solve[1], solve[2], solve[3]];
             self.most_iterations = most as u32;
             if cut > 0.0 {
                 false
             } else {
                 self.viscosity = (iterations as u32, f64::from(residual));
-                self.fill_mirrors(bytes, n as usize, viscoelastic);
+                self.fill_mirrors(bytes, n, viscoelastic);
                 true
             }
         };
@@ -699,34 +696,28 @@ impl GpuWorld {
     }
 
     /// The mirrors from the staging buffer's `bytes`, `n` particles.
-    fn fill_mirrors(&mut self, bytes: &[u8], n: usize, viscoelastic: bool) {
-        let (vec4s, words) = (n * VEC4 as usize, n * WORD as usize);
-        {
-            let xyz = |range: &[u8], out: &mut Vec<Vec3A>| {
-                let rows: &[[f32; 4]] = bytemuck::cast_slice(range);
-                out.clear();
-                out.extend(rows.iter().map(|r| Vec3A::new(r[0], r[1], r[2])));
-            };
-            xyz(&bytes[..vec4s], &mut self.position);
-            xyz(&bytes[vec4s..2 * vec4s], &mut self.velocity);
-            let densities: &[[f32; 4]] = bytemuck::cast_slice(&bytes[2 * vec4s..3 * vec4s]);
-            self.density.clear();
-            self.density.extend(densities.iter().map(|d| d[0]));
-            let ids: &[u32] = bytemuck::cast_slice(&bytes[3 * vec4s..3 * vec4s + words]);
-            self.id.clear();
-            self.id.extend_from_slice(ids);
-            let counts: &[u32] =
-                bytemuck::cast_slice(&bytes[3 * vec4s + words..3 * vec4s + 2 * words]);
-            self.neighbours = counts.iter().map(|&c| u64::from(c)).sum();
-            self.conformation.clear();
-            if viscoelastic {
-                let at = 3 * vec4s + 2 * words + STEP_SCALARS_BYTES as usize;
-                let rows: &[[f32; 4]] = bytemuck::cast_slice(&bytes[at..at + 2 * vec4s]);
-                self.conformation.extend(
-                    rows.chunks_exact(2)
-                        .map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]]),
-                );
-            }
+    fn fill_mirrors(&mut self, bytes: &[u8], n: u64, viscoelastic: bool) {
+        let at = StagingLayout::of(n);
+        let range = |from: u64, to: u64| &bytes[from as usize..to as usize];
+        let rows = |from: u64, to: u64| -> &[[f32; 4]] { bytemuck::cast_slice(range(from, to)) };
+        let xyz = |rows: &[[f32; 4]], out: &mut Vec<Vec3A>| {
+            out.clear();
+            out.extend(rows.iter().map(|r| Vec3A::new(r[0], r[1], r[2])));
+        };
+        xyz(rows(0, at.velocity), &mut self.position);
+        xyz(rows(at.velocity, at.density), &mut self.velocity);
+        self.density.clear();
+        (self.density).extend(rows(at.density, at.ids).iter().map(|d| d[0]));
+        let ids: &[u32] = bytemuck::cast_slice(range(at.ids, at.neighbour_count));
+        self.id.clear();
+        self.id.extend_from_slice(ids);
+        let counts: &[u32] = bytemuck::cast_slice(range(at.neighbour_count, at.scalars));
+        self.neighbours = counts.iter().map(|&c| u64::from(c)).sum();
+        self.conformation.clear();
+        if viscoelastic {
+            let tensors = rows(at.conformation, at.end).chunks_exact(2);
+            (self.conformation)
+                .extend(tensors.map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]]));
         }
     }
 

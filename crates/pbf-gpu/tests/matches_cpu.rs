@@ -8,22 +8,15 @@
 use std::sync::Arc;
 
 use glam::Vec3A;
-use pbf_gpu::{Gpu, GpuError, GpuWorld};
+use pbf_gpu::{GpuError, GpuWorld};
 use pbf_sim::conformation::Conformation;
 use pbf_sim::{
     Limits, Material, Preset, Scene, SimParams, Simd, Simulation, StepStats, World, WorldStatus,
 };
 
-fn gpu() -> Arc<Gpu> {
-    let wanted = std::env::var("PBF_GPU_ADAPTER").ok();
-    match Gpu::open(wanted.as_deref()) {
-        Ok(gpu) => gpu,
-        Err(e) => panic!(
-            "{e}. The GPU tests need a Vulkan adapter: `bash scripts/test.sh` installs Mesa's \
-             lavapipe (Debian's mesa-vulkan-drivers)"
-        ),
-    }
-}
+mod common;
+
+use common::{bits, gpu};
 
 /// Positions ordered by particle id.
 fn by_id(positions: &[Vec3A], ids: &[u32]) -> Vec<Vec3A> {
@@ -371,9 +364,6 @@ fn two_gpu_runs_of_the_same_world_are_the_same_bit_for_bit() {
                 second.ids(),
                 "{name}, step {step}: another order"
             );
-            let bits = |v: &[Vec3A]| -> Vec<[u32; 3]> {
-                v.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
-            };
             assert!(
                 bits(first.positions()) == bits(second.positions())
                     && bits(first.velocities()) == bits(second.velocities()),

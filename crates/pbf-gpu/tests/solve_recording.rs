@@ -6,19 +6,12 @@
 use std::sync::Arc;
 
 use glam::Vec3A;
-use pbf_gpu::{Gpu, GpuWorld, SolveRecording};
+use pbf_gpu::{GpuWorld, SolveRecording};
 use pbf_sim::{Emitter, Limits, Preset, Simulation, World, WorldStatus};
 
-fn gpu() -> Arc<Gpu> {
-    let wanted = std::env::var("PBF_GPU_ADAPTER").ok();
-    Gpu::open(wanted.as_deref()).unwrap_or_else(|e| {
-        panic!("{e}. `bash scripts/test.sh` installs Mesa's lavapipe (mesa-vulkan-drivers)")
-    })
-}
+mod common;
 
-fn bits(v: &[Vec3A]) -> Vec<[u32; 3]> {
-    v.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
-}
+use common::{bits, gpu};
 
 /// A block of honey stirred at random (each particle its own velocity, up to 0.3 m/s), and a
 /// nozzle above it pouring into it: the first step's solve needs far more iterations than the
