@@ -1,6 +1,7 @@
 //! `pbf-server bench`: the solver benchmark (the dam break at several sizes, one scene from
 //! its start, or the surface reconstruction), printed or as JSON.
 
+use std::io::IsTerminal as _;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context as _, Result};
@@ -53,8 +54,10 @@ pub(crate) struct BenchArgs {
     #[arg(long, default_value_t = 5, requires = "mesh")]
     rounds: usize,
     /// The solver to time: `cpu`, or `gpu` (the dam-break sizes or `--scene`; the adapter's
-    /// name is printed). The GPU's stage times are its timestamps; its per-step times are
-    /// wall clock from submission to the end of the frame's readback.
+    /// name is printed). The GPU's stage times are its timestamps; its per-sub-step times
+    /// are wall clock from submission to the readback of the step's statistics, and its
+    /// frame and `--scene` step times include the particles' readback too, as a shown frame
+    /// needs it.
     #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"],
           conflicts_with_all = ["mesh", "viscosity"])]
     backend: String,
@@ -219,8 +222,14 @@ fn with_spinner<T: Send, E: Into<anyhow::Error> + Send>(
     measure: impl FnOnce(&mut dyn FnMut(&str)) -> Result<T, E> + Send,
 ) -> Result<T> {
     let spinner = ProgressBar::new_spinner();
+    // Where nobody watches a terminal (a log, a script cut short by `timeout`), each step of
+    // progress is a line, so that what was measured before a cut is kept.
+    let as_lines = !std::io::stderr().is_terminal();
     let outcome = pool.install(|| {
         measure(&mut |what| {
+            if as_lines {
+                eprintln!("{particles} particles: {what}");
+            }
             spinner.set_message(format!("{particles} particles: {what}"));
             spinner.tick();
         })

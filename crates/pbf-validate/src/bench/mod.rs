@@ -39,6 +39,15 @@ fn timed_step(world: &mut dyn Simulation) -> f64 {
     started.elapsed().as_secs_f64() * 1e3
 }
 
+/// Wall time of one step whose frame is then read, as a published frame is, ms: on the GPU
+/// this adds the particles' readback, which a step alone leaves until they are asked for.
+fn timed_frame(world: &mut dyn Simulation) -> f64 {
+    let started = Instant::now();
+    world.step();
+    std::hint::black_box(world.positions().len());
+    started.elapsed().as_secs_f64() * 1e3
+}
+
 /// Height of the dam-break column, m (the preset's).
 pub const COLUMN_HEIGHT: f64 = 1.0;
 /// Simulated time over which a frame setting must stay sane, s.
@@ -127,6 +136,10 @@ pub struct SizeReport {
     pub ms_per_substep: f64,
     /// (a) Median time per stage of one sub-step, ms.
     pub stages: std::collections::BTreeMap<String, f64>,
+    /// (a) Median over the sub-steps of their stages' times summed, ms: on the GPU its own
+    /// time from timestamp queries, without the submission, the statistics' readback and the
+    /// host's work that `ms_per_substep` includes (0 where the adapter has no timestamps).
+    pub stage_sum_ms: f64,
     /// (a) Particle sub-steps per second at the median.
     pub particle_steps_per_s: f64,
     /// (a) Nanoseconds per particle per density iteration (the sub-step's median over
@@ -275,15 +288,23 @@ pub fn run_size_on(
     }
     let mut totals = Vec::with_capacity(substeps);
     let mut per_stage = StageSeries::with_capacity(substeps);
+    let mut sums = Vec::with_capacity(substeps);
     let mut neighbours = 0.0;
     for _ in 0..substeps.max(1) {
         totals.push(timed_step(world.as_mut()));
         let stats = world.stats();
         per_stage.push(&stats.stage_ms);
+        sums.push(stats.stage_ms.total());
         neighbours += stats.mean_neighbours;
     }
     let ms_per_substep = median(&mut totals);
+    let stage_sum_ms = median(&mut sums);
     let stages = per_stage.medians();
+    // Said before the frame searches, which take far longer: a run cut short keeps it.
+    progress(&format!(
+        "sub-step {ms_per_substep:.3} ms (median of {}; stages summed {stage_sum_ms:.3} ms)",
+        totals.len()
+    ));
     let iterations = params.iterations;
 
     // (b) The cheapest setting, by (a)'s estimate, that keeps the flow sane over the window;
@@ -307,6 +328,7 @@ pub fn run_size_on(
         iterations,
         ms_per_substep,
         stages,
+        stage_sum_ms,
         particle_steps_per_s: particles as f64 / (ms_per_substep * 1e-3),
         ns_per_particle_iteration: ms_per_substep * 1e6
             / (particles as f64 * f64::from(iterations)),
@@ -334,7 +356,7 @@ fn frame_run(mut world: Box<dyn Simulation>, speed_limit: f64) -> FrameOutcome {
     let mut compression_sum = 0.0;
     let mut outcome = FrameOutcome::default();
     for frame in 0..frames {
-        times.push(timed_step(world.as_mut()));
+        times.push(timed_frame(world.as_mut()));
         let stats = world.stats();
         outcome.max_speed = outcome.max_speed.max(stats.max_speed);
         outcome.lost = outcome.lost.max(stats.outside);

@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use super::{median, timed_step, Builder, StageSeries};
+use super::{median, timed_frame, Builder, StageSeries};
 use pbf_sim::{Limits, Scene, SimError, SimParams, Simd, WorldStatus};
 
 /// What one scene's run measured. Times are wall clock around each step (for the GPU,
@@ -95,7 +95,7 @@ pub fn scene_cost_on(
     if diverged.is_none() {
         for k in 0..steps {
             progress(&format!("step {}/{steps}", k + 1));
-            let ms = timed_step(world.as_mut());
+            let ms = timed_frame(world.as_mut());
             let stats = world.stats();
             if let WorldStatus::Diverged { reason, .. } = &stats.status {
                 diverged = Some(reason.clone());
