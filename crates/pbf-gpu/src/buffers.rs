@@ -8,22 +8,30 @@ use super::uniforms::{GridShape, Uniforms};
 pub(crate) const VEC4: u64 = 16;
 /// Bytes of one u32 or f32.
 pub(crate) const WORD: u64 = 4;
-/// Entries of the viscosity solve's scalars (`SCALAR_*` in the shader).
-const SCALARS: u64 = 16;
+/// Entries of `scalars`: the viscosity solve's (`SCALAR_*` in the shader, 0 to 11), then the
+/// step's statistics (`SCALAR_STATS`, [`STATS`] of them).
+const SCALARS: u64 = 32;
 /// Where the step's viscosity statistics sit among them (`SCALAR_STEP_ITERATIONS`,
 /// `SCALAR_STEP_RESIDUAL`, `SCALAR_STEP_MOST`, `SCALAR_STEP_CUT`), and their bytes.
 pub(crate) const STEP_SCALARS_OFFSET: u64 = 8 * WORD;
 pub(crate) const STEP_SCALARS_BYTES: u64 = 4 * WORD;
+/// Where the step's statistics start among the scalars (`SCALAR_STATS`), and their count
+/// (`STAT_LANES`; `measure.rs` reads them).
+pub(crate) const STATS_OFFSET: u64 = 16 * WORD;
+pub(crate) const STATS: u64 = 12;
+/// The bytes a step reads back: the scalars from the step's viscosity statistics to the end
+/// of its statistics.
+pub(crate) const STEP_READBACK_BYTES: u64 = STATS_OFFSET + STATS * WORD - STEP_SCALARS_OFFSET;
+/// Partial sums per workgroup: the statistics' lanes (the viscosity solve uses 3).
+const PARTIAL_LANES: u64 = STATS;
 
-/// Where each array of a readback of `n` particles starts in the staging buffer, bytes, one
-/// after the other: positions, velocities, densities (vec4 each), ids and neighbour counts
-/// (u32 each), the viscosity solve's step statistics, then the conformations (2 vec4 each).
+/// Where each array of a frame's readback of `n` particles starts in the staging buffer,
+/// bytes, one after the other: positions, velocities, densities (vec4 each), ids (u32 each),
+/// then the conformations (2 vec4 each).
 pub(crate) struct StagingLayout {
     pub velocity: u64,
     pub density: u64,
     pub ids: u64,
-    pub neighbour_count: u64,
-    pub scalars: u64,
     pub conformation: u64,
     /// The end of the conformations: the bytes a readback of `n` uses at most.
     pub end: u64,
@@ -32,14 +40,11 @@ pub(crate) struct StagingLayout {
 impl StagingLayout {
     pub fn of(n: u64) -> Self {
         let (vec4s, words) = (n * VEC4, n * WORD);
-        let scalars = 3 * vec4s + 2 * words;
-        let conformation = scalars + STEP_SCALARS_BYTES;
+        let conformation = 3 * vec4s + words;
         Self {
             velocity: vec4s,
             density: 2 * vec4s,
             ids: 3 * vec4s,
-            neighbour_count: 3 * vec4s + words,
-            scalars,
             conformation,
             end: conformation + 2 * vec4s,
         }
@@ -61,7 +66,6 @@ pub(crate) struct Buffers {
     pub sorted1: wgpu::Buffer,
     pub density: wgpu::Buffer,
     pub new_velocity: wgpu::Buffer,
-    pub neighbour_count: wgpu::Buffer,
     pub viscous_change: wgpu::Buffer,
     /// `viscous_change` at a step's start, to step it again (`SolveRecording::Adaptive`).
     pub viscous_backup: wgpu::Buffer,
@@ -80,9 +84,19 @@ pub(crate) struct Buffers {
     pub solve_dispatch: wgpu::Buffer,
     /// Binds `solve_dispatch` for the reductions that write it (group 1).
     pub dispatch_group: wgpu::BindGroup,
-    /// The once-per-step readback, laid out as [`StagingLayout`] says (the conformations are
-    /// read only where the conformation model runs).
+    /// A step's start, to step it again (`SolveRecording::Adaptive`): positions,
+    /// velocities, ids and conformations, copied before a step that may be cut. Copy targets
+    /// only, never bound.
+    pub position_backup: wgpu::Buffer,
+    pub velocity_backup: wgpu::Buffer,
+    pub ids_backup: wgpu::Buffer,
+    pub conformation_backup: wgpu::Buffer,
+    /// A frame's readback, when the particles are asked for, laid out as [`StagingLayout`]
+    /// says (the conformations are read only where the conformation model runs).
     pub staging: wgpu::Buffer,
+    /// Every step's readback: the viscosity solve's step statistics and the step's
+    /// statistics ([`STEP_READBACK_BYTES`]).
+    pub step_staging: wgpu::Buffer,
     pub bind_group: wgpu::BindGroup,
     /// Particles the buffers can hold.
     pub capacity: usize,
@@ -148,7 +162,7 @@ impl Buffers {
         let viscous_backup = storage("viscous_backup", n * VEC4);
         let preconditioner = storage("preconditioner", 3 * n * VEC4);
         let wall_drag = storage("wall_drag", n * VEC4);
-        let partials = storage("partials", 3 * groups * WORD);
+        let partials = storage("partials", PARTIAL_LANES * groups * WORD);
         let scalars = storage("scalars", SCALARS * WORD);
         let shear_table = storage("shear_table", shear.len() as u64 * 8);
         let source_of_id = storage("source_of_id", sources_by_id.len() as u64 * WORD);
@@ -177,12 +191,20 @@ impl Buffers {
         });
         gpu.queue
             .write_buffer(&shear_table, 0, bytemuck::cast_slice(shear));
-        let staging = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("staging"),
-            size: StagingLayout::of(n).end,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let read_back = |label: &str, bytes: u64| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: bytes,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let staging = read_back("staging", StagingLayout::of(n).end.max(VEC4));
+        let step_staging = read_back("step_staging", STEP_READBACK_BYTES);
+        let position_backup = storage("position_backup", n * VEC4);
+        let velocity_backup = storage("velocity_backup", n * VEC4);
+        let ids_backup = storage("ids_backup", n * WORD);
+        let conformation_backup = storage("conformation_backup", 2 * n * VEC4);
         let bound = [
             &uniforms_buffer,
             &position,
@@ -243,7 +265,6 @@ impl Buffers {
             sorted1,
             density,
             new_velocity,
-            neighbour_count,
             viscous_change,
             viscous_backup,
             scalars,
@@ -252,7 +273,12 @@ impl Buffers {
             stress,
             solve_dispatch,
             dispatch_group,
+            position_backup,
+            velocity_backup,
+            ids_backup,
+            conformation_backup,
             staging,
+            step_staging,
             bind_group,
             capacity,
         }

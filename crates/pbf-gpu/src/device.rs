@@ -143,7 +143,7 @@ impl Gpu {
     }
 
     /// The largest storage buffer one binding may hold, bytes: it caps the particles a world
-    /// may have on this adapter (48 bytes each in the largest buffer).
+    /// may have on this adapter (64 bytes each in the largest buffer, the sort's target).
     pub fn max_binding_bytes(&self) -> u64 {
         self.device.limits().max_storage_buffer_binding_size
     }

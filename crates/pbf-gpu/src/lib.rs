@@ -12,7 +12,7 @@
 //! - `uniforms`: the sub-step's constants and the grid's shape, as the shader reads them.
 //! - `buffers`: a world's storage; [`world`]: [`GpuWorld`], the step and its readback.
 //! - `rheology`: each particle's rheology (its solve viscosities, its polymer's constants).
-//! - `measure`: the statistics of what was read back; `timing`: stage times from timestamps.
+//! - `measure`: the statistics from the sums the GPU made; `timing`: stage times from timestamps.
 //!
 //! # What runs on the host
 //! Emitters let their discs out on the host (`pbf_sim::emitter`), which writes them to the

@@ -1,58 +1,59 @@
-//! The statistics of a state read back from the GPU, computed as the CPU world computes its
-//! own (`World::measure` in pbf-sim): the same sums, the same divergence rules.
+//! The statistics of a step, from the sums the GPU's statistics passes left
+//! (`stats_partial` and `stats_total` in `shaders/step.wgsl`), made as the CPU world makes its
+//! own (`World::measure` in pbf-sim): the same quantities, the same divergence rules.
 
-use glam::Vec3A;
-use pbf_sim::conformation::{stretch, Conformation};
-use pbf_sim::scene::Container;
 use pbf_sim::{SimParams, StageTimes, StepStats, WorldStatus};
 
-/// A state after a step, as read back.
+/// The statistics passes' twelve words (`STAT_LANES`), as read back: three lanes of four.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Totals {
+    /// Sums of |v|² (m²/s²), of the signed density error, of the compression (its positive
+    /// part), and of tr(c) - 3.
+    pub sums: [f32; 4],
+    /// Particles with a non-finite position or velocity, particles outside the container
+    /// (those included), neighbour entries; the fourth is unused.
+    pub counts: [f32; 4],
+    /// The largest |v|² and compression over the particles whose values are finite; the rest
+    /// unused.
+    pub maxima: [f32; 4],
+}
+
+impl Totals {
+    /// From the twelve words in the order the shader writes them.
+    pub fn from_words(words: &[f32]) -> Self {
+        let lane = |k: usize| -> [f32; 4] { std::array::from_fn(|j| words[4 * k + j]) };
+        Self {
+            sums: lane(0),
+            counts: lane(1),
+            maxima: lane(2),
+        }
+    }
+}
+
+/// A step's state, as the GPU summed it.
 pub(crate) struct State<'a> {
     pub params: &'a SimParams,
-    pub container: &'a Container,
-    pub positions: &'a [Vec3A],
-    pub velocities: &'a [Vec3A],
-    /// One per particle, or empty when there are none yet.
-    pub densities: &'a [f32],
-    /// One per particle, or empty where no particle follows the conformation model.
-    pub conformations: &'a [Conformation],
-    /// Neighbour entries summed over the particles.
-    pub neighbours: u64,
+    /// Particles in the world.
+    pub particles: usize,
+    pub totals: Totals,
+    /// Whether some particle follows the conformation model (the stretch sum means nothing
+    /// otherwise).
+    pub viscoelastic: bool,
     pub step: u64,
     pub time: f64,
 }
 
 /// The statistics of `state`, with the stage times `stage_ms`.
 pub(crate) fn measure(state: &State, stage_ms: StageTimes) -> StepStats {
-    let n = state.positions.len();
-    let rest_density = state.params.rest_density;
-    let have_density = state.densities.len() == n;
-    let (mut kinetic, mut max_speed2) = (0.0f64, 0.0f64);
-    let (mut non_finite, mut outside) = (0usize, 0usize);
-    let (mut signed, mut compression, mut max_compression) = (0.0f64, 0.0f64, 0.0f64);
-    for (k, (&x, &v)) in state.positions.iter().zip(state.velocities).enumerate() {
-        let speed2 = f64::from(v.length_squared());
-        kinetic += speed2;
-        max_speed2 = max_speed2.max(speed2);
-        if !x.is_finite() || !v.is_finite() {
-            non_finite += 1;
-        }
-        if !state.container.contains(x) {
-            outside += 1;
-        }
-        if have_density {
-            let error = f64::from(state.densities[k] / rest_density - 1.0);
-            signed += error;
-            compression += error.max(0.0);
-            max_compression = max_compression.max(error);
-        }
-    }
+    let n = state.particles;
+    let Totals {
+        sums,
+        counts,
+        maxima,
+    } = state.totals;
+    let [kinetic, signed, compression, stretched] = sums.map(f64::from);
+    let [non_finite, outside, neighbours, _] = counts.map(|c| c as usize);
     let count = n.max(1) as f64;
-    let stretched: f64 = state
-        .conformations
-        .iter()
-        .map(|c| f64::from(stretch(c)))
-        .sum();
     let status = if non_finite > 0 {
         WorldStatus::Diverged {
             reason: format!(
@@ -73,15 +74,19 @@ pub(crate) fn measure(state: &State, stage_ms: StageTimes) -> StepStats {
         time: state.time,
         particles: n,
         mean_compression: compression / count,
-        max_compression: max_compression.max(0.0),
+        max_compression: f64::from(maxima[1]).max(0.0),
         mean_density_error: signed / count,
         kinetic_energy: 0.5 * f64::from(state.params.particle_mass()) * kinetic,
-        max_speed: max_speed2.sqrt(),
+        max_speed: f64::from(maxima[0]).sqrt(),
         outside: outside.max(non_finite),
-        mean_neighbours: state.neighbours as f64 / count,
+        mean_neighbours: neighbours as f64 / count,
         viscosity_iterations: 0,
         viscosity_residual: 0.0,
-        mean_stretch: stretched / count,
+        mean_stretch: if state.viscoelastic {
+            stretched / count
+        } else {
+            0.0
+        },
         stage_ms,
         status,
     }

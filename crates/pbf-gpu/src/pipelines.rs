@@ -48,6 +48,8 @@ pub(crate) struct Pipelines {
     pub stresses: wgpu::ComputePipeline,
     pub apply_stress: wgpu::ComputePipeline,
     pub advance_conformation: wgpu::ComputePipeline,
+    pub stats_partial: wgpu::ComputePipeline,
+    pub stats_total: wgpu::ComputePipeline,
 }
 
 impl Pipelines {
@@ -136,6 +138,8 @@ impl Pipelines {
             stresses: pipeline("stresses"),
             apply_stress: pipeline("apply_stress"),
             advance_conformation: pipeline("advance_conformation"),
+            stats_partial: pipeline("stats_partial"),
+            stats_total: pipeline("stats_total"),
             layout,
             dispatch_layout,
         }

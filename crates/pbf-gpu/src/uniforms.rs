@@ -66,7 +66,7 @@ impl GridShape {
     }
 }
 
-/// `Params` of the shader, 592 bytes.
+/// `Params` of the shader, 624 bytes.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct Uniforms {
@@ -97,6 +97,8 @@ pub(crate) struct Uniforms {
     upper: [f32; 4],
     inner_lower: [f32; 4],
     inner_upper: [f32; 4],
+    container_lower: [f32; 4],
+    container_upper: [f32; 4],
     clamp_margin: f32,
     wall_offset: f32,
     contact_distance: f32,
@@ -126,11 +128,14 @@ pub(crate) struct Uniforms {
 pub const MAX_PIPES: usize = 4;
 
 impl Uniforms {
-    /// The constants of a sub-step of `params` for `n` particles inside `walls`, on `grid`:
-    /// what `pbf_sim`'s `Context` derives for the CPU passes. `materials` is the length of
-    /// the rheology table (`rheology.rs`), 0 where the parameters' rheology is everyone's.
+    /// The constants of a sub-step of `params` for `n` particles inside `container`'s
+    /// `walls`, on `grid`: what `pbf_sim`'s `Context` derives for the CPU passes. `materials`
+    /// is the length of the rheology table (`rheology.rs`), 0 where the parameters' rheology
+    /// is everyone's.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         params: &SimParams,
+        container: &Container,
         walls: &WallGeometry,
         grid: &GridShape,
         n: usize,
@@ -203,6 +208,11 @@ impl Uniforms {
             upper: finite4(walls.upper),
             inner_lower: finite4(walls.inner_lower),
             inner_upper: finite4(walls.inner_upper),
+            container_lower: finite4(container.min),
+            container_upper: {
+                let [x, y, z, _] = finite4(container.max);
+                [x, y, z, if container.open_top { 1.0 } else { 0.0 }]
+            },
             clamp_margin: walls.clamp_margin,
             wall_offset: walls.density_offset,
             contact_distance: walls.contact_distance,
@@ -264,8 +274,8 @@ mod tests {
     fn the_uniform_block_is_the_shaders_size() {
         // Params in step.wgsl: 17 rows of 16 bytes, the parameters' rheology (2 rows), then
         // 6 planes of 16 and 12 pipe rows.
-        assert_eq!(std::mem::size_of::<Uniforms>(), 592);
-        assert_eq!(592, (17 + 2 + 6 + 12) * 16);
+        assert_eq!(std::mem::size_of::<Uniforms>(), 624);
+        assert_eq!(624, (19 + 2 + 6 + 12) * 16);
     }
 
     #[test]

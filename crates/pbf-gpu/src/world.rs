@@ -1,5 +1,6 @@
 //! [`GpuWorld`]: a world stepped on the GPU, with the CPU world's interface.
 
+use std::cell::{Cell, OnceCell};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -11,10 +12,13 @@ use pbf_sim::{
     Interrupted, Limits, Scene, SimError, SimParams, Simulation, StageTimes, StepStats, World,
 };
 
-use super::buffers::{Buffers, StagingLayout, STEP_SCALARS_BYTES, STEP_SCALARS_OFFSET, VEC4, WORD};
+use super::buffers::{
+    Buffers, StagingLayout, STATS, STATS_OFFSET, STEP_READBACK_BYTES, STEP_SCALARS_BYTES,
+    STEP_SCALARS_OFFSET, VEC4, WORD,
+};
 use super::device::Gpu;
 use super::error::GpuError;
-use super::measure::{measure, State};
+use super::measure::{measure, State, Totals};
 use super::pipelines::{Pipelines, WORKGROUP};
 use super::rheology;
 use super::timing::{Stage, Timing};
@@ -26,11 +30,13 @@ pub const MAX_GPU_PARTICLES: usize = 65_535 * WORKGROUP as usize;
 /// A simulation on the GPU: the same scene, parameters and step as [`World`], the passes in
 /// compute shaders (`shaders/step.wgsl`).
 ///
-/// Nothing leaves the GPU inside a step; after it, positions, velocities, densities, ids,
-/// neighbour counts and (where the conformation model runs) conformations are read back once,
-/// and the statistics are computed from them as the CPU computes its own. The arrays are in
-/// the GPU's cell-sorted order, which is not the CPU's: [`Simulation::ids`] gives each slot's
-/// stable id.
+/// Nothing leaves the GPU inside a step. After it, the GPU sums the step's statistics as the
+/// CPU's world measures its own, and the step reads back those few words only. The particles
+/// (positions, velocities, densities, ids and, where the conformation model runs,
+/// conformations) are read back once per step, when they are first asked for: a session
+/// that publishes every fourth step, or a batch of steps, reads only the frames it shows.
+/// The arrays are in the GPU's cell-sorted order, which is not the CPU's:
+/// [`Simulation::ids`] gives each slot's stable id.
 ///
 /// Particles within a cell keep their order from the sub-step before (a stable counting
 /// sort, as on the CPU), whatever order the GPU's atomics ran in, so two runs of the same world
@@ -41,25 +47,29 @@ pub struct GpuWorld {
     scene: Scene,
     grid: GridShape,
     buffers: Buffers,
-    position: Vec<Vec3A>,
-    velocity: Vec<Vec3A>,
-    id: Vec<u32>,
-    density: Vec<f32>,
-    neighbours: u64,
+    /// Particles in the world (the emitters add some between sub-steps).
+    count: usize,
+    /// The particles after the last step, read back when first asked for.
+    frame: OnceCell<Frame>,
+    /// The last frame read, given where a readback fails (the next step then reports the
+    /// GPU's failure).
+    last_frame: Frame,
+    /// Frames read back so far.
+    frames_read: Cell<u64>,
+    /// Whether the GPU's conformation buffer holds every particle's tensor: some particle
+    /// follows the conformation model.
+    tensors: bool,
     step: u64,
     time: f64,
     stats: StepStats,
     /// Stage times from the GPU's timestamps, where the adapter has them.
     timing: Option<Timing>,
-    /// Wall time of the last step, submission to readback, ms.
+    /// Wall time of the last step, submission to the readback of its statistics, ms.
     wall_ms: f64,
     /// The last step's viscosity solves: iterations summed, largest final residual.
     viscosity: (u32, f64),
     /// By rheology source, the sub-step's constants (`rheology.rs`); empty for one rheology.
     rheology_table: Vec<rheology::Entry>,
-    /// Each particle's conformation tensor, in the order of `position`: empty while no
-    /// particle follows the conformation model, as on the CPU.
-    conformation: Vec<Conformation>,
     /// Each particle id's rheology source (empty for one rheology).
     sources_by_id: Vec<u32>,
     /// The emitters' running states. They emit on the host, as on the CPU, and hand their
@@ -105,18 +115,34 @@ const FIRST_BUDGET: u32 = 32;
 const MIN_BUDGET: u32 = 8;
 const BUDGET_MARGIN: u32 = 8;
 
-/// What a step changes on the host, kept to step it again.
+/// What a step changes on the host, kept to step it again (the GPU keeps its particles in
+/// the backup buffers).
 struct StepStart {
     emitters: Vec<EmitterState>,
     next_id: u32,
     time: f64,
     uniforms: Uniforms,
+    count: usize,
+}
+
+/// The particles as read back, in the GPU's order.
+#[derive(Clone, Default)]
+struct Frame {
+    position: Vec<Vec3A>,
+    velocity: Vec<Vec3A>,
+    id: Vec<u32>,
+    /// One per particle, or empty before the first step.
+    density: Vec<f32>,
+    /// One per particle, or empty where no particle follows the conformation model, as on
+    /// the CPU.
+    conformation: Vec<Conformation>,
 }
 
 /// How a step's run ended.
 enum Ran {
-    /// Read back; the first sub-step that had particles, if one had.
-    Recorded(Option<u32>),
+    /// Its statistics read back: the first sub-step that had particles, if one had, and the
+    /// statistics passes' sums (zeros where no sub-step had particles).
+    Recorded(Option<u32>, Totals),
     /// Some sub-step's solve outran its recorded iterations: nothing was read back.
     Cut,
     /// The GPU failed, as the driver says.
@@ -181,16 +207,23 @@ impl GpuWorld {
             &walls.shear_table,
             (&sources_by_id, &rheology_table),
         );
+        let frame = Frame {
+            position: world.positions().to_vec(),
+            velocity: world.velocities().to_vec(),
+            id: world.ids().to_vec(),
+            density: world.densities().collect(),
+            conformation: world.conformations().to_vec(),
+        };
         let mut gpu_world = Self {
             params,
             scene,
             grid,
             buffers,
-            position: world.positions().to_vec(),
-            velocity: world.velocities().to_vec(),
-            id: world.ids().to_vec(),
-            density: world.densities().collect(),
-            neighbours: 0,
+            count: n,
+            frame: OnceCell::new(),
+            last_frame: Frame::default(),
+            frames_read: Cell::new(0),
+            tensors: false,
             step: world.step_count(),
             time: world.time(),
             stats: world.stats().clone(),
@@ -198,7 +231,6 @@ impl GpuWorld {
             wall_ms: 0.0,
             viscosity: (0, 0.0),
             rheology_table,
-            conformation: world.conformations().to_vec(),
             sources_by_id,
             emitters,
             next_id,
@@ -209,40 +241,59 @@ impl GpuWorld {
             redone: 0,
             gpu,
         };
-        gpu_world.fit_conformations();
-        gpu_world.upload();
+        gpu_world.upload(frame);
         Ok(gpu_world)
     }
 
-    /// Gives every particle a conformation (new ones at I) where some particle follows the
-    /// conformation model, and none where no particle does, as the CPU's world does; whether
-    /// one does.
+    /// Gives every particle a conformation, I where it had none, where some particle follows
+    /// the conformation model, and forgets them where none does, as the CPU's world does;
+    /// whether one does.
     fn fit_conformations(&mut self) -> bool {
         let viscoelastic = self.viscoelastic();
-        let n = if viscoelastic { self.position.len() } else { 0 };
-        self.conformation.resize(n, IDENTITY);
+        if viscoelastic && !self.tensors && self.count > 0 {
+            let rows = conformation_rows(&vec![IDENTITY; self.count]);
+            let queue = &self.gpu.queue;
+            queue.write_buffer(&self.buffers.conformation, 0, bytemuck::cast_slice(&rows));
+        }
+        if viscoelastic != self.tensors {
+            // A frame already read shows the switch too.
+            if let Some(frame) = self.frame.get_mut() {
+                frame.conformation = match viscoelastic {
+                    true => vec![IDENTITY; self.count],
+                    false => Vec::new(),
+                };
+            }
+        }
+        self.tensors = viscoelastic;
         viscoelastic
     }
 
-    /// Writes the mirrors (positions, velocities, ids, conformations) to the GPU.
-    fn upload(&mut self) {
+    /// Writes `frame` (a CPU world's particles) to the GPU, and keeps it as the frame until
+    /// the first step.
+    fn upload(&mut self, mut frame: Frame) {
         let queue = &self.gpu.queue;
         let b = &self.buffers;
         queue.write_buffer(
             &b.position,
             0,
-            bytemuck::cast_slice(&to_vec4(&self.position)),
+            bytemuck::cast_slice(&to_vec4(&frame.position)),
         );
         queue.write_buffer(
             &b.velocity,
             0,
-            bytemuck::cast_slice(&to_vec4(&self.velocity)),
+            bytemuck::cast_slice(&to_vec4(&frame.velocity)),
         );
-        queue.write_buffer(&b.ids, 0, bytemuck::cast_slice(&self.id));
-        if !self.conformation.is_empty() {
-            let rows = conformation_rows(&self.conformation);
+        queue.write_buffer(&b.ids, 0, bytemuck::cast_slice(&frame.id));
+        let viscoelastic = self.viscoelastic();
+        if viscoelastic && frame.conformation.len() == self.count {
+            let rows = conformation_rows(&frame.conformation);
             queue.write_buffer(&b.conformation, 0, bytemuck::cast_slice(&rows));
+            self.tensors = true;
+        } else {
+            frame.conformation.clear();
         }
+        let _ = self.frame.set(frame);
+        self.fit_conformations();
     }
 
     /// Advances the world by one step (`params.substeps` sub-steps) and returns its
@@ -258,6 +309,10 @@ impl GpuWorld {
             return &self.stats;
         }
         let started = Instant::now();
+        // The last step's frame goes with it (kept for a readback that fails).
+        if let Some(frame) = self.frame.take() {
+            self.last_frame = frame;
+        }
         let max_iterations = self.params.viscosity_max_iterations;
         let budget = match self.recording {
             SolveRecording::All => max_iterations,
@@ -268,34 +323,35 @@ impl GpuWorld {
             next_id: self.next_id,
             time: self.time,
             uniforms: self.uniforms,
+            count: self.count,
         };
         let mut ran = self.run(budget, false);
         if matches!(ran, Ran::Cut) {
-            // Back to the step's start: the mirrors still hold it (a cut step fills none),
-            // the warm start is in its backup.
+            // Back to the step's start: the particles and the warm start are in their
+            // backups on the GPU, the rest here.
             self.emitters = start.emitters;
             self.next_id = start.next_id;
             self.time = start.time;
             self.uniforms = start.uniforms;
+            self.count = start.count;
             let queue = &self.gpu.queue;
             queue.write_buffer(
                 &self.buffers.uniforms,
                 0,
                 bytemuck::bytes_of(&self.uniforms),
             );
-            self.upload();
             self.redone += 1;
             ran = self.run(max_iterations, true);
         }
-        let first_recorded = match ran {
-            Ran::Recorded(first) => Ok(first),
+        let recorded = match ran {
+            Ran::Recorded(first, totals) => Ok((first, totals)),
             // With every iteration recorded nothing is cut (the shader ends the solve at
             // `viscosity_max_iterations`): this would be a broken shader, not the world's.
             Ran::Cut => Err("a step with every iteration recorded was cut".to_string()),
             Ran::Failed(reason) => Err(reason),
         };
-        let first_recorded = match first_recorded {
-            Ok(first) => first,
+        let (first_recorded, totals) = match recorded {
+            Ok(recorded) => recorded,
             Err(reason) => {
                 self.step += 1;
                 self.stats.status = pbf_sim::WorldStatus::Diverged {
@@ -321,12 +377,9 @@ impl GpuWorld {
         self.stats = measure(
             &State {
                 params: &self.params,
-                container: &self.scene.container,
-                positions: &self.position,
-                velocities: &self.velocity,
-                densities: &self.density,
-                conformations: &self.conformation,
-                neighbours: self.neighbours,
+                particles: self.count,
+                totals,
+                viscoelastic: self.tensors,
                 step: self.step,
                 time: self.time,
             },
@@ -347,9 +400,9 @@ impl GpuWorld {
         &self.stats
     }
 
-    /// Records, submits and reads back one step, with `budget` of the viscosity solve's
-    /// iterations recorded per sub-step; `restore` first puts the warm start back from its
-    /// backup (a step stepped again).
+    /// Records, submits and reads back one step's statistics, with `budget` of the viscosity
+    /// solve's iterations recorded per sub-step; `restore` first puts the step's start back
+    /// from its backups (a step stepped again).
     fn run(&mut self, budget: u32, restore: bool) -> Ran {
         let substeps = self.params.substeps;
         let dt = self.params.substep_length();
@@ -361,7 +414,8 @@ impl GpuWorld {
             })
         };
         let mut encoder = new_encoder();
-        let mut n = self.position.len();
+        let viscoelastic = self.fit_conformations();
+        let mut n = self.count;
         // The first sub-step with particles: an emitter's first disc may come later.
         let mut first_recorded = None;
         // The viscosity statistics count from 0 each step.
@@ -371,17 +425,31 @@ impl GpuWorld {
             &[0u8; STEP_SCALARS_BYTES as usize],
         );
         let b = &self.buffers;
-        let warm_start = n as u64 * VEC4;
         if !self.viscous() {
             // Switching the viscosity off forgets the warm start, as on the CPU.
             encoder.clear_buffer(&b.viscous_change, 0, None);
-        } else if restore && n > 0 {
-            encoder.copy_buffer_to_buffer(&b.viscous_backup, 0, &b.viscous_change, 0, warm_start);
-        } else if budget < self.params.viscosity_max_iterations && n > 0 {
-            // The step may be cut and stepped again: its warm start is kept.
-            encoder.copy_buffer_to_buffer(&b.viscous_change, 0, &b.viscous_backup, 0, warm_start);
         }
-        let viscoelastic = self.fit_conformations();
+        let (vec4s, words) = (n as u64 * VEC4, n as u64 * WORD);
+        // The step's start, which a step that may be cut keeps to step again from: particles,
+        // tensors and the warm start.
+        let mut kept = vec![
+            (&b.position, &b.position_backup, vec4s),
+            (&b.velocity, &b.velocity_backup, vec4s),
+            (&b.ids, &b.ids_backup, words),
+            (&b.viscous_change, &b.viscous_backup, vec4s),
+        ];
+        if viscoelastic {
+            kept.push((&b.conformation, &b.conformation_backup, 2 * vec4s));
+        }
+        let may_be_cut = self.viscous() && budget < self.params.viscosity_max_iterations;
+        if n > 0 && (restore || may_be_cut) {
+            for (live, backup, bytes) in kept {
+                match restore {
+                    true => encoder.copy_buffer_to_buffer(backup, 0, live, 0, bytes),
+                    false => encoder.copy_buffer_to_buffer(live, 0, backup, 0, bytes),
+                }
+            }
+        }
         for substep in 0..substeps {
             let discs = self.due_discs(dt);
             if !discs.ids.is_empty() {
@@ -408,19 +476,20 @@ impl GpuWorld {
             }
             self.time += f64::from(dt);
         }
+        self.count = n;
         if first_recorded.is_none() {
             self.gpu.queue.submit([encoder.finish()]);
             self.most_iterations = 0;
-            return Ran::Recorded(None);
+            return Ran::Recorded(None, Totals::default());
         }
-        self.record_readback(&mut encoder, n as u64, viscoelastic);
+        self.record_statistics(&mut encoder, n as u64);
         if let Some(timing) = &self.timing {
             timing.record_resolve(&mut encoder, substeps);
         }
         self.gpu.queue.submit([encoder.finish()]);
-        match self.read_back(n as u64, viscoelastic) {
-            Ok(true) => Ran::Recorded(first_recorded),
-            Ok(false) => Ran::Cut,
+        match self.read_step() {
+            Ok(Some(totals)) => Ran::Recorded(first_recorded, totals),
+            Ok(None) => Ran::Cut,
             Err(reason) => Ran::Failed(reason),
         }
     }
@@ -626,40 +695,71 @@ impl GpuWorld {
         encoder.copy_buffer_to_buffer(&b.predicted, 0, &b.position, 0, vec4s);
     }
 
-    fn record_readback(&self, encoder: &mut wgpu::CommandEncoder, n: u64, viscoelastic: bool) {
-        let b = &self.buffers;
-        let (vec4s, words) = (n * VEC4, n * WORD);
-        let at = StagingLayout::of(n);
-        let staging = &b.staging;
-        encoder.copy_buffer_to_buffer(&b.position, 0, staging, 0, vec4s);
-        encoder.copy_buffer_to_buffer(&b.velocity, 0, staging, at.velocity, vec4s);
-        encoder.copy_buffer_to_buffer(&b.density, 0, staging, at.density, vec4s);
-        encoder.copy_buffer_to_buffer(&b.ids, 0, staging, at.ids, words);
-        encoder.copy_buffer_to_buffer(&b.neighbour_count, 0, staging, at.neighbour_count, words);
-        let scalars = (STEP_SCALARS_OFFSET, at.scalars, STEP_SCALARS_BYTES);
-        encoder.copy_buffer_to_buffer(&b.scalars, scalars.0, staging, scalars.1, scalars.2);
-        if viscoelastic {
-            let tensors = 2 * vec4s;
-            encoder.copy_buffer_to_buffer(&b.conformation, 0, staging, at.conformation, tensors);
+    /// Records the statistics passes over `n` particles, and the copy of their sums and the
+    /// solve's step statistics into the step's staging buffer.
+    fn record_statistics(&self, encoder: &mut wgpu::CommandEncoder, n: u64) {
+        let (p, b) = (&self.gpu.pipelines, &self.buffers);
+        let particles = (n as u32).div_ceil(WORKGROUP);
+        for (pipeline, groups) in [(&p.stats_partial, particles), (&p.stats_total, 1)] {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: None,
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &b.bind_group, &[]);
+            pass.dispatch_workgroups(groups, 1, 1);
         }
+        encoder.copy_buffer_to_buffer(
+            &b.scalars,
+            STEP_SCALARS_OFFSET,
+            &b.step_staging,
+            0,
+            STEP_READBACK_BYTES,
+        );
     }
 
-    /// Maps the staging buffer and fills the mirrors, `n` particles, from it (the
-    /// conformations too where the conformation model runs): true. False, and the mirrors
-    /// left as they were, where some sub-step's viscosity solve outran its recorded
-    /// iterations.
-    fn read_back(&mut self, n: u64, viscoelastic: bool) -> Result<bool, String> {
-        // A handle of its own (wgpu's buffers are shared handles), so that the mirrors may be
-        // filled while it is mapped.
-        let staging = self.buffers.staging.clone();
-        let slice = staging.slice(..);
+    /// Waits for the step and reads its statistics: their sums, or `None` where some
+    /// sub-step's viscosity solve outran its recorded iterations (the step is then stepped
+    /// again, and its stage times are discarded).
+    fn read_step(&mut self) -> Result<Option<Totals>, String> {
+        if let Some(timing) = &self.timing {
+            timing.map();
+        }
+        let staging = &self.buffers.step_staging;
+        let words: Vec<f32> = self.map_and_read(staging, STEP_READBACK_BYTES, |bytes| {
+            bytemuck::cast_slice(bytes).to_vec()
+        })?;
+        let [iterations, residual, most, cut] = [words[0], words[1], words[2], words[3]];
+        self.most_iterations = most as u32;
+        if cut > 0.0 {
+            if let Some(timing) = &self.timing {
+                // Its stage times are the redone step's.
+                timing.discard();
+            }
+            return Ok(None);
+        }
+        self.viscosity = (iterations as u32, f64::from(residual));
+        let at = ((STATS_OFFSET - STEP_SCALARS_OFFSET) / WORD) as usize;
+        Ok(Some(Totals::from_words(&words[at..at + STATS as usize])))
+    }
+
+    /// Maps `buffer` (whose copies were submitted), waits for the GPU, and gives what `read`
+    /// makes of its bytes.
+    fn map_and_read<T>(
+        &self,
+        buffer: &wgpu::Buffer,
+        bytes: u64,
+        read: impl FnOnce(&[u8]) -> T,
+    ) -> Result<T, String> {
+        // The whole buffer where nothing is wanted: wgpu maps no empty range.
+        let slice = match bytes {
+            0 => buffer.slice(..),
+            bytes => buffer.slice(..bytes),
+        };
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |result| {
             let _ = sender.send(result);
         });
-        if let Some(timing) = &self.timing {
-            timing.map();
-        }
         self.gpu
             .device
             .poll(wgpu::PollType::wait_indefinitely())
@@ -668,57 +768,72 @@ impl GpuWorld {
             .recv()
             .map_err(|e| e.to_string())?
             .map_err(|e| e.to_string())?;
-        let complete = {
+        let made = {
             let view = slice.get_mapped_range().map_err(|e| e.to_string())?;
-            let bytes: &[u8] = &view;
-            // The solve's step statistics first: a cut step fills nothing.
-            let layout = StagingLayout::of(n);
-            let (at, end) = (layout.scalars as usize, layout.conformation as usize);
-            let solve: &[f32] = bytemuck::cast_slice(&bytes[at..end]);
-            let [iterations, residual, most, cut] = [solve[0], solve[1], solve[2], solve[3]];
-            self.most_iterations = most as u32;
-            if cut > 0.0 {
-                false
-            } else {
-                self.viscosity = (iterations as u32, f64::from(residual));
-                self.fill_mirrors(bytes, n, viscoelastic);
-                true
-            }
+            read(&view)
         };
-        staging.unmap();
-        if !complete {
-            if let Some(timing) = &self.timing {
-                // Its stage times are the redone step's.
-                timing.discard();
-            }
-        }
-        Ok(complete)
+        buffer.unmap();
+        Ok(made)
     }
 
-    /// The mirrors from the staging buffer's `bytes`, `n` particles.
-    fn fill_mirrors(&mut self, bytes: &[u8], n: u64, viscoelastic: bool) {
+    /// The particles after the last step, read back on the first call after it (the last
+    /// frame read where the readback fails: the next step reports the GPU's failure).
+    fn frame(&self) -> &Frame {
+        self.frame.get_or_init(|| {
+            self.frames_read.set(self.frames_read.get() + 1);
+            self.read_frame()
+                .unwrap_or_else(|_| self.last_frame.clone())
+        })
+    }
+
+    /// How many times the particles were read back: at most once per step, and only for
+    /// the steps whose particles were asked for.
+    pub fn frames_read(&self) -> u64 {
+        self.frames_read.get()
+    }
+
+    /// Copies the particles into the staging buffer and reads them back.
+    fn read_frame(&self) -> Result<Frame, String> {
+        let (b, n) = (&self.buffers, self.count as u64);
+        let (vec4s, words) = (n * VEC4, n * WORD);
         let at = StagingLayout::of(n);
-        let range = |from: u64, to: u64| &bytes[from as usize..to as usize];
-        let rows = |from: u64, to: u64| -> &[[f32; 4]] { bytemuck::cast_slice(range(from, to)) };
-        let xyz = |rows: &[[f32; 4]], out: &mut Vec<Vec3A>| {
-            out.clear();
-            out.extend(rows.iter().map(|r| Vec3A::new(r[0], r[1], r[2])));
-        };
-        xyz(rows(0, at.velocity), &mut self.position);
-        xyz(rows(at.velocity, at.density), &mut self.velocity);
-        self.density.clear();
-        (self.density).extend(rows(at.density, at.ids).iter().map(|d| d[0]));
-        let ids: &[u32] = bytemuck::cast_slice(range(at.ids, at.neighbour_count));
-        self.id.clear();
-        self.id.extend_from_slice(ids);
-        let counts: &[u32] = bytemuck::cast_slice(range(at.neighbour_count, at.scalars));
-        self.neighbours = counts.iter().map(|&c| u64::from(c)).sum();
-        self.conformation.clear();
-        if viscoelastic {
-            let tensors = rows(at.conformation, at.end).chunks_exact(2);
-            (self.conformation)
-                .extend(tensors.map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]]));
+        let device = &self.gpu.device;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("pbf frame readback"),
+        });
+        let staging = &b.staging;
+        if n > 0 {
+            encoder.copy_buffer_to_buffer(&b.position, 0, staging, 0, vec4s);
+            encoder.copy_buffer_to_buffer(&b.velocity, 0, staging, at.velocity, vec4s);
+            encoder.copy_buffer_to_buffer(&b.density, 0, staging, at.density, vec4s);
+            encoder.copy_buffer_to_buffer(&b.ids, 0, staging, at.ids, words);
+            if self.tensors {
+                let (at, tensors) = (at.conformation, 2 * vec4s);
+                encoder.copy_buffer_to_buffer(&b.conformation, 0, staging, at, tensors);
+            }
         }
+        self.gpu.queue.submit([encoder.finish()]);
+        let tensors = self.tensors;
+        self.map_and_read(staging, at.end, |bytes| {
+            let range = |from: u64, to: u64| &bytes[from as usize..to as usize];
+            let rows =
+                |from: u64, to: u64| -> &[[f32; 4]] { bytemuck::cast_slice(range(from, to)) };
+            let xyz = |rows: &[[f32; 4]]| -> Vec<Vec3A> {
+                rows.iter().map(|r| Vec3A::new(r[0], r[1], r[2])).collect()
+            };
+            Frame {
+                position: xyz(rows(0, at.velocity)),
+                velocity: xyz(rows(at.velocity, at.density)),
+                density: rows(at.density, at.ids).iter().map(|d| d[0]).collect(),
+                id: bytemuck::cast_slice(range(at.ids, at.conformation)).to_vec(),
+                conformation: match tensors {
+                    true => (rows(at.conformation, at.end).chunks_exact(2))
+                        .map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]])
+                        .collect(),
+                    false => Vec::new(),
+                },
+            }
+        })
     }
 
     /// Replaces the parameters, validated as [`World::set_params`] does (the spacing cannot
@@ -735,7 +850,7 @@ impl GpuWorld {
                 ),
             });
         }
-        let n = self.position.len();
+        let n = self.count;
         let capacity = self.buffers.capacity;
         let grid = GridShape::new(&self.scene.container, params.smoothing_radius, capacity);
         // The parameters' rheology and rest density enter the table, the sub-step's length
@@ -752,9 +867,8 @@ impl GpuWorld {
                 queue.write_buffer(&self.buffers.rheology_table, 0, bytes);
             }
         } else {
-            // The grid's buffers change size: new buffers, the particles from the mirrors
-            // (which hold the state after the last step).
-            self.buffers = Buffers::new(
+            // The grid's buffers change size: new buffers, the particles copied over.
+            let new = Buffers::new(
                 &self.gpu,
                 capacity,
                 &grid,
@@ -762,24 +876,45 @@ impl GpuWorld {
                 &walls.shear_table,
                 (&self.sources_by_id, &table),
             );
+            let old = std::mem::replace(&mut self.buffers, new);
+            self.copy_particles(&old, n as u64);
             self.grid = grid;
         }
-        let was_viscoelastic = !self.conformation.is_empty();
         self.rheology_table = table;
         self.uniforms = uniforms;
         self.params = params;
         // Switching the conformation model on starts every particle unstretched; switching
         // it off forgets the stretch (as on the CPU).
-        let viscoelastic = self.fit_conformations();
-        if !regridded && viscoelastic && !was_viscoelastic {
-            let rows = conformation_rows(&self.conformation);
-            let queue = &self.gpu.queue;
-            queue.write_buffer(&self.buffers.conformation, 0, bytemuck::cast_slice(&rows));
-        }
-        if regridded {
-            self.upload();
-        }
+        self.fit_conformations();
         Ok(())
+    }
+
+    /// Copies the `n` particles' state from `old` buffers into the world's (a new grid):
+    /// positions, velocities, ids, densities, the warm start and the tensors.
+    fn copy_particles(&self, old: &Buffers, n: u64) {
+        if n == 0 {
+            return;
+        }
+        let b = &self.buffers;
+        let (vec4s, words) = (n * VEC4, n * WORD);
+        let mut arrays = vec![
+            (&old.position, &b.position, vec4s),
+            (&old.velocity, &b.velocity, vec4s),
+            (&old.ids, &b.ids, words),
+            (&old.density, &b.density, vec4s),
+            (&old.viscous_change, &b.viscous_change, vec4s),
+        ];
+        if self.tensors {
+            arrays.push((&old.conformation, &b.conformation, 2 * vec4s));
+        }
+        let device = &self.gpu.device;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("pbf regrid"),
+        });
+        for (from, to, bytes) in arrays {
+            encoder.copy_buffer_to_buffer(from, 0, to, 0, bytes);
+        }
+        self.gpu.queue.submit([encoder.finish()]);
     }
 
     /// Whether the viscosity solve runs: some particle's implicit viscosity, the
@@ -796,8 +931,9 @@ impl GpuWorld {
         rheology::any_viscoelastic(&own, &self.rheology_table)
     }
 
-    /// Wall time of the last step from its submission to the end of its readback, ms: what
-    /// a caller waits per step (the stage times in [`Simulation::stats`] are the GPU's own).
+    /// Wall time of the last step from its submission to the end of its statistics' readback,
+    /// ms: what a caller waits per step that it does not show (the stage times in
+    /// [`Simulation::stats`] are the GPU's own; reading the particles adds their readback).
     pub fn last_step_wall_ms(&self) -> f64 {
         self.wall_ms
     }
@@ -810,8 +946,9 @@ impl GpuWorld {
     /// Particle densities, kg/m³, at the last step's final positions, in the same order as
     /// the positions (empty before the first step).
     pub fn densities(&self) -> &[f32] {
-        if self.density.len() == self.position.len() {
-            &self.density
+        let frame = self.frame();
+        if frame.density.len() == frame.position.len() {
+            &frame.density
         } else {
             &[]
         }
@@ -848,19 +985,19 @@ impl Simulation for GpuWorld {
     }
 
     fn positions(&self) -> &[Vec3A] {
-        &self.position
+        &self.frame().position
     }
 
     fn velocities(&self) -> &[Vec3A] {
-        &self.velocity
+        &self.frame().velocity
     }
 
     fn ids(&self) -> &[u32] {
-        &self.id
+        &self.frame().id
     }
 
     fn conformations(&self) -> &[Conformation] {
-        &self.conformation
+        &self.frame().conformation
     }
 
     fn stats(&self) -> &StepStats {
@@ -912,7 +1049,7 @@ fn uniforms_of(
     .geometry();
     let materials = rheology_table.len() as u32;
     (
-        Uniforms::new(params, &walls, grid, n, materials, pipes),
+        Uniforms::new(params, &scene.container, &walls, grid, n, materials, pipes),
         walls,
     )
 }
@@ -954,4 +1091,44 @@ pub fn supported(scene: &Scene) -> Result<(), SimError> {
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pbf_sim::{Preset, WorldStatus};
+
+    /// The statistics passes' divergence rules, as the CPU world's own test has them: nothing
+    /// valid produces a NaN, so one is put in as a fault would, and the step that meets it
+    /// must say so (WGSL has no isnan, and a compiler may fold `x != x` away: the passes test
+    /// the bits).
+    #[test]
+    fn a_non_finite_value_on_the_gpu_becomes_a_diverged_state_and_stops_the_world() {
+        let wanted = std::env::var("PBF_GPU_ADAPTER").ok();
+        let gpu = Gpu::open(wanted.as_deref()).expect(
+            "a Vulkan adapter: `bash scripts/test.sh` installs Mesa's lavapipe \
+             (Debian's mesa-vulkan-drivers)",
+        );
+        let (scene, params) = Preset::Report2018.build(None).unwrap();
+        let mut world = GpuWorld::new(gpu, scene, params, &Limits::default()).unwrap();
+        assert_eq!(world.step().status, WorldStatus::Running);
+        let nan = [f32::NAN, 0.0, 0.0, 0.0];
+        let queue = &world.gpu.queue;
+        queue.write_buffer(
+            &world.buffers.velocity,
+            7 * VEC4,
+            bytemuck::cast_slice(&nan),
+        );
+        let stats = world.step().clone();
+        let WorldStatus::Diverged { reason, step } = stats.status else {
+            panic!("expected divergence, got {:?}", stats.status);
+        };
+        assert!(reason.contains("non-finite"), "{reason}");
+        assert_eq!(step, 2);
+        assert!(stats.outside > 0);
+        let frozen = world.positions().len();
+        world.step();
+        assert_eq!(world.step_count(), 2, "a diverged world does not step");
+        assert_eq!(world.positions().len(), frozen);
+    }
 }

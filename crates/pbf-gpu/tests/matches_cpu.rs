@@ -152,6 +152,7 @@ fn run_world(scene: Scene, params: SimParams, steps: usize, spread: Spread) -> R
             Spread::OtherPath => other.ids().to_vec(),
         };
         let cpu = by_id(other.positions(), &other_ids);
+        the_statistics_are_the_particles(&gpu_world, &stats[2]);
         let gpu = by_id(gpu_world.positions(), gpu_world.ids());
         run.gpu_distance.push(rms_distance(&base, &gpu) / spacing);
         run.cpu_distance.push(rms_distance(&base, &cpu) / spacing);
@@ -186,6 +187,57 @@ fn run_world(scene: Scene, params: SimParams, steps: usize, spread: Spread) -> R
         }
     }
     run
+}
+
+/// The statistics the GPU summed (`stats`) are those of its particles as read back, measured
+/// as the CPU's world measures its own (`World::measure`): up to the f32 sums' round-off,
+/// exactly for the counts and the maxima.
+fn the_statistics_are_the_particles(world: &GpuWorld, stats: &StepStats) {
+    let (x, v, rho) = (world.positions(), world.velocities(), world.densities());
+    let params = world.params();
+    let n = x.len();
+    assert_eq!(stats.particles, n, "particles");
+    assert_eq!(rho.len(), n, "a density per particle");
+    let count = n.max(1) as f64;
+    let speeds2: Vec<f64> = v.iter().map(|v| f64::from(v.length_squared())).collect();
+    let errors: Vec<f64> = (rho.iter())
+        .map(|&d| f64::from(d / params.rest_density - 1.0))
+        .collect();
+    let kinetic = 0.5 * f64::from(params.particle_mass()) * speeds2.iter().sum::<f64>();
+    let signed = errors.iter().sum::<f64>() / count;
+    let compression = errors.iter().map(|e| e.max(0.0)).sum::<f64>() / count;
+    let most = |values: &mut dyn Iterator<Item = f64>| values.fold(0.0f64, f64::max);
+    let max_speed = most(&mut speeds2.iter().copied()).sqrt();
+    let max_compression = most(&mut errors.iter().copied());
+    let outside = x
+        .iter()
+        .filter(|&&p| !world.scene().container.contains(p))
+        .count();
+    let stretch = (world.conformations().iter())
+        .map(|c| f64::from(pbf_sim::conformation::stretch(c)))
+        .sum::<f64>()
+        / count;
+    let close = |what: &str, gpu: f64, cpu: f64, scale: f64| {
+        let allowed = 1e-5 * scale.max(cpu.abs());
+        assert!(
+            (gpu - cpu).abs() <= allowed,
+            "{what}: {gpu:e} summed on the GPU, {cpu:e} from its particles (allowed {allowed:e})"
+        );
+    };
+    close("kinetic energy", stats.kinetic_energy, kinetic, 0.0);
+    close("max speed", stats.max_speed, max_speed, 0.0);
+    // Density errors to 1e-6: the GPU's division rho / rho0 may be 2.5 ulp off (WGSL's
+    // accuracy), about 1.5e-7 of each error.
+    close("mean density error", stats.mean_density_error, signed, 0.1);
+    close("mean compression", stats.mean_compression, compression, 0.1);
+    close(
+        "max compression",
+        stats.max_compression,
+        max_compression,
+        0.1,
+    );
+    close("mean stretch", stats.mean_stretch, stretch, 1e-3);
+    assert_eq!(stats.outside, outside, "particles outside the container");
 }
 
 fn check(name: &str, run: &Run) {

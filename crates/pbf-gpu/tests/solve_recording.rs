@@ -17,7 +17,8 @@ use common::{bits, gpu};
 /// nozzle above it pouring into it: the first step's solve needs far more iterations than the
 /// first budget, so that step is stepped again (its discs poured again, with the same ids),
 /// and the budget follows. Every step, the adaptive world is the one that records all
-/// iterations.
+/// iterations. Its particles are read back on even steps only, so that the step redone is
+/// redone from the GPU's own backups, and a frame nobody read changes nothing.
 #[test]
 fn the_adaptive_budget_steps_a_cut_step_again_and_gives_the_bits_of_recording_all() {
     let gpu = gpu();
@@ -58,12 +59,19 @@ fn the_adaptive_budget_steps_a_cut_step_again_and_gives_the_bits_of_recording_al
     for step in 1..=4 {
         let (a, b) = (adaptive.step().clone(), all.step().clone());
         assert_eq!(a.status, WorldStatus::Running, "step {step}");
-        assert!(
-            adaptive.ids() == all.ids()
-                && bits(adaptive.positions()) == bits(all.positions())
-                && bits(adaptive.velocities()) == bits(all.velocities()),
-            "step {step}: the adaptive recording differs from recording all"
-        );
+        if step % 2 == 0 {
+            assert!(
+                adaptive.ids() == all.ids()
+                    && bits(adaptive.positions()) == bits(all.positions())
+                    && bits(adaptive.velocities()) == bits(all.velocities()),
+                "step {step}: the adaptive recording differs from recording all"
+            );
+        }
+        // The statistics the GPU summed, of the same bits.
+        assert_eq!(a.kinetic_energy, b.kinetic_energy, "step {step}");
+        assert_eq!(a.mean_density_error, b.mean_density_error, "step {step}");
+        assert_eq!(a.max_speed, b.max_speed, "step {step}");
+        assert_eq!(a.mean_neighbours, b.mean_neighbours, "step {step}");
         assert_eq!(
             a.viscosity_iterations, b.viscosity_iterations,
             "step {step}"
@@ -76,6 +84,11 @@ fn the_adaptive_budget_steps_a_cut_step_again_and_gives_the_bits_of_recording_al
     assert!(
         adaptive.positions().len() > built.particle_count(),
         "nothing poured"
+    );
+    assert_eq!(
+        adaptive.frames_read(),
+        2,
+        "read back after steps 2 and 4 only, once each"
     );
     eprintln!(
         "stirred honey 1k: {} steps redone; at most {most} CG iterations in a step",

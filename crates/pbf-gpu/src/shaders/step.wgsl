@@ -4,9 +4,10 @@
 // The host records, per sub-step: predict, count, scan_blocks, scan_top, add_offsets,
 // place_slots, stable_ranks, scatter (then copies the sorted arrays back), `iterations` x
 // (lambdas, corrections, copy), then update_velocities; with viscosity, the solve
-// (viscosity_assemble .. reduce_finish, at the end of this file) and one more lambdas,
-// corrections, copy; then density_vorticity, confine_and_smooth (then copies). Each pass is
-// its own compute pass, so every write is visible to the next.
+// (viscosity_assemble .. reduce_finish) and one more lambdas, corrections, copy; then
+// density_vorticity, confine_and_smooth (then copies). After the last sub-step, the
+// statistics (stats_partial, stats_total, at the end of this file). Each pass is its own
+// compute pass, so every write is visible to the next.
 //
 // Particles are kept sorted by grid cell, x fastest, so a neighbour query reads 9 contiguous
 // runs of particles (rows of 3 cells) instead of 27 cells. The cell of a particle is the one
@@ -45,6 +46,10 @@ struct Params {
     upper: vec4<f32>,
     inner_lower: vec4<f32>,
     inner_upper: vec4<f32>,
+    // The container itself (Container::contains, for the statistics): its corners, and in
+    // container_upper.w 1 where its top is open.
+    container_lower: vec4<f32>,
+    container_upper: vec4<f32>,
     clamp_margin: f32,
     wall_offset: f32,
     contact_distance: f32,
@@ -132,9 +137,10 @@ struct Params {
 @group(0) @binding(23) var<storage, read_write> preconditioner: array<vec4<f32>>;
 // Each particle's walls' drag by axis, dimensionless.
 @group(0) @binding(24) var<storage, read_write> wall_drag: array<vec4<f32>>;
-// Per workgroup of a per-particle pass: its partial dot products, three arrays of `groups`.
+// Per workgroup of a per-particle pass: its partial sums, an array of `groups` per lane (the
+// viscosity solve's three dot products; the statistics' STAT_LANES).
 @group(0) @binding(25) var<storage, read_write> partials: array<f32>;
-// The solve's scalars (the SCALAR_* indices below).
+// The solve's scalars and the step's statistics (the SCALAR_* indices below).
 @group(0) @binding(26) var<storage, read_write> scalars: array<f32>;
 // The walls' drag integrals (along, across) at distances k / 128 h (wall_shear.rs).
 @group(0) @binding(27) var<storage, read_write> shear_table: array<vec2<f32>>;
@@ -1292,4 +1298,127 @@ fn advance_conformation(@builtin(global_invocation_id) g: vec3<u32>) {
     }
     conformation[2u * i] = vec4<f32>(diagonal, 0.0);
     conformation[2u * i + 1u] = vec4<f32>(off, 0.0);
+}
+
+// --- The step's statistics (pbf-sim's World::measure) -----------------------------------------
+//
+// After the last sub-step two passes sum the statistics over the particles, so that a step
+// reads back these few words and not its particles, which are read only when asked for. Per
+// workgroup into `partials` (free once the sub-step's solve is done), STAT_LANES arrays of
+// `groups`, then by one workgroup into scalars[SCALAR_STATS ..], in f32:
+//   sums:   |v|², the signed density error rho / rho0 - 1, its positive part (compression),
+//           tr(c) - 3 (meaningful where the conformation model runs);
+//   counts: particles with a non-finite position or velocity, particles outside the
+//           container (the non-finite ones too, as Container::contains has it), neighbours;
+//   maxima: |v|² and compression, over the particles whose values are finite.
+
+const SCALAR_STATS: u32 = 16u;
+const STAT_LANES: u32 = 12u;
+
+var<workgroup> stat_sum: array<vec4<f32>, WORKGROUP>;
+var<workgroup> stat_count: array<vec4<f32>, WORKGROUP>;
+var<workgroup> stat_most: array<vec4<f32>, WORKGROUP>;
+
+// Infinite or NaN in some component: the exponent's bits all set (WGSL has no isnan, and
+// may assume that no arithmetic value is NaN).
+fn non_finite(v: vec3<f32>) -> bool {
+    let exponent = vec3<u32>(0x7f800000u);
+    return any((bitcast<vec3<u32>>(v) & exponent) == exponent);
+}
+
+fn inside_container(x: vec3<f32>) -> bool {
+    let lo = P.container_lower.xyz;
+    let hi = P.container_upper.xyz;
+    let below_top = P.container_upper.w > 0.5 || x.y <= hi.y;
+    return x.x >= lo.x && x.x <= hi.x && x.z >= lo.z && x.z <= hi.z && x.y >= lo.y && below_top;
+}
+
+// Reduces the workgroup's three lanes of four into index 0: sums, sums, maxima.
+fn reduce_stats(l: u32, sum: vec4<f32>, count: vec4<f32>, most: vec4<f32>) {
+    stat_sum[l] = sum;
+    stat_count[l] = count;
+    stat_most[l] = most;
+    workgroupBarrier();
+    for (var half = WORKGROUP / 2u; half > 0u; half >>= 1u) {
+        if l < half {
+            stat_sum[l] += stat_sum[l + half];
+            stat_count[l] += stat_count[l + half];
+            stat_most[l] = max(stat_most[l], stat_most[l + half]);
+        }
+        workgroupBarrier();
+    }
+}
+
+fn stat_lanes(lane: u32, w: u32) -> vec4<f32> {
+    let at = lane * 4u * P.groups + w;
+    return vec4<f32>(
+        partials[at],
+        partials[at + P.groups],
+        partials[at + 2u * P.groups],
+        partials[at + 3u * P.groups],
+    );
+}
+
+fn set_stat_lanes(lane: u32, w: u32, value: vec4<f32>) {
+    let at = lane * 4u * P.groups + w;
+    partials[at] = value.x;
+    partials[at + P.groups] = value.y;
+    partials[at + 2u * P.groups] = value.z;
+    partials[at + 3u * P.groups] = value.w;
+}
+
+@compute @workgroup_size(WORKGROUP)
+fn stats_partial(
+    @builtin(global_invocation_id) g: vec3<u32>,
+    @builtin(local_invocation_index) l: u32,
+    @builtin(workgroup_id) w: vec3<u32>,
+) {
+    let i = g.x;
+    var sum = vec4<f32>(0.0);
+    var count = vec4<f32>(0.0);
+    var most = vec4<f32>(0.0);
+    if i < P.n {
+        let x = position[i].xyz;
+        let v = velocity[i].xyz;
+        let speed2 = dot(v, v);
+        let error = density[i].x / P.rest_density - 1.0;
+        let c = conformation[2u * i];
+        sum = vec4<f32>(speed2, error, max(error, 0.0), c.x + c.y + c.z - 3.0);
+        let bad = non_finite(x) || non_finite(v);
+        let outside = bad || !inside_container(x);
+        count = vec4<f32>(select(0.0, 1.0, bad), select(0.0, 1.0, outside), f32(neighbour_count[i]), 0.0);
+        if !bad {
+            most.x = speed2;
+        }
+        if !non_finite(vec3<f32>(error)) {
+            most.y = max(error, 0.0);
+        }
+    }
+    reduce_stats(l, sum, count, most);
+    if l == 0u {
+        set_stat_lanes(0u, w.x, stat_sum[0]);
+        set_stat_lanes(1u, w.x, stat_count[0]);
+        set_stat_lanes(2u, w.x, stat_most[0]);
+    }
+}
+
+@compute @workgroup_size(WORKGROUP)
+fn stats_total(@builtin(local_invocation_index) l: u32) {
+    var sum = vec4<f32>(0.0);
+    var count = vec4<f32>(0.0);
+    var most = vec4<f32>(0.0);
+    for (var k = l; k < P.groups; k += WORKGROUP) {
+        sum += stat_lanes(0u, k);
+        count += stat_lanes(1u, k);
+        most = max(most, stat_lanes(2u, k));
+    }
+    reduce_stats(l, sum, count, most);
+    if l == 0u {
+        let totals = array<vec4<f32>, 3>(stat_sum[0], stat_count[0], stat_most[0]);
+        for (var lane = 0u; lane < 3u; lane++) {
+            for (var k = 0u; k < 4u; k++) {
+                scalars[SCALAR_STATS + 4u * lane + k] = totals[lane][k];
+            }
+        }
+    }
 }
