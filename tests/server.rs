@@ -53,6 +53,65 @@ where
     }
 }
 
+/// The binary frames `socket` receives within `window`, decoded (text messages skipped).
+async fn frames_within<S>(socket: &mut S, window: Duration) -> Vec<frame::DecodedFrame>
+where
+    S: StreamExt<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
+{
+    let deadline = tokio::time::Instant::now() + window;
+    let mut frames = Vec::new();
+    while let Ok(message) = tokio::time::timeout_at(deadline, socket.next()).await {
+        if let Message::Binary(bytes) = message.expect("stream open").unwrap() {
+            frames.push(frame::decode(&bytes).expect("a valid frame"));
+        }
+    }
+    frames
+}
+
+/// A viewer that acknowledges frames is sent at most FRAMES_IN_FLIGHT beyond its last ack,
+/// then, at its next ack, the latest frame (the ones between skipped): a page that draws
+/// slowly sees the present instead of a backlog. One that never acknowledges is sent
+/// frames as before, and a wrong ack is answered, not obeyed.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_viewer_that_acknowledges_frames_is_paced_and_sent_the_latest() {
+    let server = TestServer::plain().await;
+    let id = server.session(json!({})).await;
+    let mut paced = server.connect(&id, "?encoding=q16").await;
+    let mut unpaced = server.connect(&id, "?encoding=q16").await;
+    next_text(&mut paced, "hello").await;
+    let ack =
+        |frames: u64| Message::Text(json!({"type": "ack", "frames": frames}).to_string().into());
+    paced.send(ack(0)).await.unwrap();
+    let window = Duration::from_millis(600);
+    let (first, others) = tokio::join!(
+        frames_within(&mut paced, window),
+        frames_within(&mut unpaced, window)
+    );
+    let in_flight = pbf_proto::FRAMES_IN_FLIGHT as usize;
+    // (Frames may have been on their way before the first ack arrived.)
+    assert!(
+        first.len() >= in_flight && others.len() > 4 * first.len(),
+        "{} frames to a viewer that acknowledged none, {} to one that never acknowledges",
+        first.len(),
+        others.len()
+    );
+    let last_step = first.last().unwrap().header.step;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    // All taken: exactly FRAMES_IN_FLIGHT more, the first of them the latest.
+    paced.send(ack(first.len() as u64)).await.unwrap();
+    let second = frames_within(&mut paced, window).await;
+    assert_eq!(second.len(), in_flight, "frames after an ack of all");
+    assert!(
+        second[0].header.step > last_step + 5,
+        "after the ack, the latest frame (step {}), not the next after step {last_step}",
+        second[0].header.step
+    );
+    paced.send(ack(1000)).await.unwrap();
+    let error = next_text(&mut paced, "error").await;
+    assert_eq!(error["code"], "bad_ack", "{error}");
+    server.stop().await;
+}
+
 fn error_shape(body: &Value) -> (&str, Option<&str>) {
     let error = &body["error"];
     assert!(

@@ -320,8 +320,9 @@ fn insert_new(schemas: &mut Map<String, Value>, name: String, schema: Value) {
     summary = "Watch a session (WebSocket)",
     description = "Upgrades to a WebSocket (subprotocol `pbf.v1`; send \
                    `Sec-WebSocket-Protocol: pbf.v1`). The server sends a JSON `hello` first, \
-                   then the latest binary particle frames (a slow viewer skips frames), `stats` \
-                   at most 10 times a second and `state` and `params` messages as they change; \
+                   then the latest binary particle frames (a slow viewer skips frames; one \
+                   that sends `{\"type\":\"ack\",\"frames\":N}` after drawing is paced, at \
+                   most 2 frames unacknowledged), `stats` at most 10 times a second and `state` and `params` messages as they change; \
                    it closes with a close frame when the session is deleted or the server stops. \
                    Messages are specified in proto/PROTOCOL.md. The checks run in this order: \
                    the host and the origin (403), the token (401), the upgrade headers (400, \

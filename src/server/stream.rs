@@ -2,7 +2,10 @@
 //!
 //! Hello first, then the session's latest binary frames (a slow viewer skips frames: it reads
 //! from a `watch` cell, never a queue), stats at most 10 times a second, and state and params
-//! changes as they happen. A malformed message from the viewer gets an error message back.
+//! changes as they happen. A viewer that acknowledges frames (`ack`) is paced: at most
+//! [`FRAMES_IN_FLIGHT`] unacknowledged, so that one that draws slowly is not sent frames
+//! faster than it draws them, which its socket and its message queue would hold as a lag.
+//! Any other message from the viewer gets an error message back.
 
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -18,11 +21,11 @@ use super::error::{ApiError, ErrorCode};
 use super::session::{Event, Session};
 use super::state::AppState;
 use pbf_proto::messages::Message as Wire;
-use pbf_proto::{Channel, Encoding};
+use pbf_proto::{Channel, Encoding, ViewerMessage, FRAMES_IN_FLIGHT};
 
-/// The largest message (and frame) a viewer may send, bytes. Viewers have nothing to say (the
-/// stream takes no messages), so anything larger than a short text is refused by the library
-/// before it is buffered: without a bound it buffered up to 64 MiB per viewer.
+/// The largest message (and frame) a viewer may send, bytes. Viewers say little (an `ack` is
+/// some 30 bytes), so anything larger than a short text is refused by the library before it
+/// is buffered: without a bound it buffered up to 64 MiB per viewer.
 pub const MAX_VIEWER_MESSAGE: usize = 4096;
 /// How often an idle stream pings its viewer.
 pub const PING_EVERY: Duration = Duration::from_secs(15);
@@ -173,7 +176,12 @@ async fn serve_viewer(
     let mut ping = tokio::time::interval_at(tokio::time::Instant::now() + PING_EVERY, PING_EVERY);
     ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut last_heard = tokio::time::Instant::now();
+    // Frames sent on this connection, and the count the viewer last acknowledged (none: it
+    // does not acknowledge, and is sent whatever its socket takes).
+    let mut frames_sent: u64 = 0;
+    let mut frames_acked: Option<u64> = None;
     loop {
+        let may_send = frames_acked.is_none_or(|acked| frames_sent - acked < FRAMES_IN_FLIGHT);
         tokio::select! {
             // In this order: at shutdown the runners stop right after the signal, so a stream
             // that was busy sending can find the signal, the deletion and its closed frame
@@ -188,7 +196,8 @@ async fn serve_viewer(
                 close_within(&mut sink, "session deleted").await;
                 return;
             }
-            changed = frames.changed() => {
+            // A paced viewer's next frame waits for its ack; the cell keeps the latest.
+            changed = frames.changed(), if may_send => {
                 if changed.is_err() {
                     close_within(&mut sink, "session deleted").await;
                     return;
@@ -208,6 +217,7 @@ async fn serve_viewer(
                 if send_within(&mut sink, Message::Binary(bytes)).await.is_err() {
                     return;
                 }
+                frames_sent += 1;
                 metrics.observe_frame(size, skipped);
             }
             event = events.recv() => {
@@ -250,16 +260,34 @@ async fn serve_viewer(
                 match received {
                     None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
                     Some(Ok(Message::Text(text))) => {
-                        // Viewers have nothing to say yet: anything but a ping is answered.
-                        let error = Wire::Error {
-                            code: "unexpected_message".into(),
-                            message: format!(
-                                "the stream takes no messages from viewers (got {} bytes of text); use the REST API",
-                                text.len()
-                            ),
-                        };
-                        if send_json(&mut sink, &error).await.is_err() {
-                            return;
+                        match serde_json::from_str::<ViewerMessage>(&text) {
+                            Ok(ViewerMessage::Ack { frames }) if frames <= frames_sent => {
+                                // Acks only grow: a late one says nothing new.
+                                frames_acked = Some(frames_acked.map_or(frames, |a| a.max(frames)));
+                            }
+                            Ok(ViewerMessage::Ack { frames }) => {
+                                let error = Wire::Error {
+                                    code: "bad_ack".into(),
+                                    message: format!(
+                                        "ack of {frames} frames, but {frames_sent} were sent on this connection"
+                                    ),
+                                };
+                                if send_json(&mut sink, &error).await.is_err() {
+                                    return;
+                                }
+                            }
+                            Err(_) => {
+                                let error = Wire::Error {
+                                    code: "unexpected_message".into(),
+                                    message: format!(
+                                        "the stream takes only {{\"type\":\"ack\",\"frames\":N}} from viewers (got {} bytes of text); use the REST API",
+                                        text.len()
+                                    ),
+                                };
+                                if send_json(&mut sink, &error).await.is_err() {
+                                    return;
+                                }
+                            }
                         }
                     }
                     Some(Ok(Message::Binary(_))) => {

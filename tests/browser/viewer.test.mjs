@@ -454,7 +454,10 @@ test('a page slow to draw shows the latest step, not a backlog of frames', { tim
   // A small session steps fast; a page whose every texture upload costs 150 ms (as on a busy
   // GPU or SwiftShader) draws a few frames a second. The viewer must keep reading its socket
   // and draw the newest frame: uploading each frame as it arrived let the socket buffers fill
-  // with hundreds of old frames, and the view fell further behind the longer it ran.
+  // with hundreds of old frames, and the view fell further behind the longer it ran. And it
+  // acknowledges what it drew, so the server paces it (PROTOCOL.md, section 2): a page whose
+  // draws are slow handles about one message per draw, and without the acks the frames sent
+  // meanwhile queued up ahead of the newest (the replay test's seek waited behind 133).
   const created = await fetch(`${base}/api/v1/sessions`, {
     method: 'POST',
     headers: { 'content-type': 'application/json' },
@@ -483,6 +486,11 @@ test('a page slow to draw shows the latest step, not a backlog of frames', { tim
     const { step } = await getJson(`/api/v1/sessions/${id}`);
     const shown = await page.evaluate(() => window.pbfViewer.lastFrameStep);
     assert.ok(step > 60, `the session stepped ${step} times`);
+    const acks = await page.evaluate(() => window.pbfViewer.acksSent);
+    assert.ok(acks >= 5, `the viewer acknowledged ${acks} times`);
+    // Paced, the frame it had is a draw or two old, 150 ms each: 6 steps behind here, and
+    // 78 without the acks (the lag grows the longer it runs).
+    assert.ok(step - shown <= 30, `at the pause the viewer had step ${shown}, the session ${step}`);
     // The last published frame is the paused step; a viewer that keeps up draws it in a few
     // draws.
     await waitInPage(page, (last) => window.pbfViewer.drawnFrameStep === last, step, 10000);

@@ -66,6 +66,8 @@ window.pbfViewer = {
   get connection() { return state.connection.state; },
   get connectionDetail() { return state.connection.detail; },
   get framesReceived() { return state.stream?.framesReceived ?? 0; },
+  /** Frame acknowledgements sent: the server paces a viewer that sends them. */
+  get acksSent() { return state.stream?.acksSent ?? 0; },
   get lastFrameStep() { return state.lastFrameStep; },
   /** Step of the frame the last draw showed, or null (frames wait for the next draw). */
   get drawnFrameStep() { return renderer?.drawnStep ?? null; },
@@ -431,6 +433,9 @@ function updateOverlay() {
 function draw() {
   renderer.draw(camera);
   state.draws.push(performance.now());
+  // The frames received so far are drawn (the last) or dropped for it: the server sends the
+  // next (PROTOCOL.md, section 2), so a page that draws slowly is never sent a backlog.
+  state.stream?.ack();
   requestAnimationFrame(draw);
 }
 

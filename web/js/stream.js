@@ -41,6 +41,11 @@ export class SessionStream {
     /** Frames received on this stream (all connections), and decode failures. */
     this.framesReceived = 0;
     this.badFrames = 0;
+    /** Binary frames received on the current connection, and the count last acknowledged. */
+    this.connectionFrames = 0;
+    this.ackedFrames = 0;
+    /** Acknowledgements sent (all connections). */
+    this.acksSent = 0;
     this.connect();
   }
 
@@ -54,6 +59,8 @@ export class SessionStream {
     const socket = new WebSocket(this.urlFor(), 'pbf.v1');
     socket.binaryType = 'arraybuffer';
     this.socket = socket;
+    this.connectionFrames = 0;
+    this.ackedFrames = 0;
     let helloSeen = false;
     clearTimeout(this.helloTimer);
     this.helloTimer = setTimeout(() => {
@@ -84,6 +91,8 @@ export class SessionStream {
         return;
       }
       if (!helloSeen) return;
+      // Taken, whether it decodes or not: the server counts what it sent.
+      this.connectionFrames += 1;
       let frame;
       try {
         frame = decodeFrame(event.data);
@@ -128,6 +137,20 @@ export class SessionStream {
     this.attempt += 1;
     this.status('retrying', `${reason}; again in ${(delay / 1000).toFixed(1)} s`);
     this.timer = setTimeout(() => this.connect(), delay);
+  }
+
+  /**
+   * Says that the frames received on this connection are taken (the last drawn), so that
+   * the server, which then paces this viewer, sends the next one (PROTOCOL.md, section 2).
+   * Nothing is sent when no frame came since the last acknowledgement.
+   */
+  ack() {
+    const socket = this.socket;
+    if (!socket || socket.readyState !== WebSocket.OPEN) return;
+    if (this.connectionFrames === this.ackedFrames) return;
+    this.ackedFrames = this.connectionFrames;
+    this.acksSent += 1;
+    socket.send(JSON.stringify({ type: 'ack', frames: this.connectionFrames }));
   }
 
   /** Drops this connection and opens a new one now (a changed encoding, say). */

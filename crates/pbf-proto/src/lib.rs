@@ -10,6 +10,7 @@
 //!   [`FrameError`].
 //! - [`messages`]: the JSON messages, [`Message`], and the protocol's version and
 //!   subprotocol name.
+//! - [`viewer_messages`]: what a viewer may send, [`ViewerMessage`] (frame acknowledgements).
 //! - [`overrides`]: parameters given as a JSON subset over a base set (REST bodies, CLI files).
 
 // Every public item carries a doc comment (with units and defaults where it has them); the
@@ -19,9 +20,11 @@
 pub mod frame;
 pub mod messages;
 pub mod overrides;
+pub mod viewer_messages;
 
 pub use frame::{
     decode, encode, frame_len, Channel, DecodedFrame, Encoding, FrameError, FrameHeader,
     ParseChannelError, ParseEncodingError, HEADER_LEN,
 };
 pub use messages::{Message, StageMs, PROTOCOL_VERSION, SUBPROTOCOL};
+pub use viewer_messages::{ViewerMessage, FRAMES_IN_FLIGHT};
