@@ -4,12 +4,8 @@
 use std::sync::{Arc, Mutex};
 
 use super::error::GpuError;
-use super::pipelines::Pipelines;
+use super::pipelines::{Pipelines, STORAGE_BUFFERS};
 
-/// Storage buffers of the step's main bind group (`shaders/step.wgsl`, group 0): more than
-/// the 8 WebGPU guarantees, so the device is asked for the adapter's own limit (lavapipe's is
-/// 32).
-pub(crate) const STORAGE_BUFFERS: u32 = 31;
 /// The most storage buffers one pass binds: the viscosity solve's reductions bind group 1 (the
 /// indirect dispatch arguments they write) beside group 0.
 const STORAGE_BUFFERS_PER_PASS: u32 = STORAGE_BUFFERS + 1;

@@ -4,11 +4,13 @@
 //! the solve's per-particle passes, which those passes then read as their workgroup count (a
 //! buffer may not be both in one dispatch, so the passes that read it do not bind it).
 
-use super::device::STORAGE_BUFFERS;
-
 /// The WGSL source of the step.
 const SOURCE: &str = include_str!("shaders/step.wgsl");
 
+/// Storage buffers of the step's main bind group (`shaders/step.wgsl`, group 0): more than
+/// the 8 WebGPU guarantees, so the device is asked for the adapter's own limit (lavapipe's is
+/// 32).
+pub(crate) const STORAGE_BUFFERS: u32 = 31;
 /// Invocations per workgroup of the per-particle passes (`WORKGROUP` in the shader).
 pub(crate) const WORKGROUP: u32 = 128;
 /// Cells per workgroup of the prefix sum (`SCAN` in the shader).
