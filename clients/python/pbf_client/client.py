@@ -42,6 +42,11 @@ def _item(message: Union[str, bytes], events: bool) -> Optional[Item]:
     return decode_event(message) if events else None
 
 
+def _ack(frames: int) -> str:
+    """The stream's acknowledgement of the first ``frames`` frames (PROTOCOL.md, section 2)."""
+    return json.dumps({"type": "ack", "frames": frames})
+
+
 def _closed(closed: websockets.ConnectionClosedError) -> StreamClosed:
     """A stream that broke, with its close frame's code and reason when it had one."""
     frame = closed.rcvd
@@ -294,19 +299,27 @@ class Session:
         channel: Optional[str] = None,
         events: bool = False,
         timeout: Optional[float] = 30.0,
+        paced: bool = True,
     ) -> Iterator[Item]:
         """The session's stream: decoded :class:`~pbf_client.frames.Frame` objects (positions
         N x 3 float32; speeds when ``speeds``, or the ``channel`` ``"speed"`` or ``"stretch"``),
-        with the JSON messages as typed events when ``events``. A slow reader gets the latest
-        frame, not a backlog. Ends when the server closes the stream (the session deleted, the
-        server stopping); ``timeout`` (s) bounds the wait for each message (TimeoutError).
-        Break out of the loop to close it."""
+        with the JSON messages as typed events when ``events``. Ends when the server closes the
+        stream (the session deleted, the server stopping); ``timeout`` (s) bounds the wait for
+        each message (TimeoutError). Break out of the loop to close it.
+
+        ``paced`` (default): each frame is acknowledged when the loop asks for the next, and the
+        server sends at most 2 unacknowledged, the latest first, so a loop that works on each
+        frame gets frames about one loop old, never a backlog. ``paced=False`` takes whatever
+        the socket holds (the server still skips frames a slow socket cannot take)."""
         url = self._stream_url(encoding, speeds, channel)
         try:
             opened = connect(url, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=timeout)  # type: ignore[list-item]
         except InvalidStatus as refused:
             raise _refused(refused) from None
+        taken = 0
         with opened as socket:
+            if paced:
+                socket.send(_ack(0))
             while True:
                 try:
                     message = socket.recv(timeout=timeout)
@@ -317,6 +330,9 @@ class Session:
                 item = _item(message, events)
                 if item is not None:
                     yield item
+                if paced and isinstance(message, bytes):
+                    taken += 1
+                    socket.send(_ack(taken))
 
     async def aframes(
         self,
@@ -325,6 +341,7 @@ class Session:
         speeds: bool = False,
         channel: Optional[str] = None,
         events: bool = False,
+        paced: bool = True,
     ) -> AsyncIterator[Item]:
         """:meth:`frames` for asyncio: ``async for frame in session.aframes(): ...``."""
         url = self._stream_url(encoding, speeds, channel)
@@ -332,7 +349,10 @@ class Session:
             opened = await aconnect(url, subprotocols=[SUBPROTOCOL], max_size=None)  # type: ignore[list-item]
         except InvalidStatus as refused:
             raise _refused(refused) from None
+        taken = 0
         async with opened as socket:
+            if paced:
+                await socket.send(_ack(0))
             while True:
                 try:
                     message = await socket.recv()
@@ -343,3 +363,6 @@ class Session:
                 item = _item(message, events)
                 if item is not None:
                     yield item
+                if paced and isinstance(message, bytes):
+                    taken += 1
+                    await socket.send(_ack(taken))

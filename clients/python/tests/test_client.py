@@ -171,6 +171,24 @@ def test_the_async_stream(client: Client) -> None:
     assert steps == sorted(steps)
 
 
+def test_a_slow_paced_reader_gets_the_latest_frame_not_a_backlog(client: Client) -> None:
+    # A session at max pace publishes hundreds of frames a second; a loop that spends 0.2 s on
+    # each frame is sent the latest one each time it asks (PROTOCOL.md, section 2). Unpaced,
+    # its first frames were the burst the socket held: consecutive steps, seconds old.
+    session = client.create_session("report2018", pace="max")
+    steps = []
+    for item in session.frames(encoding="q16"):
+        assert isinstance(item, Frame)
+        steps.append(item.step)
+        if len(steps) == 5:
+            break
+        time.sleep(0.2)
+    gaps = [b - a for a, b in zip(steps, steps[1:])]
+    # The first two were sent together; from the third on, each is a loop's steps newer.
+    assert min(gaps[1:]) >= 20, f"steps of the frames read: {steps}"
+    session.delete()
+
+
 def test_recordings_and_replays(client: Client, tmp_path: Path) -> None:
     session = client.create_session("report2018", pace="max", max_steps=40, record={"name": "py-run", "every": 2})
     assert session.snapshot["recording"]["name"] == "py-run.mcap"
