@@ -141,6 +141,21 @@ test('a slider PATCHes the session and a refused value shows the server message'
   const number = page.locator('#tuning [data-field=xsph] input[type=number]');
   const refused = page.waitForResponse((r) => r.url().endsWith(`/sessions/${id}/params`) && r.status() === 422, { timeout: 60000 });
   await number.fill('5');
+  // Another client changes a parameter while the value is typed: its `params` message must
+  // not replace the typed text (it did, and the change then committed the value in force: a
+  // 200 instead of the 422, in a CI run under load).
+  const vorticity = (await getJson(`/api/v1/sessions/${id}`)).params.vorticity;
+  const setVorticity = async (value) => {
+    const answer = await fetch(`${base}/api/v1/sessions/${id}/params`, {
+      method: 'PATCH',
+      headers: { 'content-type': 'application/json' },
+      body: JSON.stringify({ vorticity: value }),
+    });
+    assert.equal(answer.status, 200);
+    await page.waitForFunction((v) => window.pbfViewer.tuningParams?.vorticity === v, value);
+  };
+  await setVorticity(vorticity / 2);
+  assert.equal(await number.inputValue(), '5');
   // What Enter or leaving the field does: commit the typed value (a `change` event). Sent
   // directly, so a busy page cannot lose the key press.
   await number.dispatchEvent('change');
@@ -155,6 +170,7 @@ test('a slider PATCHes the session and a refused value shows the server message'
   assert.ok(Math.abs((await getJson(`/api/v1/sessions/${id}`)).params.xsph - expected) < 1e-6);
   // The browser logs a failed fetch as a console error; that one is expected.
   assert.deepEqual(problems.filter((p) => !p.includes('422')), []);
+  await setVorticity(vorticity);
   await page.close();
 });
 
@@ -479,8 +495,21 @@ test('a page slow to draw shows the latest step, not a backlog of frames', { tim
   const { page, problems } = await openViewerIn(browser, base, `/#${id}`, { init: slowUploads });
   try {
     await waitInPage(page, (wanted) => window.pbfViewer.sessionId === wanted && window.pbfViewer.framesReceived >= 5, id);
-    // Long enough for a page that reads a frame per upload to fall far behind.
-    await new Promise((r) => setTimeout(r, 5000));
+    const watched = performance.now();
+    const { step: firstStep } = await getJson(`/api/v1/sessions/${id}`);
+    // Long enough for a page that reads a frame per upload to fall far behind; its last
+    // second counts the page's draws.
+    await new Promise((r) => setTimeout(r, 8000));
+    const drawsPerSecond = await page.evaluate(() => new Promise((resolve) => {
+      let draws = 0;
+      const started = performance.now();
+      const count = () => {
+        draws += 1;
+        if (performance.now() - started < 1000) requestAnimationFrame(count);
+        else resolve(draws / ((performance.now() - started) / 1000));
+      };
+      requestAnimationFrame(count);
+    }));
     const paused = await fetch(`${base}/api/v1/sessions/${id}/pause`, { method: 'POST' });
     assert.equal(paused.status, 200);
     const { step } = await getJson(`/api/v1/sessions/${id}`);
@@ -488,13 +517,22 @@ test('a page slow to draw shows the latest step, not a backlog of frames', { tim
     assert.ok(step > 60, `the session stepped ${step} times`);
     const acks = await page.evaluate(() => window.pbfViewer.acksSent);
     assert.ok(acks >= 5, `the viewer acknowledged ${acks} times`);
-    // Paced, the frame it had is a draw or two old, 150 ms each: 6 steps behind here, and
-    // 78 without the acks (the lag grows the longer it runs).
-    assert.ok(step - shown <= 30, `at the pause the viewer had step ${shown}, the session ${step}`);
+    // Paced, the frame it had is a draw or two old: allowed, the steps of four of this
+    // page's draws and 15 more, so that a loaded machine's slower draws are allowed for. Here
+    // 4 to 16 steps behind at 7 to 8 draws a second (allowed about 45); without the acks 76
+    // after 5 s, and the backlog grows by the steps the page does not draw, about 15 a second
+    // here: after these 9 s, well past what is allowed.
+    const stepsPerSecond = (step - firstStep) / ((performance.now() - watched) / 1000);
+    const allowed = Math.round(stepsPerSecond * (4 / Math.max(drawsPerSecond, 0.1)) + 15);
+    assert.ok(
+      step - shown <= allowed,
+      `at the pause the viewer had step ${shown}, the session ${step}: ${step - shown} behind, ` +
+        `allowed ${allowed} (${stepsPerSecond.toFixed(0)} steps/s, ${drawsPerSecond.toFixed(1)} draws/s)`,
+    );
     // The last published frame is the paused step; a viewer that keeps up draws it in a few
     // draws.
     await waitInPage(page, (last) => window.pbfViewer.drawnFrameStep === last, step, 10000);
-    console.log(`# at the pause: session step ${step}, the viewer had shown step ${shown}`);
+    console.log(`# at the pause: session step ${step}, the viewer had shown step ${shown} (allowed ${allowed} behind; ${drawsPerSecond.toFixed(1)} draws/s)`);
     assert.deepEqual(problems, []);
   } finally {
     await page.close();

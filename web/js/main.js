@@ -66,6 +66,9 @@ window.pbfViewer = {
   get connection() { return state.connection.state; },
   get connectionDetail() { return state.connection.detail; },
   get framesReceived() { return state.stream?.framesReceived ?? 0; },
+  /** The parameters the tuning panel shows as in force (the last hello, params message or
+   * PATCH answer), or null. */
+  get tuningParams() { return tuning?.params ?? null; },
   /** Frame acknowledgements sent: the server paces a viewer that sends them. */
   get acksSent() { return state.stream?.acksSent ?? 0; },
   get lastFrameStep() { return state.lastFrameStep; },

@@ -254,14 +254,26 @@ export class TuningPanel {
     row.append(label, slider, number, unit, hint, message);
     this.element.append(row);
 
-    const control = { spec, range, row, slider, number, unit, message, timer: null, sequence: 0, editing: false };
+    const control = { spec, range, row, slider, number, unit, message, timer: null, sequence: 0, editing: false, typing: false };
     slider.addEventListener('input', () => {
       const value = this.fromSlider(control, Number(slider.value));
       number.value = format(value, spec);
       this.showOff(control, value);
       this.schedule(control, value);
     });
+    // What is being typed is the user's until it is committed (`change`) or left (`blur`): a
+    // `params` message arriving meanwhile (the echo of an earlier change, another client's
+    // change) must not replace it, or the change would commit the value in force instead.
+    number.addEventListener('input', () => {
+      control.typing = true;
+    });
+    number.addEventListener('blur', () => {
+      if (!control.typing) return;
+      control.typing = false;
+      if (!control.editing && this.params) this.show(control, this.params);
+    });
     number.addEventListener('change', () => {
+      control.typing = false;
       if (number.value.trim() === '') return;
       const value = Number(number.value);
       this.placeSlider(control, value);
@@ -340,12 +352,12 @@ export class TuningPanel {
   }
 
   /** Shows the parameters in force (from hello, a `params` message or a PATCH answer); a
-   * control the user is moving right now keeps what the user set. */
+   * control the user is moving or typing in right now keeps what the user set. */
   setParams(params) {
     this.params = params;
     this.showMaterial(params);
     for (const control of this.controls.values()) {
-      if (!control.editing) this.show(control, params);
+      if (!control.editing && !control.typing) this.show(control, params);
       this.showActive(control, params);
     }
   }
