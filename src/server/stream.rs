@@ -260,33 +260,9 @@ async fn serve_viewer(
                 match received {
                     None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
                     Some(Ok(Message::Text(text))) => {
-                        match serde_json::from_str::<ViewerMessage>(&text) {
-                            Ok(ViewerMessage::Ack { frames }) if frames <= frames_sent => {
-                                // Acks only grow: a late one says nothing new.
-                                frames_acked = Some(frames_acked.map_or(frames, |a| a.max(frames)));
-                            }
-                            Ok(ViewerMessage::Ack { frames }) => {
-                                let error = Wire::Error {
-                                    code: "bad_ack".into(),
-                                    message: format!(
-                                        "ack of {frames} frames, but {frames_sent} were sent on this connection"
-                                    ),
-                                };
-                                if send_json(&mut sink, &error).await.is_err() {
-                                    return;
-                                }
-                            }
-                            Err(_) => {
-                                let error = Wire::Error {
-                                    code: "unexpected_message".into(),
-                                    message: format!(
-                                        "the stream takes only {{\"type\":\"ack\",\"frames\":N}} from viewers (got {} bytes of text); use the REST API",
-                                        text.len()
-                                    ),
-                                };
-                                if send_json(&mut sink, &error).await.is_err() {
-                                    return;
-                                }
+                        if let Some(error) = take_viewer_text(&text, frames_sent, &mut frames_acked) {
+                            if send_json(&mut sink, &error).await.is_err() {
+                                return;
                             }
                         }
                     }
@@ -304,6 +280,33 @@ async fn serve_viewer(
             }
         }
     }
+}
+
+/// Takes a viewer's text message: an `ack` of at most `frames_sent` frames raises
+/// `frames_acked` (acks only grow: a late one says nothing new); anything else is answered
+/// with the error returned.
+fn take_viewer_text(text: &str, frames_sent: u64, frames_acked: &mut Option<u64>) -> Option<Wire> {
+    let (code, message) = match serde_json::from_str::<ViewerMessage>(text) {
+        Ok(ViewerMessage::Ack { frames }) if frames <= frames_sent => {
+            *frames_acked = Some(frames_acked.map_or(frames, |a| a.max(frames)));
+            return None;
+        }
+        Ok(ViewerMessage::Ack { frames }) => (
+            "bad_ack",
+            format!("ack of {frames} frames, but {frames_sent} were sent on this connection"),
+        ),
+        Err(_) => (
+            "unexpected_message",
+            format!(
+                "the stream takes only {{\"type\":\"ack\",\"frames\":N}} from viewers (got {} bytes of text); use the REST API",
+                text.len()
+            ),
+        ),
+    };
+    Some(Wire::Error {
+        code: code.into(),
+        message,
+    })
 }
 
 fn stats_message(s: &super::session::Snapshot) -> Wire {

@@ -724,15 +724,18 @@ impl GpuWorld {
     fn record_statistics(&self, encoder: &mut wgpu::CommandEncoder, n: u64) {
         let (p, b) = (&self.gpu.pipelines, &self.buffers);
         let particles = (n as u32).div_ceil(WORKGROUP);
+        // One pass: the second dispatch sees the first's partial sums, as the solve's
+        // iterations see each other's (record_substep says why).
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("pbf statistics"),
+            timestamp_writes: None,
+        });
+        pass.set_bind_group(0, &b.bind_group, &[]);
         for (pipeline, groups) in [(&p.stats_partial, particles), (&p.stats_total, 1)] {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: None,
-                timestamp_writes: None,
-            });
             pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &b.bind_group, &[]);
             pass.dispatch_workgroups(groups, 1, 1);
         }
+        drop(pass);
         encoder.copy_buffer_to_buffer(
             &b.scalars,
             STEP_SCALARS_OFFSET,
@@ -775,11 +778,7 @@ impl GpuWorld {
         bytes: u64,
         read: impl FnOnce(&[u8]) -> T,
     ) -> Result<T, String> {
-        // The whole buffer where nothing is wanted: wgpu maps no empty range.
-        let slice = match bytes {
-            0 => buffer.slice(..),
-            bytes => buffer.slice(..bytes),
-        };
+        let slice = buffer.slice(..bytes);
         let (sender, receiver) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |result| {
             let _ = sender.send(result);
@@ -816,9 +815,13 @@ impl GpuWorld {
         self.frames_read.get()
     }
 
-    /// Copies the particles into the staging buffer and reads them back.
+    /// Copies the particles into the staging buffer and reads them back (none: nothing to
+    /// read, and wgpu maps no empty range).
     fn read_frame(&self) -> Result<Frame, String> {
         let (b, n) = (&self.buffers, self.count as u64);
+        if n == 0 {
+            return Ok(Frame::default());
+        }
         let (vec4s, words) = (n * VEC4, n * WORD);
         let at = StagingLayout::of(n);
         let device = &self.gpu.device;
@@ -826,15 +829,13 @@ impl GpuWorld {
             label: Some("pbf frame readback"),
         });
         let staging = &b.staging;
-        if n > 0 {
-            encoder.copy_buffer_to_buffer(&b.position, 0, staging, 0, vec4s);
-            encoder.copy_buffer_to_buffer(&b.velocity, 0, staging, at.velocity, vec4s);
-            encoder.copy_buffer_to_buffer(&b.density, 0, staging, at.density, vec4s);
-            encoder.copy_buffer_to_buffer(&b.ids, 0, staging, at.ids, words);
-            if self.tensors {
-                let (at, tensors) = (at.conformation, 2 * vec4s);
-                encoder.copy_buffer_to_buffer(&b.conformation, 0, staging, at, tensors);
-            }
+        encoder.copy_buffer_to_buffer(&b.position, 0, staging, 0, vec4s);
+        encoder.copy_buffer_to_buffer(&b.velocity, 0, staging, at.velocity, vec4s);
+        encoder.copy_buffer_to_buffer(&b.density, 0, staging, at.density, vec4s);
+        encoder.copy_buffer_to_buffer(&b.ids, 0, staging, at.ids, words);
+        if self.tensors {
+            let (at, tensors) = (at.conformation, 2 * vec4s);
+            encoder.copy_buffer_to_buffer(&b.conformation, 0, staging, at, tensors);
         }
         self.gpu.queue.submit([encoder.finish()]);
         let tensors = self.tensors;
