@@ -56,8 +56,8 @@ pub(crate) struct BenchArgs {
     /// The solver to time: `cpu`, or `gpu` (the dam-break sizes or `--scene`; the adapter's
     /// name is printed). The GPU's stage times are its timestamps; its per-sub-step times
     /// are wall clock from submission to the readback of the step's statistics, and its
-    /// frame and `--scene` step times include the particles' readback too, as a shown frame
-    /// needs it.
+    /// frame and `--scene` step times include the positions' readback too, as a frame shown
+    /// in the viewer's default colour needs it.
     #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu"],
           conflicts_with_all = ["mesh", "viscosity"])]
     backend: String,

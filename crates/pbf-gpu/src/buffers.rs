@@ -25,32 +25,6 @@ pub(crate) const STEP_READBACK_BYTES: u64 = STATS_OFFSET + STATS * WORD - STEP_S
 /// Partial sums per workgroup: the statistics' lanes (the viscosity solve uses 3).
 const PARTIAL_LANES: u64 = STATS;
 
-/// Where each array of a frame's readback of `n` particles starts in the staging buffer,
-/// bytes, one after the other: positions, velocities, densities (vec4 each), ids (u32 each),
-/// then the conformations (2 vec4 each).
-pub(crate) struct StagingLayout {
-    pub velocity: u64,
-    pub density: u64,
-    pub ids: u64,
-    pub conformation: u64,
-    /// The end of the conformations: the bytes a readback of `n` uses at most.
-    pub end: u64,
-}
-
-impl StagingLayout {
-    pub fn of(n: u64) -> Self {
-        let (vec4s, words) = (n * VEC4, n * WORD);
-        let conformation = 3 * vec4s + words;
-        Self {
-            velocity: vec4s,
-            density: 2 * vec4s,
-            ids: 3 * vec4s,
-            conformation,
-            end: conformation + 2 * vec4s,
-        }
-    }
-}
-
 /// The storage of one world: the particle arrays, the grid's, and a staging buffer for the
 /// once-per-step readback.
 pub(crate) struct Buffers {
@@ -91,8 +65,8 @@ pub(crate) struct Buffers {
     pub velocity_backup: wgpu::Buffer,
     pub ids_backup: wgpu::Buffer,
     pub conformation_backup: wgpu::Buffer,
-    /// A frame's readback, when the particles are asked for, laid out as [`StagingLayout`]
-    /// says (the conformations are read only where the conformation model runs).
+    /// A frame's readback, one array at a time as the particles are asked for
+    /// (`frame.rs`): as large as the largest, the conformations.
     pub staging: wgpu::Buffer,
     /// Every step's readback: the viscosity solve's step statistics and the step's
     /// statistics ([`STEP_READBACK_BYTES`]).
@@ -199,7 +173,8 @@ impl Buffers {
                 mapped_at_creation: false,
             })
         };
-        let staging = read_back("staging", StagingLayout::of(n).end.max(VEC4));
+        // The largest array read back: the conformations, 2 vec4 a particle.
+        let staging = read_back("staging", (2 * n * VEC4).max(VEC4));
         let step_staging = read_back("step_staging", STEP_READBACK_BYTES);
         let position_backup = storage("position_backup", n * VEC4);
         let velocity_backup = storage("velocity_backup", n * VEC4);

@@ -10,7 +10,8 @@
 //! - [`device`]: [`Gpu`], an adapter with its device, queue and pipelines.
 //! - `pipelines`: the compute pipelines, one per pass; `shaders/step.wgsl`: the passes.
 //! - `uniforms`: the sub-step's constants and the grid's shape, as the shader reads them.
-//! - `buffers`: a world's storage; [`world`]: [`GpuWorld`], the step and its readback.
+//! - `buffers`: a world's storage; [`world`]: [`GpuWorld`], the step and its readback;
+//!   `frame`: the particles as the host holds them, each array read back on its first use.
 //! - `rheology`: each particle's rheology (its solve viscosities, its polymer's constants).
 //! - `measure`: the statistics from the sums the GPU made; `timing`: stage times from timestamps.
 //!
@@ -24,6 +25,7 @@
 mod buffers;
 pub mod device;
 pub mod error;
+mod frame;
 mod measure;
 mod pipelines;
 mod rheology;

@@ -13,11 +13,12 @@ use pbf_sim::{
 };
 
 use super::buffers::{
-    Buffers, StagingLayout, STATS, STATS_OFFSET, STEP_READBACK_BYTES, STEP_SCALARS_BYTES,
-    STEP_SCALARS_OFFSET, VEC4, WORD,
+    Buffers, STATS, STATS_OFFSET, STEP_READBACK_BYTES, STEP_SCALARS_BYTES, STEP_SCALARS_OFFSET,
+    VEC4, WORD,
 };
 use super::device::Gpu;
 use super::error::GpuError;
+use super::frame::{fitted, Arrays, Frame};
 use super::measure::{measure, State, Totals};
 use super::pipelines::{Pipelines, WORKGROUP};
 use super::rheology;
@@ -31,10 +32,11 @@ pub const MAX_GPU_PARTICLES: usize = 65_535 * WORKGROUP as usize;
 /// compute shaders (`shaders/step.wgsl`).
 ///
 /// Nothing leaves the GPU inside a step. After it, the GPU sums the step's statistics as the
-/// CPU's world measures its own, and the step reads back those few words only. The particles
-/// (positions, velocities, densities, ids and, where the conformation model runs,
-/// conformations) are read back once per step, when they are first asked for: a session
-/// that publishes every fourth step, or a batch of steps, reads only the frames it shows.
+/// CPU's world measures its own, and the step reads back those few words only. Each array of
+/// the particles (positions, velocities, densities, ids and, where the conformation model
+/// runs, conformations) is read back at most once per step, when it is first asked for: a
+/// session that publishes every fourth step, or a batch of steps, reads only the frames it
+/// shows, and a viewer that shows positions alone reads only those (`frame.rs`).
 /// The arrays are in the GPU's cell-sorted order, which is not the CPU's:
 /// [`Simulation::ids`] gives each slot's stable id.
 ///
@@ -49,13 +51,15 @@ pub struct GpuWorld {
     buffers: Buffers,
     /// Particles in the world (the emitters add some between sub-steps).
     count: usize,
-    /// The particles after the last step, read back when first asked for.
-    frame: OnceCell<Frame>,
-    /// The last frame read, given where a readback fails (the next step then reports the
-    /// GPU's failure).
-    last_frame: Frame,
-    /// Frames read back so far.
+    /// The particles after the last step, each array read back when first asked for.
+    frame: Frame,
+    /// The latest array of each kind read, given where a readback fails (the next step then
+    /// reports the GPU's failure).
+    last_read: Arrays,
+    /// Steps whose particles were read back (some array of them), so far.
     frames_read: Cell<u64>,
+    /// Bytes of particle arrays read back so far.
+    bytes_read: Cell<u64>,
     /// Whether the GPU's conformation buffer holds every particle's tensor: some particle
     /// follows the conformation model.
     tensors: bool,
@@ -123,19 +127,6 @@ struct StepStart {
     time: f64,
     uniforms: Uniforms,
     count: usize,
-}
-
-/// The particles as read back, in the GPU's order.
-#[derive(Clone, Default)]
-struct Frame {
-    position: Vec<Vec3A>,
-    velocity: Vec<Vec3A>,
-    id: Vec<u32>,
-    /// One per particle, or empty before the first step.
-    density: Vec<f32>,
-    /// One per particle, or empty where no particle follows the conformation model, as on
-    /// the CPU.
-    conformation: Vec<Conformation>,
 }
 
 /// How a step's run ended.
@@ -207,7 +198,7 @@ impl GpuWorld {
             &walls.shear_table,
             (&sources_by_id, &rheology_table),
         );
-        let frame = Frame {
+        let arrays = Arrays {
             position: world.positions().to_vec(),
             velocity: world.velocities().to_vec(),
             id: world.ids().to_vec(),
@@ -220,9 +211,10 @@ impl GpuWorld {
             grid,
             buffers,
             count: n,
-            frame: OnceCell::new(),
-            last_frame: Frame::default(),
+            frame: Frame::default(),
+            last_read: Arrays::default(),
             frames_read: Cell::new(0),
+            bytes_read: Cell::new(0),
             tensors: false,
             step: world.step_count(),
             time: world.time(),
@@ -241,7 +233,7 @@ impl GpuWorld {
             redone: 0,
             gpu,
         };
-        gpu_world.upload(frame);
+        gpu_world.upload(arrays);
         Ok(gpu_world)
     }
 
@@ -257,8 +249,8 @@ impl GpuWorld {
         }
         if viscoelastic != self.tensors {
             // A frame already read shows the switch too.
-            if let Some(frame) = self.frame.get_mut() {
-                frame.conformation = match viscoelastic {
+            if let Some(conformation) = self.frame.conformation.get_mut() {
+                *conformation = match viscoelastic {
                     true => vec![IDENTITY; self.count],
                     false => Vec::new(),
                 };
@@ -268,31 +260,24 @@ impl GpuWorld {
         viscoelastic
     }
 
-    /// Writes `frame` (a CPU world's particles) to the GPU, and keeps it as the frame until
-    /// the first step.
-    fn upload(&mut self, mut frame: Frame) {
+    /// Writes `arrays` (a CPU world's particles) to the GPU, and keeps them as the frame
+    /// until the first step.
+    fn upload(&mut self, mut arrays: Arrays) {
         let queue = &self.gpu.queue;
         let b = &self.buffers;
-        queue.write_buffer(
-            &b.position,
-            0,
-            bytemuck::cast_slice(&to_vec4(&frame.position)),
-        );
-        queue.write_buffer(
-            &b.velocity,
-            0,
-            bytemuck::cast_slice(&to_vec4(&frame.velocity)),
-        );
-        queue.write_buffer(&b.ids, 0, bytemuck::cast_slice(&frame.id));
+        let (position, velocity) = (to_vec4(&arrays.position), to_vec4(&arrays.velocity));
+        queue.write_buffer(&b.position, 0, bytemuck::cast_slice(&position));
+        queue.write_buffer(&b.velocity, 0, bytemuck::cast_slice(&velocity));
+        queue.write_buffer(&b.ids, 0, bytemuck::cast_slice(&arrays.id));
         let viscoelastic = self.viscoelastic();
-        if viscoelastic && frame.conformation.len() == self.count {
-            let rows = conformation_rows(&frame.conformation);
+        if viscoelastic && arrays.conformation.len() == self.count {
+            let rows = conformation_rows(&arrays.conformation);
             queue.write_buffer(&b.conformation, 0, bytemuck::cast_slice(&rows));
             self.tensors = true;
         } else {
-            frame.conformation.clear();
+            arrays.conformation.clear();
         }
-        let _ = self.frame.set(frame);
+        self.frame = Frame::of(arrays);
         self.fit_conformations();
     }
 
@@ -309,10 +294,9 @@ impl GpuWorld {
             return &self.stats;
         }
         let started = Instant::now();
-        // The last step's frame goes with it (kept for a readback that fails).
-        if let Some(frame) = self.frame.take() {
-            self.last_frame = frame;
-        }
+        // The last step's frame goes with it (what was read of it kept for a readback that
+        // fails).
+        std::mem::take(&mut self.frame).keep_in(&mut self.last_read);
         let max_iterations = self.params.viscosity_max_iterations;
         let budget = match self.recording {
             SolveRecording::All => max_iterations,
@@ -799,66 +783,102 @@ impl GpuWorld {
         Ok(made)
     }
 
-    /// The particles after the last step, read back on the first call after it (the last
-    /// frame read where the readback fails: the next step reports the GPU's failure).
-    fn frame(&self) -> &Frame {
-        self.frame.get_or_init(|| {
+    /// One array of the particles after the last step, read back from `buffer` (`stride`
+    /// bytes a particle, `decode` making the values of its bytes) on the first call after
+    /// the step; where the readback fails, the last array of its kind read (`last`), fitted
+    /// to the particle count: the next step reports the GPU's failure.
+    fn array<'a, T: Clone + Default>(
+        &'a self,
+        cell: &'a OnceCell<Vec<T>>,
+        (buffer, stride): (&wgpu::Buffer, u64),
+        decode: impl FnOnce(&[u8]) -> Vec<T>,
+        last: &[T],
+    ) -> &'a [T] {
+        if cell.get().is_none() && self.frame.is_unread() {
             self.frames_read.set(self.frames_read.get() + 1);
-            self.read_frame()
-                .unwrap_or_else(|_| self.last_frame.clone())
+        }
+        cell.get_or_init(|| {
+            self.read_array(buffer, stride, decode)
+                .unwrap_or_else(|_| fitted(last, self.count))
         })
     }
 
-    /// How many times the particles were read back: at most once per step, and only for
-    /// the steps whose particles were asked for.
+    /// Steps whose particles were read back, some array of them: at most one a step, and
+    /// only the steps whose particles were asked for.
     pub fn frames_read(&self) -> u64 {
         self.frames_read.get()
     }
 
-    /// Copies the particles into the staging buffer and reads them back (none: nothing to
-    /// read, and wgpu maps no empty range).
-    fn read_frame(&self) -> Result<Frame, String> {
-        let (b, n) = (&self.buffers, self.count as u64);
-        if n == 0 {
-            return Ok(Frame::default());
+    /// Bytes of particle arrays read back from the GPU so far: 16 a particle for the
+    /// positions, the velocities and the densities each, 4 for the ids, 32 for the
+    /// conformations.
+    pub fn bytes_read(&self) -> u64 {
+        self.bytes_read.get()
+    }
+
+    /// Copies the particles' `stride`-byte values from `buffer` into the staging buffer and
+    /// reads them back (none: nothing to read, and wgpu maps no empty range).
+    fn read_array<T>(
+        &self,
+        buffer: &wgpu::Buffer,
+        stride: u64,
+        decode: impl FnOnce(&[u8]) -> Vec<T>,
+    ) -> Result<Vec<T>, String> {
+        let bytes = self.count as u64 * stride;
+        if bytes == 0 {
+            return Ok(Vec::new());
         }
-        let (vec4s, words) = (n * VEC4, n * WORD);
-        let at = StagingLayout::of(n);
         let device = &self.gpu.device;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("pbf frame readback"),
         });
-        let staging = &b.staging;
-        encoder.copy_buffer_to_buffer(&b.position, 0, staging, 0, vec4s);
-        encoder.copy_buffer_to_buffer(&b.velocity, 0, staging, at.velocity, vec4s);
-        encoder.copy_buffer_to_buffer(&b.density, 0, staging, at.density, vec4s);
-        encoder.copy_buffer_to_buffer(&b.ids, 0, staging, at.ids, words);
-        if self.tensors {
-            let (at, tensors) = (at.conformation, 2 * vec4s);
-            encoder.copy_buffer_to_buffer(&b.conformation, 0, staging, at, tensors);
-        }
+        encoder.copy_buffer_to_buffer(buffer, 0, &self.buffers.staging, 0, bytes);
         self.gpu.queue.submit([encoder.finish()]);
-        let tensors = self.tensors;
-        self.map_and_read(staging, at.end, |bytes| {
-            let range = |from: u64, to: u64| &bytes[from as usize..to as usize];
-            let rows =
-                |from: u64, to: u64| -> &[[f32; 4]] { bytemuck::cast_slice(range(from, to)) };
-            let xyz = |rows: &[[f32; 4]]| -> Vec<Vec3A> {
-                rows.iter().map(|r| Vec3A::new(r[0], r[1], r[2])).collect()
-            };
-            Frame {
-                position: xyz(rows(0, at.velocity)),
-                velocity: xyz(rows(at.velocity, at.density)),
-                density: rows(at.density, at.ids).iter().map(|d| d[0]).collect(),
-                id: bytemuck::cast_slice(range(at.ids, at.conformation)).to_vec(),
-                conformation: match tensors {
-                    true => (rows(at.conformation, at.end).chunks_exact(2))
-                        .map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]])
-                        .collect(),
-                    false => Vec::new(),
-                },
-            }
-        })
+        self.bytes_read.set(self.bytes_read.get() + bytes);
+        self.map_and_read(&self.buffers.staging, bytes, decode)
+    }
+
+    fn read_positions(&self) -> &[Vec3A] {
+        let (b, last) = (&self.buffers, &self.last_read);
+        self.array(
+            &self.frame.position,
+            (&b.position, VEC4),
+            xyz,
+            &last.position,
+        )
+    }
+
+    fn read_velocities(&self) -> &[Vec3A] {
+        let (b, last) = (&self.buffers, &self.last_read);
+        self.array(
+            &self.frame.velocity,
+            (&b.velocity, VEC4),
+            xyz,
+            &last.velocity,
+        )
+    }
+
+    fn read_ids(&self) -> &[u32] {
+        let (b, last) = (&self.buffers, &self.last_read);
+        let words = |bytes: &[u8]| bytemuck::cast_slice(bytes).to_vec();
+        self.array(&self.frame.id, (&b.ids, WORD), words, &last.id)
+    }
+
+    fn read_conformations(&self) -> &[Conformation] {
+        let cell = &self.frame.conformation;
+        if !self.tensors && cell.get().is_none() {
+            // No particle follows the conformation model: nothing to read.
+            return &[];
+        }
+        let tensors = |bytes: &[u8]| {
+            let rows: &[[f32; 4]] = bytemuck::cast_slice(bytes);
+            (rows.chunks_exact(2))
+                .map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]])
+                .collect()
+        };
+        let (b, last) = (&self.buffers, &self.last_read);
+        let at = (&b.conformation, 2 * VEC4);
+        self.array(cell, at, tensors, &last.conformation)
     }
 
     /// Replaces the parameters, validated as [`World::set_params`] does (the spacing cannot
@@ -971,9 +991,19 @@ impl GpuWorld {
     /// Particle densities, kg/m³, at the last step's final positions, in the same order as
     /// the positions (empty before the first step).
     pub fn densities(&self) -> &[f32] {
-        let frame = self.frame();
-        if frame.density.len() == frame.position.len() {
-            &frame.density
+        let (b, last) = (&self.buffers, &self.last_read);
+        let first = |bytes: &[u8]| {
+            let rows: &[[f32; 4]] = bytemuck::cast_slice(bytes);
+            rows.iter().map(|d| d[0]).collect()
+        };
+        let densities = self.array(
+            &self.frame.density,
+            (&b.density, VEC4),
+            first,
+            &last.density,
+        );
+        if densities.len() == self.count {
+            densities
         } else {
             &[]
         }
@@ -1010,19 +1040,19 @@ impl Simulation for GpuWorld {
     }
 
     fn positions(&self) -> &[Vec3A] {
-        &self.frame().position
+        self.read_positions()
     }
 
     fn velocities(&self) -> &[Vec3A] {
-        &self.frame().velocity
+        self.read_velocities()
     }
 
     fn ids(&self) -> &[u32] {
-        &self.frame().id
+        self.read_ids()
     }
 
     fn conformations(&self) -> &[Conformation] {
-        &self.frame().conformation
+        self.read_conformations()
     }
 
     fn stats(&self) -> &StepStats {
@@ -1083,6 +1113,12 @@ fn uniforms_of(
 fn pipes_of(emitters: &[EmitterState], params: &SimParams) -> Vec<Pipe> {
     let dt = params.substep_length();
     emitters.iter().filter_map(|e| e.pipe(dt)).collect()
+}
+
+/// The xyz of vec4 rows' bytes.
+fn xyz(bytes: &[u8]) -> Vec<Vec3A> {
+    let rows: &[[f32; 4]] = bytemuck::cast_slice(bytes);
+    rows.iter().map(|r| Vec3A::new(r[0], r[1], r[2])).collect()
 }
 
 fn to_vec4(values: &[Vec3A]) -> Vec<[f32; 4]> {
@@ -1155,5 +1191,47 @@ mod tests {
         world.step();
         assert_eq!(world.step_count(), 2, "a diverged world does not step");
         assert_eq!(world.positions().len(), frozen);
+    }
+
+    /// Each array is read back on its first use after a step, once: what a viewer showing
+    /// positions alone costs is their 16 bytes a particle, and a recording's arrays add
+    /// theirs as it asks for them. The arrays read one at a time are the ones a world whose
+    /// arrays are all read holds (the GPU steps the same bits).
+    #[test]
+    fn each_array_is_read_back_once_a_step_when_first_asked_for() {
+        let wanted = std::env::var("PBF_GPU_ADAPTER").ok();
+        let gpu = Gpu::open(wanted.as_deref()).expect("a Vulkan adapter (lavapipe)");
+        let (scene, params) = Preset::ViscoelasticDrop.build(Some(400)).unwrap();
+        let limits = Limits::default();
+        let new = || GpuWorld::new(Arc::clone(&gpu), scene.clone(), params.clone(), &limits);
+        let (mut lazy, mut eager) = (new().unwrap(), new().unwrap());
+        let n = lazy.count as u64;
+        assert!(lazy.tensors && n > 0);
+        // The uploaded arrays are the host's: nothing to read before the first step.
+        assert_eq!(lazy.positions().len() as u64, n);
+        assert_eq!((lazy.frames_read(), lazy.bytes_read()), (0, 0));
+        for step in 1..=3u64 {
+            lazy.step();
+            eager.step();
+            assert_eq!(lazy.bytes_read(), (step - 1) * (16 + 16 + 4 + 32) * n);
+            let positions = lazy.positions().to_vec();
+            assert_eq!(lazy.positions(), &positions[..], "read once");
+            assert_eq!(lazy.bytes_read() - (step - 1) * 68 * n, 16 * n);
+            assert_eq!(lazy.frames_read(), step);
+            let (ids, tensors) = (lazy.ids().to_vec(), lazy.conformations().to_vec());
+            let velocities = lazy.velocities().to_vec();
+            assert_eq!(lazy.bytes_read(), step * 68 * n, "each array once");
+            assert_eq!(lazy.frames_read(), step, "one frame a step");
+            // The other world reads its arrays in another order, densities too.
+            assert_eq!(eager.densities().len() as u64, n);
+            assert_eq!(eager.conformations(), &tensors[..]);
+            assert_eq!(eager.velocities(), &velocities[..]);
+            assert_eq!(eager.ids(), &ids[..]);
+            assert_eq!(eager.positions(), &positions[..]);
+        }
+        // A step whose particles nobody asks for reads none.
+        lazy.step();
+        lazy.step();
+        assert_eq!((lazy.frames_read(), lazy.bytes_read()), (3, 3 * 68 * n));
     }
 }

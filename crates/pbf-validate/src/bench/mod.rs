@@ -39,8 +39,9 @@ fn timed_step(world: &mut dyn Simulation) -> f64 {
     started.elapsed().as_secs_f64() * 1e3
 }
 
-/// Wall time of one step whose frame is then read, as a published frame is, ms: on the GPU
-/// this adds the particles' readback, which a step alone leaves until they are asked for.
+/// Wall time of one step whose frame is then read, as a published frame in the viewer's
+/// default colour is (the positions), ms: on the GPU this adds the positions' readback,
+/// which a step alone leaves until they are asked for.
 fn timed_frame(world: &mut dyn Simulation) -> f64 {
     let started = Instant::now();
     world.step();
