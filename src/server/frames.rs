@@ -6,6 +6,7 @@
 use axum::body::Bytes;
 use tokio::sync::watch;
 
+use super::frame_buffers::FrameBuffers;
 use pbf_proto::{Channel, Encoding};
 use pbf_sim::conformation::stretch;
 use pbf_sim::Simulation;
@@ -40,6 +41,8 @@ pub(crate) struct ChannelScratch {
 pub struct Frames {
     cells: [watch::Sender<Bytes>; 6],
     cloud: watch::Sender<CloudFrame>,
+    /// The buffers frames are encoded into, back from the frames nobody holds any more.
+    buffers: FrameBuffers,
 }
 
 /// Every channel choice, in cell order.
@@ -50,6 +53,7 @@ impl Frames {
         Self {
             cells: std::array::from_fn(|_| watch::channel(Bytes::new()).0),
             cloud: watch::channel(CloudFrame::default()).0,
+            buffers: FrameBuffers::default(),
         }
     }
 
@@ -119,18 +123,19 @@ impl Frames {
                     Some(Channel::Speed) => speeds.map(|v| (Channel::Speed, v)),
                     Some(Channel::Stretch) => stretch.map(|v| (Channel::Stretch, v)),
                 };
-                let bytes = pbf_proto::frame::encode(step, time, positions, values, encoding);
-                cell.send_replace(Bytes::from(bytes));
+                let mut bytes = self.buffers.take();
+                pbf_proto::encode_into(&mut bytes, step, time, positions, values, encoding);
+                cell.send_replace(self.buffers.share(bytes));
                 fresh[index] = true;
             }
         }
         if self.cloud_wanted(fresh) {
             let time_ns = pbf_record::writer::time_ns(time);
-            let mut bytes = Vec::new();
+            let mut bytes = self.buffers.take();
             pbf_record::pointcloud::encode(&mut bytes, time_ns, positions, speeds);
             self.cloud.send_replace(CloudFrame {
                 time_ns,
-                bytes: Bytes::from(bytes),
+                bytes: self.buffers.share(bytes),
             });
             fresh[CLOUD] = true;
         }

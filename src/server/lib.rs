@@ -11,7 +11,8 @@
 //!   reaches a runner in the middle of a long step), `settle`, `listener` (the accept loop:
 //!   connection cap, header deadline).
 //! - The session core, which knows no HTTP: `session` (the live runner thread and its
-//!   commands), `frames` (its latest encoded frames, one `watch` cell per stream variant),
+//!   commands), `frames` (its latest encoded frames, one `watch` cell per stream variant;
+//!   `frame_buffers`, the buffers they are encoded into, recycled),
 //!   `session_views` (what a snapshot shows of a recording and a
 //!   replay), `session_error` (what a runner refuses), `replay_runner` (the replay runner
 //!   thread), `manager` (sessions by id, and the limits).
@@ -38,6 +39,7 @@ pub mod error;
 pub mod extract;
 pub mod foxglove;
 pub mod foxglove_wire;
+mod frame_buffers;
 pub mod frames;
 pub mod guard;
 mod interrupts;

@@ -23,8 +23,8 @@ pub mod overrides;
 pub mod viewer_messages;
 
 pub use frame::{
-    decode, encode, frame_len, Channel, DecodedFrame, Encoding, FrameError, FrameHeader,
-    ParseChannelError, ParseEncodingError, HEADER_LEN,
+    decode, encode, encode_into, frame_len, Channel, DecodedFrame, Encoding, FrameError,
+    FrameHeader, ParseChannelError, ParseEncodingError, HEADER_LEN,
 };
 pub use messages::{Message, StageMs, PROTOCOL_VERSION, SUBPROTOCOL};
 pub use viewer_messages::{ViewerMessage, FRAMES_IN_FLIGHT};
