@@ -7,6 +7,11 @@
 //! conformation model runs, the tensors. Reading every array for each shown frame was 56
 //! bytes a particle (88 with tensors): at 4M particles, 224 MB over PCIe a frame where the
 //! stream needs 64 MB.
+//!
+//! Each array is read into the memory of the last one of its kind ([`Frame::keep_in`] hands
+//! it to [`Arrays`] at the next step, which the next read writes again): a new array each
+//! frame is memory the system maps afresh page by page, as the server's frame buffers found
+//! for the encoded frames (ARCHITECTURE.md, "Frame buffers").
 
 use std::cell::OnceCell;
 

@@ -1,6 +1,6 @@
 //! [`GpuWorld`]: a world stepped on the GPU, with the CPU world's interface.
 
-use std::cell::{Cell, OnceCell};
+use std::cell::{Cell, OnceCell, RefCell};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -55,7 +55,7 @@ pub struct GpuWorld {
     frame: Frame,
     /// The latest array of each kind read, given where a readback fails (the next step then
     /// reports the GPU's failure).
-    last_read: Arrays,
+    last_read: RefCell<Arrays>,
     /// Steps whose particles were read back (some array of them), so far.
     frames_read: Cell<u64>,
     /// Bytes of particle arrays read back so far.
@@ -212,7 +212,7 @@ impl GpuWorld {
             buffers,
             count: n,
             frame: Frame::default(),
-            last_read: Arrays::default(),
+            last_read: RefCell::default(),
             frames_read: Cell::new(0),
             bytes_read: Cell::new(0),
             tensors: false,
@@ -296,7 +296,7 @@ impl GpuWorld {
         let started = Instant::now();
         // The last step's frame goes with it (what was read of it kept for a readback that
         // fails).
-        std::mem::take(&mut self.frame).keep_in(&mut self.last_read);
+        std::mem::take(&mut self.frame).keep_in(self.last_read.get_mut());
         let max_iterations = self.params.viscosity_max_iterations;
         let budget = match self.recording {
             SolveRecording::All => max_iterations,
@@ -784,22 +784,32 @@ impl GpuWorld {
     }
 
     /// One array of the particles after the last step, read back from `buffer` (`stride`
-    /// bytes a particle, `decode` making the values of its bytes) on the first call after
-    /// the step; where the readback fails, the last array of its kind read (`last`), fitted
-    /// to the particle count: the next step reports the GPU's failure.
+    /// bytes a particle, `decode` appending the values of its bytes) on the first call after
+    /// the step, into the memory of the last array of its kind read (`last` picks it out of
+    /// [`Arrays`]): a new array each step would be memory the system maps afresh, page by
+    /// page, 64 MB of positions at 4M particles (`frame.rs`). Where the readback fails, that
+    /// last array, fitted to the particle count: the next step reports the GPU's failure.
     fn array<'a, T: Clone + Default>(
         &'a self,
         cell: &'a OnceCell<Vec<T>>,
         (buffer, stride): (&wgpu::Buffer, u64),
-        decode: impl FnOnce(&[u8]) -> Vec<T>,
-        last: &[T],
+        decode: impl FnOnce(&[u8], &mut Vec<T>),
+        last: impl FnOnce(&mut Arrays) -> &mut Vec<T>,
     ) -> &'a [T] {
         if cell.get().is_none() && self.frame.is_unread() {
             self.frames_read.set(self.frames_read.get() + 1);
         }
         cell.get_or_init(|| {
-            self.read_array(buffer, stride, decode)
-                .unwrap_or_else(|_| fitted(last, self.count))
+            let mut arrays = self.last_read.borrow_mut();
+            let kept = last(&mut arrays);
+            let read = self.read_array(buffer, stride, |bytes| {
+                // Only a readback that mapped takes the last array's memory.
+                let mut values = std::mem::take(&mut *kept);
+                values.clear();
+                decode(bytes, &mut values);
+                values
+            });
+            read.unwrap_or_else(|_| fitted(kept, self.count))
         })
     }
 
@@ -817,16 +827,17 @@ impl GpuWorld {
     }
 
     /// Copies the particles' `stride`-byte values from `buffer` into the staging buffer and
-    /// reads them back (none: nothing to read, and wgpu maps no empty range).
+    /// gives what `read` makes of them (of no bytes where there are no particles: wgpu maps
+    /// no empty range).
     fn read_array<T>(
         &self,
         buffer: &wgpu::Buffer,
         stride: u64,
-        decode: impl FnOnce(&[u8]) -> Vec<T>,
+        read: impl FnOnce(&[u8]) -> Vec<T>,
     ) -> Result<Vec<T>, String> {
         let bytes = self.count as u64 * stride;
         if bytes == 0 {
-            return Ok(Vec::new());
+            return Ok(read(&[]));
         }
         let device = &self.gpu.device;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -835,33 +846,25 @@ impl GpuWorld {
         encoder.copy_buffer_to_buffer(buffer, 0, &self.buffers.staging, 0, bytes);
         self.gpu.queue.submit([encoder.finish()]);
         self.bytes_read.set(self.bytes_read.get() + bytes);
-        self.map_and_read(&self.buffers.staging, bytes, decode)
+        self.map_and_read(&self.buffers.staging, bytes, read)
     }
 
     fn read_positions(&self) -> &[Vec3A] {
-        let (b, last) = (&self.buffers, &self.last_read);
-        self.array(
-            &self.frame.position,
-            (&b.position, VEC4),
-            xyz,
-            &last.position,
-        )
+        let at = (&self.buffers.position, VEC4);
+        self.array(&self.frame.position, at, xyz, |a| &mut a.position)
     }
 
     fn read_velocities(&self) -> &[Vec3A] {
-        let (b, last) = (&self.buffers, &self.last_read);
-        self.array(
-            &self.frame.velocity,
-            (&b.velocity, VEC4),
-            xyz,
-            &last.velocity,
-        )
+        let at = (&self.buffers.velocity, VEC4);
+        self.array(&self.frame.velocity, at, xyz, |a| &mut a.velocity)
     }
 
     fn read_ids(&self) -> &[u32] {
-        let (b, last) = (&self.buffers, &self.last_read);
-        let words = |bytes: &[u8]| bytemuck::cast_slice(bytes).to_vec();
-        self.array(&self.frame.id, (&b.ids, WORD), words, &last.id)
+        let words = |bytes: &[u8], out: &mut Vec<u32>| {
+            out.extend_from_slice(bytemuck::cast_slice(bytes));
+        };
+        let at = (&self.buffers.ids, WORD);
+        self.array(&self.frame.id, at, words, |a| &mut a.id)
     }
 
     fn read_conformations(&self) -> &[Conformation] {
@@ -870,15 +873,15 @@ impl GpuWorld {
             // No particle follows the conformation model: nothing to read.
             return &[];
         }
-        let tensors = |bytes: &[u8]| {
+        let tensors = |bytes: &[u8], out: &mut Vec<Conformation>| {
             let rows: &[[f32; 4]] = bytemuck::cast_slice(bytes);
-            (rows.chunks_exact(2))
-                .map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]])
-                .collect()
+            out.extend(
+                (rows.chunks_exact(2))
+                    .map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]]),
+            );
         };
-        let (b, last) = (&self.buffers, &self.last_read);
-        let at = (&b.conformation, 2 * VEC4);
-        self.array(cell, at, tensors, &last.conformation)
+        let at = (&self.buffers.conformation, 2 * VEC4);
+        self.array(cell, at, tensors, |a| &mut a.conformation)
     }
 
     /// Replaces the parameters, validated as [`World::set_params`] does (the spacing cannot
@@ -991,17 +994,12 @@ impl GpuWorld {
     /// Particle densities, kg/m³, at the last step's final positions, in the same order as
     /// the positions (empty before the first step).
     pub fn densities(&self) -> &[f32] {
-        let (b, last) = (&self.buffers, &self.last_read);
-        let first = |bytes: &[u8]| {
+        let first = |bytes: &[u8], out: &mut Vec<f32>| {
             let rows: &[[f32; 4]] = bytemuck::cast_slice(bytes);
-            rows.iter().map(|d| d[0]).collect()
+            out.extend(rows.iter().map(|d| d[0]));
         };
-        let densities = self.array(
-            &self.frame.density,
-            (&b.density, VEC4),
-            first,
-            &last.density,
-        );
+        let at = (&self.buffers.density, VEC4);
+        let densities = self.array(&self.frame.density, at, first, |a| &mut a.density);
         if densities.len() == self.count {
             densities
         } else {
@@ -1115,10 +1113,10 @@ fn pipes_of(emitters: &[EmitterState], params: &SimParams) -> Vec<Pipe> {
     emitters.iter().filter_map(|e| e.pipe(dt)).collect()
 }
 
-/// The xyz of vec4 rows' bytes.
-fn xyz(bytes: &[u8]) -> Vec<Vec3A> {
+/// Appends the xyz of vec4 rows' bytes to `out`.
+fn xyz(bytes: &[u8], out: &mut Vec<Vec3A>) {
     let rows: &[[f32; 4]] = bytemuck::cast_slice(bytes);
-    rows.iter().map(|r| Vec3A::new(r[0], r[1], r[2])).collect()
+    out.extend(rows.iter().map(|r| Vec3A::new(r[0], r[1], r[2])));
 }
 
 fn to_vec4(values: &[Vec3A]) -> Vec<[f32; 4]> {
@@ -1196,7 +1194,8 @@ mod tests {
     /// Each array is read back on its first use after a step, once: what a viewer showing
     /// positions alone costs is their 16 bytes a particle, and a recording's arrays add
     /// theirs as it asks for them. The arrays read one at a time are the ones a world whose
-    /// arrays are all read holds (the GPU steps the same bits).
+    /// arrays are all read holds (the GPU steps the same bits), and each is read into the
+    /// memory of the one before it.
     #[test]
     fn each_array_is_read_back_once_a_step_when_first_asked_for() {
         let wanted = std::env::var("PBF_GPU_ADAPTER").ok();
@@ -1210,12 +1209,18 @@ mod tests {
         // The uploaded arrays are the host's: nothing to read before the first step.
         assert_eq!(lazy.positions().len() as u64, n);
         assert_eq!((lazy.frames_read(), lazy.bytes_read()), (0, 0));
+        let memory = lazy.positions().as_ptr();
         for step in 1..=3u64 {
             lazy.step();
             eager.step();
             assert_eq!(lazy.bytes_read(), (step - 1) * (16 + 16 + 4 + 32) * n);
             let positions = lazy.positions().to_vec();
             assert_eq!(lazy.positions(), &positions[..], "read once");
+            assert_eq!(
+                lazy.positions().as_ptr(),
+                memory,
+                "into the last array's memory"
+            );
             assert_eq!(lazy.bytes_read() - (step - 1) * 68 * n, 16 * n);
             assert_eq!(lazy.frames_read(), step);
             let (ids, tensors) = (lazy.ids().to_vec(), lazy.conformations().to_vec());
