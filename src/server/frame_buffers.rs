@@ -20,6 +20,10 @@ use axum::body::Bytes;
 /// encoded) without keeping a large count's buffers for ever.
 pub(crate) const MAX_SPARE: usize = 4;
 
+/// Bytes of spare capacity a buffer may have beyond twice the frame's before it is dropped
+/// for a new one: after a session of 4M particles is reset to 8,000, its 48 MB buffers go.
+const SLACK: usize = 1 << 20;
+
 /// A session's spare frame buffers.
 #[derive(Default)]
 pub(crate) struct FrameBuffers {
@@ -27,11 +31,17 @@ pub(crate) struct FrameBuffers {
 }
 
 impl FrameBuffers {
-    /// An empty buffer: a spare one with its capacity kept, or a new one.
-    pub(crate) fn take(&self) -> Vec<u8> {
-        let mut buffer = lock(&self.spare).pop().unwrap_or_default();
-        buffer.clear();
-        buffer
+    /// An empty buffer for a frame of about `bytes`: a spare one with its capacity kept, or
+    /// a new one where there is none or the spare is far larger than the frame (more than
+    /// twice its size and a MiB).
+    pub(crate) fn take(&self, bytes: usize) -> Vec<u8> {
+        match lock(&self.spare).pop() {
+            Some(mut buffer) if buffer.capacity() <= bytes.saturating_mul(2) + SLACK => {
+                buffer.clear();
+                buffer
+            }
+            _ => Vec::with_capacity(bytes),
+        }
     }
 
     /// `buffer` as shared bytes, without a copy; it comes back to the spares when the last
@@ -87,7 +97,7 @@ mod tests {
     #[test]
     fn a_buffer_comes_back_when_its_last_clone_is_dropped_and_is_written_again() {
         let buffers = FrameBuffers::default();
-        let mut buffer = buffers.take();
+        let mut buffer = buffers.take(1000);
         buffer.extend_from_slice(&[7; 1000]);
         let address = buffer.as_ptr();
         let frame = buffers.share(buffer);
@@ -97,9 +107,18 @@ mod tests {
         assert_eq!(buffers.spare_count(), 0, "a viewer still holds it");
         drop(viewer);
         assert_eq!(buffers.spare_count(), 1);
-        let again = buffers.take();
+        let again = buffers.take(1000);
         assert!(again.is_empty() && again.capacity() >= 1000);
         assert_eq!(again.as_ptr(), address, "the same allocation");
+    }
+
+    #[test]
+    fn a_spare_far_larger_than_the_frame_is_dropped_for_a_new_one() {
+        let buffers = FrameBuffers::default();
+        drop(buffers.share(Vec::with_capacity(4 * SLACK)));
+        let small = buffers.take(1000);
+        assert!(small.capacity() < SLACK, "{}", small.capacity());
+        assert_eq!(buffers.spare_count(), 0);
     }
 
     #[test]

@@ -123,7 +123,8 @@ impl Frames {
                     Some(Channel::Speed) => speeds.map(|v| (Channel::Speed, v)),
                     Some(Channel::Stretch) => stretch.map(|v| (Channel::Stretch, v)),
                 };
-                let mut bytes = self.buffers.take();
+                let len = pbf_proto::frame_len(positions.len(), encoding, values.is_some());
+                let mut bytes = self.buffers.take(len);
                 pbf_proto::encode_into(&mut bytes, step, time, positions, values, encoding);
                 cell.send_replace(self.buffers.share(bytes));
                 fresh[index] = true;
@@ -131,7 +132,8 @@ impl Frames {
         }
         if self.cloud_wanted(fresh) {
             let time_ns = pbf_record::writer::time_ns(time);
-            let mut bytes = self.buffers.take();
+            // x, y, z and speed as f32, and the message's few fields.
+            let mut bytes = self.buffers.take(positions.len() * 16 + 256);
             pbf_record::pointcloud::encode(&mut bytes, time_ns, positions, speeds);
             self.cloud.send_replace(CloudFrame {
                 time_ns,
