@@ -849,41 +849,6 @@ impl GpuWorld {
         self.map_and_read(&self.buffers.staging, bytes, read)
     }
 
-    fn read_positions(&self) -> &[Vec3A] {
-        let at = (&self.buffers.position, VEC4);
-        self.array(&self.frame.position, at, xyz, |a| &mut a.position)
-    }
-
-    fn read_velocities(&self) -> &[Vec3A] {
-        let at = (&self.buffers.velocity, VEC4);
-        self.array(&self.frame.velocity, at, xyz, |a| &mut a.velocity)
-    }
-
-    fn read_ids(&self) -> &[u32] {
-        let words = |bytes: &[u8], out: &mut Vec<u32>| {
-            out.extend_from_slice(bytemuck::cast_slice(bytes));
-        };
-        let at = (&self.buffers.ids, WORD);
-        self.array(&self.frame.id, at, words, |a| &mut a.id)
-    }
-
-    fn read_conformations(&self) -> &[Conformation] {
-        let cell = &self.frame.conformation;
-        if !self.tensors && cell.get().is_none() {
-            // No particle follows the conformation model: nothing to read.
-            return &[];
-        }
-        let tensors = |bytes: &[u8], out: &mut Vec<Conformation>| {
-            let rows: &[[f32; 4]] = bytemuck::cast_slice(bytes);
-            out.extend(
-                (rows.chunks_exact(2))
-                    .map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]]),
-            );
-        };
-        let at = (&self.buffers.conformation, 2 * VEC4);
-        self.array(cell, at, tensors, |a| &mut a.conformation)
-    }
-
     /// Replaces the parameters, validated as [`World::set_params`] does (the spacing cannot
     /// change), from the next step on. A new smoothing radius may resize the grid.
     pub fn set_params(&mut self, params: SimParams) -> Result<(), SimError> {
@@ -1038,19 +1003,38 @@ impl Simulation for GpuWorld {
     }
 
     fn positions(&self) -> &[Vec3A] {
-        self.read_positions()
+        let at = (&self.buffers.position, VEC4);
+        self.array(&self.frame.position, at, xyz, |a| &mut a.position)
     }
 
     fn velocities(&self) -> &[Vec3A] {
-        self.read_velocities()
+        let at = (&self.buffers.velocity, VEC4);
+        self.array(&self.frame.velocity, at, xyz, |a| &mut a.velocity)
     }
 
     fn ids(&self) -> &[u32] {
-        self.read_ids()
+        let words = |bytes: &[u8], out: &mut Vec<u32>| {
+            out.extend_from_slice(bytemuck::cast_slice(bytes));
+        };
+        let at = (&self.buffers.ids, WORD);
+        self.array(&self.frame.id, at, words, |a| &mut a.id)
     }
 
     fn conformations(&self) -> &[Conformation] {
-        self.read_conformations()
+        let cell = &self.frame.conformation;
+        if !self.tensors && cell.get().is_none() {
+            // No particle follows the conformation model: nothing to read.
+            return &[];
+        }
+        let tensors = |bytes: &[u8], out: &mut Vec<Conformation>| {
+            let rows: &[[f32; 4]] = bytemuck::cast_slice(bytes);
+            out.extend(
+                (rows.chunks_exact(2))
+                    .map(|r| [r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2]]),
+            );
+        };
+        let at = (&self.buffers.conformation, 2 * VEC4);
+        self.array(cell, at, tensors, |a| &mut a.conformation)
     }
 
     fn stats(&self) -> &StepStats {
